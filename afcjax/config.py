@@ -1,0 +1,58 @@
+"""Static simulation settings and the float64 switch.
+
+``SimConfig`` is hashable and passed as a static argument: changing it
+recompiles, changing any parameter PyTree leaf does not.
+"""
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+
+import jax
+
+from afcjax.validation import ParameterError, check_choice
+
+CONTACT_MODELS = ("sharp", "smooth")
+
+
+@dataclasses.dataclass(frozen=True)
+class SimConfig:
+    """Integrator and contact-law settings.
+
+    dt: fixed time step (s). contact_model: ``sharp`` (Kelvin-Voigt with exact
+    switches; the physics) or ``smooth`` (softened switches for gradients).
+    contact_passes: active-set passes of the implicit contact solve (sharp
+    model): pass 1 assumes every touching foot sticks; later passes drop feet
+    whose normal impulse came out pulling and put sliding feet on the
+    friction cone. smooth_force (N): force scale of the smooth variant's
+    soft clamps.
+    """
+
+    dt: float = 1e-4
+    contact_model: str = "sharp"
+    contact_passes: int = 2
+    smooth_force: float = 0.5
+
+    def __post_init__(self):
+        check_choice("config.contact_model", self.contact_model, CONTACT_MODELS)
+        if not (0.0 < self.dt <= 1e-2):
+            raise ParameterError(f"config.dt must be in (0, 0.01] s; got {self.dt!r}")
+        if self.contact_passes not in (1, 2, 3):
+            raise ParameterError(f"config.contact_passes must be 1, 2 or 3; got {self.contact_passes!r}")
+        if not self.smooth_force > 0:
+            raise ParameterError(f"config.smooth_force must be > 0 N; got {self.smooth_force!r}")
+
+    @property
+    def smooth(self) -> bool:
+        return self.contact_model == "smooth"
+
+
+@contextlib.contextmanager
+def float64():
+    """Context manager that enables float64 inside it (never flipped on import)."""
+    previous = jax.config.jax_enable_x64
+    jax.config.update("jax_enable_x64", True)
+    try:
+        yield
+    finally:
+        jax.config.update("jax_enable_x64", previous)

@@ -1,0 +1,109 @@
+"""Compliant point-foot contact: Kelvin-Voigt normal law, regularised Coulomb friction.
+
+Per foot, with penetration d = -y_foot (m, ground surface at y = 0) and
+normal velocity w_n = ydot_foot (m/s, up positive; d_dot = -w_n):
+
+    normal:      f_n = max(0, k d + c d_dot)        if supported and d > 0, else 0
+    tangential:  f_t = clip(-c_t w_t, -mu f_n, mu f_n)
+
+Support is 0 over a pothole. The tangential law is a very stiff viscous stick
+(c_t ~ 2e4 N*s/m: a foot under 20 N of shear creeps 1 mm/s) capped by the
+Coulomb cone, i.e. a regularised Coulomb law.
+
+Time discretisation (``afcjax.integrator``): damping is implicit. With the
+contact-space velocities after the step w+ = w_free + W P (W = J M^-1 J^T, P
+the impulses f*dt), the laws above with the spring explicit and the dampers
+evaluated at w+ give, per active row r,
+
+    P_r = a_r - G_r w+_r,   a_n = dt k d,  G_n = dt c,  a_t = 0,  G_t = dt c_t
+
+i.e. the linear system (I + G W) P = a - G w_free, solved exactly (4x4).
+This is unconditionally stable in c: every (k, c) of Tables 2-8 at dt = 1e-4.
+The active set (which feet push, which slide) is found in
+``SimConfig.contact_passes`` passes; the smooth variant replaces every switch
+by a logistic blend and the clamps by softplus / tanh.
+"""
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from afcjax import kinematics as kin
+from afcjax import terrain as terr
+from afcjax.config import SimConfig
+from afcjax.linalg import lu_solve_nopivot
+from afcjax.params import RobotParams
+from afcjax.terrain import Terrain
+
+
+def foot_jacobian(robot: RobotParams, q):
+    """Contact Jacobian (4, 6): rows [normal A, tangential A, normal B, tangential B] = [y_A, x_A, y_B, x_B]."""
+    jac = jax.jacfwd(lambda qq: kin.foot_positions(robot, qq))(q)  # (2 feet, 2 xy, 6)
+    return jnp.stack([jac[0, 1], jac[0, 0], jac[1, 1], jac[1, 0]])
+
+
+def ground_state(robot: RobotParams, terrain: Terrain, cfg: SimConfig, q, foot_coord):
+    """Per-foot penetration d (2,), contact gate (2,) in [0, 1], stiffness k (2,), damping c (2,).
+
+    ``foot_coord`` (2,) is each foot's coordinate for the unit lookup (its x
+    position or the index of its footstep, by ``terrain.basis``).
+    """
+    feet = kin.foot_positions(robot, q)
+    d = -feet[:, 1]
+    props = jax.vmap(lambda z: terr.unit_properties(terrain, z, cfg.smooth))(foot_coord)
+    sup = jax.vmap(lambda x: terr.support(terrain, x, cfg.smooth))(feet[:, 0])
+    if cfg.smooth:
+        ell = terrain.smooth_length
+        gate = sup * jax.nn.sigmoid(d / ell)
+        d = ell * jax.nn.softplus(d / ell)
+    else:
+        gate = sup * (d > 0).astype(d.dtype)
+    return d, gate, props[0], props[1]
+
+
+def spring_energy(d, gate, k):
+    """Elastic energy (J) stored in the ground springs under the feet."""
+    return jnp.sum(gate * 0.5 * k * jnp.maximum(d, 0.0) ** 2)
+
+
+def _solve(W, w_free, a, G):
+    """P solving (I + diag(G) W) P = a - G w_free (4,)."""
+    system = jnp.eye(4, dtype=W.dtype) + G[:, None] * W
+    return lu_solve_nopivot(system, a - G * w_free)
+
+
+def _interleave(normal, tangential):
+    return jnp.stack([normal[0], tangential[0], normal[1], tangential[1]])
+
+
+def contact_impulses(cfg: SimConfig, terrain: Terrain, W, w_free, d, gate, k, c):
+    """Implicit contact impulses P (4,) in N*s, rows as ``foot_jacobian``.
+
+    W: Delassus matrix J M^-1 J^T (4, 4); w_free: contact velocities (4,) the
+    step would give without contact forces; d, gate, k, c: ``ground_state``.
+    """
+    dt = cfg.dt
+    mu = terrain.friction
+    ct = terrain.tangential_damping
+    a = _interleave(dt * gate * k * d, jnp.zeros_like(d))
+    G = _interleave(dt * gate * c, dt * gate * ct)
+    P = _solve(W, w_free, a, G)
+    if cfg.smooth:
+        scale = dt * cfg.smooth_force
+        pn = scale * jax.nn.softplus(P[0::2] / scale)
+        cone = mu * pn + dt * 1e-6
+        pt = cone * jnp.tanh(P[1::2] / cone)
+        return _interleave(pn, pt)
+    active = gate > 0
+    for _ in range(cfg.contact_passes - 1):
+        pn, pt = P[0::2], P[1::2]
+        active = active & (pn > 0)
+        slide = jnp.abs(pt) > mu * pn
+        pt_fixed = jnp.clip(pt, -mu * pn, mu * pn)
+        on = active.astype(d.dtype)
+        a = _interleave(on * dt * k * d, jnp.where(slide, on * pt_fixed, 0.0))
+        G = _interleave(on * dt * c, jnp.where(slide, 0.0, on * dt * ct))
+        P = _solve(W, w_free, a, G)
+    pn = jnp.maximum(P[0::2], 0.0) * active
+    pt = jnp.clip(P[1::2], -mu * pn, mu * pn)
+    return _interleave(pn, pt)

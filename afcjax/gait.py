@@ -1,0 +1,121 @@
+"""Low-level gait generator and tracking controller (model-notes section 4).
+
+Phase variable (dimensionless, 0 at touchdown, 1 at the commanded touchdown):
+
+    s = (x_com - x_stance + x_i) / (x_i + x_fc)
+
+with x_stance the stance foot's x at touchdown, x_i the CoM distance behind
+it then, x_fc the commanded final CoM position ahead of it.
+
+Outputs and their targets:
+- stance leg: virtual telescopic leg from the stance foot to the hip, length
+  target r_d so the hip sits at y_com_d + (y_hip - y_com) (the CoM height is
+  held at ``com_height``); force = weight feed-forward + spring-damper,
+  realised by the stance knee torque tau = F dr/dpsi.
+- swing foot: world target x_d = x_sw0 + (x_stance + L_S - x_sw0) b(s),
+  b the smoothstep 3s^2 - 2s^3 on [0, 1]; y_d = clearance sin^2(pi s) on
+  [0, 1] (zero height and velocity at s = 1, so the foot arrives gently),
+  continued downwards as -clearance (s - 1) for s > 1 so the foot always lands.
+  Inverse kinematics gives swing thigh and knee targets, tracked by PD
+  (the hip motor drives the swing thigh against the stance thigh).
+Target velocities are the exact time derivatives of the targets along the
+current motion (forward-mode autodiff), so the PD acts on tracking errors only.
+"""
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from afcjax import kinematics as kin
+from afcjax.params import GaitParams, RobotParams
+
+
+TOUCHDOWN_SLOPE = 1.0  # -dy/ds of the swing-foot target past s = 1, in units of the clearance
+
+
+class GaitPhase(NamedTuple):
+    """Per-cycle quantities the controller needs (all scalars).
+
+    stance: stance leg (0 = A, 1 = B, int32); stance_x: stance foot x at
+    touchdown (m); swing_x0: swing foot x at touchdown (m); x_i: CoM distance
+    behind the stance foot at touchdown (m); step_length, final_com_x: the
+    cycle's commanded L_S and x_fc (m).
+    """
+
+    stance: Any
+    stance_x: Any
+    swing_x0: Any
+    x_i: Any
+    step_length: Any
+    final_com_x: Any
+
+
+def phase(robot: RobotParams, cyc: GaitPhase, q):
+    """Gait phase s(q) (dimensionless)."""
+    x_com = kin.com_position(robot, q)[0]
+    return (x_com - cyc.stance_x + cyc.x_i) / (cyc.x_i + cyc.final_com_x)
+
+
+def _smoothstep(s):
+    s = jnp.clip(s, 0.0, 1.0)
+    return s * s * (3.0 - 2.0 * s)
+
+
+def swing_foot_target(gait: GaitParams, cyc: GaitPhase, s):
+    """World position (2,) the swing foot should be at for phase ``s`` (m)."""
+    x = cyc.swing_x0 + (cyc.stance_x + cyc.step_length - cyc.swing_x0) * _smoothstep(s)
+    sc = jnp.clip(s, 0.0, 1.0)
+    y = gait.clearance * jnp.sin(jnp.pi * sc) ** 2 - gait.clearance * TOUCHDOWN_SLOPE * jnp.maximum(s - 1.0, 0.0)
+    return jnp.stack([x, y])
+
+
+def _targets(robot: RobotParams, gait: GaitParams, cyc: GaitPhase, q):
+    """(virtual stance-leg length target and actual length, swing thigh and knee targets)."""
+    swing = 1 - cyc.stance
+    feet = kin.foot_positions(robot, q)
+    stance_foot = feet[cyc.stance]
+    hip = q[:2]
+    com = kin.com_position(robot, q)
+    hip_y_target = gait.com_height + (hip[1] - com[1])
+    r_target = jnp.sqrt((hip[0] - stance_foot[0]) ** 2 + (hip_y_target - stance_foot[1]) ** 2)
+    r = jnp.sqrt(jnp.sum((hip - stance_foot) ** 2))
+    foot_target = swing_foot_target(gait, cyc, phase(robot, cyc, q))
+    theta_d, psi_d = kin.leg_inverse_kinematics(robot, foot_target - hip)
+    theta_st, _ = kin.leg_angles(q, cyc.stance)
+    hip_angle = jnp.where(swing == kin.LEG_B, theta_d - theta_st, theta_st - theta_d)
+    hip_angle = jnp.clip(hip_angle, robot.hip_angle_min, robot.hip_angle_max)
+    theta_d = jnp.where(swing == kin.LEG_B, theta_st + hip_angle, theta_st - hip_angle)
+    psi_d = jnp.clip(psi_d, robot.knee_angle_min, robot.knee_angle_max)
+    return jnp.stack([r_target, r, theta_d, psi_d])
+
+
+def joint_torques(robot: RobotParams, gait: GaitParams, cyc: GaitPhase, q, qd):
+    """Joint torques (3,) [hip, knee A, knee B] in N*m, saturated at the robot's limits."""
+    values, rates = jax.jvp(lambda qq: _targets(robot, gait, cyc, qq), (q,), (qd,))
+    r_target, r, theta_d, psi_d = values
+    r_target_dot, r_dot, theta_d_dot, psi_d_dot = rates
+    swing = 1 - cyc.stance
+    theta_sw, psi_sw = kin.leg_angles(q, swing)
+    theta_sw_dot = jnp.where(swing == kin.LEG_A, qd[2], qd[4])
+    psi_sw_dot = jnp.where(swing == kin.LEG_A, qd[3], qd[5])
+    _, psi_st = kin.leg_angles(q, cyc.stance)
+
+    feet = kin.foot_positions(robot, q)
+    height = jnp.maximum(q[1] - feet[cyc.stance, 1], 0.05)
+    weight = robot.total_mass * robot.gravity * r / height
+    leg_force = weight + gait.leg_stiffness * (r_target - r) + gait.leg_damping * (r_target_dot - r_dot)
+    l1, l2 = robot.thigh_length, robot.shank_length
+    dr_dpsi = -l1 * l2 * jnp.sin(psi_st) / jnp.maximum(r, 1e-3)
+    tau_stance_knee = leg_force * dr_dpsi
+
+    thigh_pd = gait.hip_kp * (theta_d - theta_sw) + gait.hip_kd * (theta_d_dot - theta_sw_dot)
+    tau_hip = jnp.where(swing == kin.LEG_B, thigh_pd, -thigh_pd)
+    tau_swing_knee = gait.knee_kp * (psi_d - psi_sw) + gait.knee_kd * (psi_d_dot - psi_sw_dot)
+
+    knee_a = jnp.where(cyc.stance == kin.LEG_A, tau_stance_knee, tau_swing_knee)
+    knee_b = jnp.where(cyc.stance == kin.LEG_B, tau_stance_knee, tau_swing_knee)
+    tau = jnp.stack([tau_hip, knee_a, knee_b])
+    limits = jnp.stack([robot.hip_torque_max, robot.knee_torque_max, robot.knee_torque_max])
+    return jnp.clip(tau, -limits, limits)

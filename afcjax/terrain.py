@@ -1,0 +1,173 @@
+"""Compliant, discontinuous ground: ground units and potholes (paper section 2.2).
+
+A terrain is a sequence of ground units, each a Kelvin-Voigt material
+(stiffness k in N/m, damping c in N*s/m, Tables 2-8), starting at a coordinate
+``unit_start`` (ascending). The coordinate is the foot's x position in m
+(``basis="x"``) or the index of the footstep the foot stands on
+(``basis="step"``, as Tables 5, 6 and 8 list start steps j_i). Potholes are x
+intervals [start, end) with no support: a foot over a pothole gets no ground
+force and falls in. Arrays are padded to fixed sizes (unit starts with +inf
+after the last unit, potholes with empty intervals at +inf), so terrains with
+different numbers of units stack and vmap.
+
+Two evaluation variants (``SimConfig.contact_model``): ``sharp`` (the
+physics: step changes at unit boundaries and pothole edges) and ``smooth``
+(logistic blends of width ``smooth_length``, for gradients).
+"""
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from afcjax._struct import pytree_dataclass, static_field
+from afcjax.validation import ParameterError, check_choice, check_range
+
+BASES = ("x", "step")
+_PAD = 1e9  # "never reached" coordinate for padding (m or steps); finite so gradients stay finite
+
+
+@pytree_dataclass
+class Terrain:
+    """Ground description; all fields but ``basis`` are array leaves.
+
+    Shapes: ``unit_start``, ``unit_stiffness``, ``unit_damping`` (U,);
+    ``pothole_start``, ``pothole_end`` (P,) in m; scalars otherwise.
+    ``friction`` is the Coulomb coefficient, ``tangential_damping`` (N*s/m)
+    the viscosity of the regularised (creeping) stick phase, ``pothole_depth``
+    (m) how far a foot must sink below the surface to count as fallen in.
+    """
+
+    unit_start: Any
+    unit_stiffness: Any
+    unit_damping: Any
+    pothole_start: Any
+    pothole_end: Any
+    friction: Any = 0.8
+    tangential_damping: Any = 2.0e4
+    pothole_depth: Any = 0.02
+    smooth_length: Any = 2.0e-4
+    basis: str = static_field(default="x")
+
+    @property
+    def n_units(self) -> int:
+        return int(np.shape(self.unit_start)[-1])
+
+    @property
+    def n_potholes(self) -> int:
+        return int(np.shape(self.pothole_start)[-1])
+
+    def validate(self) -> "Terrain":
+        check_choice("terrain.basis", self.basis, BASES)
+        check_range("terrain.unit_stiffness", self.unit_stiffness, 0.0, 1e9, unit="N/m", lo_open=True)
+        check_range("terrain.unit_damping", self.unit_damping, 0.0, 1e8, unit="N*s/m")
+        check_range("terrain.friction", self.friction, 0.0, 10.0)
+        check_range("terrain.tangential_damping", self.tangential_damping, 0.0, 1e9, unit="N*s/m")
+        check_range("terrain.pothole_depth", self.pothole_depth, 0.0, 10.0, unit="m", lo_open=True)
+        check_range("terrain.smooth_length", self.smooth_length, 0.0, 0.1, unit="m", lo_open=True)
+        starts = np.asarray(self.unit_start)
+        if starts.ndim == 1 and np.any(np.diff(starts) < 0):
+            raise ParameterError(f"terrain.unit_start must be ascending; got {starts.tolist()}")
+        lo, hi = np.asarray(self.pothole_start), np.asarray(self.pothole_end)
+        if lo.ndim == 1 and lo.size:
+            real = lo < _PAD / 2
+            if np.any(hi[real] <= lo[real]):
+                raise ParameterError("terrain potholes must have positive width (end > start)")
+            order = np.argsort(lo[real])
+            a, b = lo[real][order], hi[real][order]
+            if np.any(a[1:] < b[:-1]):
+                raise ParameterError(f"terrain potholes overlap: intervals {list(zip(a.tolist(), b.tolist()))}")
+        return self
+
+
+def flat(stiffness: float, damping: float, **kwargs: Any) -> Terrain:
+    """One ground unit everywhere, no potholes (Tables 2-4 style grounds)."""
+    return ground(unit_start=[-_PAD], stiffness=[stiffness], damping=[damping], **kwargs)
+
+
+def ground(
+    unit_start: Sequence[float],
+    stiffness: Sequence[float],
+    damping: Sequence[float],
+    potholes: Sequence[tuple[float, float]] = (),
+    *,
+    basis: str = "x",
+    n_units: int | None = None,
+    n_potholes: int | None = None,
+    **kwargs: Any,
+) -> Terrain:
+    """Validated terrain from unit starts and properties and (start, width) potholes in m.
+
+    ``n_units`` / ``n_potholes`` pad to a fixed size so that terrains of
+    different lengths share one compiled simulation.
+    """
+    starts = np.asarray(unit_start, dtype=float)
+    k = np.asarray(stiffness, dtype=float)
+    c = np.asarray(damping, dtype=float)
+    if not (starts.shape == k.shape == c.shape) or starts.ndim != 1 or starts.size == 0:
+        raise ParameterError(
+            f"terrain unit_start, stiffness and damping must be 1-D of one length >= 1; got shapes "
+            f"{starts.shape}, {k.shape}, {c.shape}"
+        )
+    n_u = n_units or starts.size
+    if n_u < starts.size:
+        raise ParameterError(f"terrain n_units = {n_u} is smaller than the {starts.size} units given")
+    pad_u = n_u - starts.size
+    starts = np.concatenate([starts, np.full(pad_u, _PAD)])
+    k = np.concatenate([k, np.full(pad_u, k[-1])])
+    c = np.concatenate([c, np.full(pad_u, c[-1])])
+    holes = np.asarray(potholes, dtype=float).reshape(-1, 2)
+    if np.any(holes[:, 1] <= 0):
+        raise ParameterError(f"pothole widths must be > 0 m; got {holes[:, 1].tolist()}")
+    n_p = n_potholes if n_potholes is not None else holes.shape[0]
+    if n_p < holes.shape[0]:
+        raise ParameterError(f"terrain n_potholes = {n_p} is smaller than the {holes.shape[0]} potholes given")
+    pad_p = n_p - holes.shape[0]
+    lo = np.concatenate([holes[:, 0], np.full(pad_p, _PAD)])
+    hi = np.concatenate([holes[:, 0] + holes[:, 1], np.full(pad_p, _PAD)])
+    t = Terrain(
+        unit_start=jnp.asarray(starts),
+        unit_stiffness=jnp.asarray(k),
+        unit_damping=jnp.asarray(c),
+        pothole_start=jnp.asarray(lo),
+        pothole_end=jnp.asarray(hi),
+        basis=basis,
+        **{name: jnp.asarray(v) for name, v in kwargs.items()},
+    )
+    return t.validate()
+
+
+def _logistic(z):
+    return jax.nn.sigmoid(z)
+
+
+def unit_properties(terrain: Terrain, coord, smooth: bool):
+    """(k, c) of the ground unit at ``coord`` (x in m, or step index).
+
+    Sharp: the last unit whose start is <= coord (the first unit before all).
+    Smooth (x basis only): logistic blend across each start of width
+    ``smooth_length``. Step indices are integers, so they are never blended.
+    """
+    k, c, s = terrain.unit_stiffness, terrain.unit_damping, terrain.unit_start
+    if smooth and terrain.basis == "x":
+        w = _logistic((coord - s[1:]) / terrain.smooth_length)
+        return k[0] + jnp.sum(w * jnp.diff(k)), c[0] + jnp.sum(w * jnp.diff(c))
+    idx = jnp.clip(jnp.sum(coord >= s) - 1, 0, s.shape[0] - 1)
+    return k[idx], c[idx]
+
+
+def support(terrain: Terrain, x, smooth: bool):
+    """1 where the ground supports a foot at ``x`` (m), 0 over a pothole; smooth blend optional."""
+    lo, hi = terrain.pothole_start, terrain.pothole_end
+    if smooth:
+        inside = _logistic((x - lo) / terrain.smooth_length) * _logistic((hi - x) / terrain.smooth_length)
+        return jnp.prod(1.0 - inside)
+    inside = (x >= lo) & (x < hi)
+    return 1.0 - jnp.any(inside).astype(jnp.result_type(x))
+
+
+def in_pothole(terrain: Terrain, x):
+    """True where ``x`` (m) is inside a pothole (sharp test; used for fall detection)."""
+    return jnp.any((x >= terrain.pothole_start) & (x < terrain.pothole_end))

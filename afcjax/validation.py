@@ -1,0 +1,63 @@
+"""Boundary checks: reject bad parameters with a message naming field and range.
+
+Checks run on concrete values only (NumPy-convertible). Inside ``jit`` the
+values are tracers and the checks are skipped: validation belongs at the
+boundary, where user input is converted, never in the traced hot path.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import jax
+import numpy as np
+
+
+class ParameterError(ValueError):
+    """A parameter is outside its valid range (the message names field and range)."""
+
+
+def is_concrete(value: Any) -> bool:
+    """True when ``value`` holds data (not a tracer inside jit/vmap/grad)."""
+    return not isinstance(value, jax.core.Tracer)
+
+
+def check_range(
+    name: str,
+    value: Any,
+    lo: float = -math.inf,
+    hi: float = math.inf,
+    *,
+    unit: str = "",
+    lo_open: bool = False,
+    hi_open: bool = False,
+) -> None:
+    """Raise ``ParameterError`` unless every element of ``value`` lies in the range.
+
+    Non-finite values (NaN, +-inf) are always rejected. Tracers are not checked.
+    """
+    if not is_concrete(value):
+        return
+    arr = np.asarray(value, dtype=np.float64)
+    lo_s = "(" if lo_open else "["
+    hi_s = ")" if hi_open else "]"
+    rng = f"{lo_s}{lo:g}, {hi:g}{hi_s}" + (f" {unit}" if unit else "")
+    if not np.all(np.isfinite(arr)):
+        raise ParameterError(f"{name} must be finite and in {rng}; got {_show(arr)}")
+    too_low = arr <= lo if lo_open else arr < lo
+    too_high = arr >= hi if hi_open else arr > hi
+    if np.any(too_low) or np.any(too_high):
+        raise ParameterError(f"{name} must be in {rng}; got {_show(arr)}")
+
+
+def check_choice(name: str, value: Any, choices: tuple[str, ...]) -> None:
+    """Raise ``ParameterError`` unless ``value`` is one of ``choices``."""
+    if value not in choices:
+        raise ParameterError(f"{name} must be one of {', '.join(map(repr, choices))}; got {value!r}")
+
+
+def _show(arr: np.ndarray) -> str:
+    if arr.ndim == 0:
+        return f"{float(arr):g}"
+    bad = arr.ravel()
+    return f"array of shape {arr.shape} (min {np.nanmin(bad) if np.any(np.isfinite(bad)) else bad[0]:g}, contains {bad[~np.isfinite(bad)][:1].tolist() or 'out-of-range values'})"

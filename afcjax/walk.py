@@ -1,0 +1,347 @@
+"""The walking loop: a fixed-length ``lax.scan`` over integration steps.
+
+One function simulates ONE walk (``walk``); batches are a ``vmap`` outside
+(``afcjax.batch``). Events are handled inside the scan with fixed shapes:
+
+- touchdown: the swing foot crosses the ground surface (y = 0 over supported
+  ground) after mid-swing (phase > 0.5). The crossing time is interpolated
+  linearly inside the step (theta in [0, 1]), the cycle record is taken from
+  the interpolated state, the legs swap, and the torque of the step in which
+  the event fell is corrected on the next step by (1 - theta)(tau_new -
+  tau_old), so the switch happens at the event time to first order. Both make
+  event times, and so whole walks, differentiable.
+- falls: status codes (``afcjax.status``); the state freezes at the first
+  non-RUNNING code.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from afcjax import gait as gaitlib
+from afcjax import integrator
+from afcjax import kinematics as kin
+from afcjax import status as st
+from afcjax import terrain as terr
+from afcjax._struct import pytree_dataclass
+from afcjax.config import SimConfig
+from afcjax.params import GaitParams, RobotParams, hip_above_com
+from afcjax.policy import Command, FixedGait
+from afcjax.terrain import Terrain
+
+TOUCHDOWN_MIN_PHASE = 0.5
+
+
+@pytree_dataclass
+class WalkParams:
+    """Everything a walk depends on that may be swept: robot, terrain, gait, policy parameters."""
+
+    robot: RobotParams
+    terrain: Terrain
+    gait: GaitParams
+    policy: Any = ()
+
+    def validate(self) -> "WalkParams":
+        self.robot.validate()
+        self.terrain.validate()
+        self.gait.validate(self.robot)
+        return self
+
+
+class CycleRecord(NamedTuple):
+    """One walking cycle (paper notation; x measured from the stance foot).
+
+    t: touchdown time ending the cycle (s). u_i, v_i (m/s), x_i, y_i (m): CoM
+    velocity, distance behind the stance foot and height at the cycle's start.
+    u_f, v_f, x_f, y_f: CoM velocity, distance ahead of the stance foot and
+    height at its end. step_length: distance between the cycle's two footholds
+    L_S (m). x_fc, u_fd, lam: the command in force (commanded x_f, desired
+    end velocity, identified dissipation ratio). status: walk status after the
+    cycle. In ``WalkResult.records`` every field is an array (max_cycles,),
+    rows beyond ``WalkResult.cycles`` are zero.
+    """
+
+    t: Any
+    u_i: Any
+    v_i: Any
+    x_i: Any
+    y_i: Any
+    u_f: Any
+    v_f: Any
+    x_f: Any
+    y_f: Any
+    step_length: Any
+    x_fc: Any
+    u_fd: Any
+    lam: Any
+    status: Any
+
+
+class WalkCarry(NamedTuple):
+    q: Any
+    qd: Any
+    step: Any
+    phase: gaitlib.GaitPhase
+    start: Any  # (4,) u_i, v_i, x_i, y_i of the current cycle
+    cycle_t0: Any
+    cycle: Any
+    foot_step: Any  # (2,) index of the footstep each foot stands on
+    tau_prev: Any
+    pending: Any
+    status: Any
+    command: Command
+    policy_state: Any
+    records: CycleRecord
+    max_penetration: Any
+
+
+class WalkResult(NamedTuple):
+    """Outcome of one walk (add a leading batch axis under vmap).
+
+    status: final code (``afcjax.status``); cycles: completed cycles; time:
+    simulated time at the end or at the fall (s); records: ``CycleRecord`` of
+    (max_cycles,) arrays; q, qd: final state; max_penetration: deepest foot
+    penetration over supported ground (m); trajectory: (t, q, qd) sampled every
+    ``trajectory_every`` steps, or None.
+    """
+
+    status: Any
+    cycles: Any
+    time: Any
+    records: CycleRecord
+    q: Any
+    qd: Any
+    max_penetration: Any
+    trajectory: Any
+
+
+def _com_and_velocity(robot, q, qd):
+    return jax.jvp(lambda qq: kin.com_position(robot, qq), (q,), (qd,))
+
+
+def initial_state(params: WalkParams, command: Command):
+    """Touchdown configuration for cycle 0: leg A's foot at x = 0 (stance), leg B's at -L_S.
+
+    The CoM is x_i = L_S - x_fc behind the stance foot at ``gait.com_height``;
+    the hip moves forward at ``gait.initial_speed`` with both feet at rest.
+    Returns (q, qd).
+    """
+    robot, gait = params.robot, params.gait
+    x_i = command.step_length - command.final_com_x
+    target = jnp.stack([-x_i, jnp.asarray(gait.com_height)])
+    front = jnp.zeros(2)
+    rear = jnp.stack([-command.step_length, jnp.zeros_like(command.step_length)])
+    hip = target + jnp.stack([jnp.zeros_like(x_i), hip_above_com(robot)])
+
+    def config(hip):
+        ta, pa = kin.leg_inverse_kinematics(robot, front - hip)
+        tb, pb = kin.leg_inverse_kinematics(robot, rear - hip)
+        return jnp.stack([hip[0], hip[1], ta, pa, tb, pb])
+
+    for _ in range(8):  # fixed-point on the hip so the CoM lands on target
+        hip = hip + target - kin.com_position(robot, config(hip))
+    q = config(hip)
+    hip_velocity = jnp.stack([jnp.asarray(gait.initial_speed), jnp.zeros_like(x_i)])
+    jac = jax.jacfwd(lambda qq: kin.foot_positions(robot, qq))(q)  # (2, 2, 6)
+    rates_a = jnp.linalg.solve(jac[0][:, 2:4], -hip_velocity)
+    rates_b = jnp.linalg.solve(jac[1][:, 4:6], -hip_velocity)
+    qd = jnp.concatenate([hip_velocity, rates_a, rates_b])
+    return q, qd
+
+
+def _empty_records(max_cycles: int, dtype) -> CycleRecord:
+    zeros = jnp.zeros((max_cycles,), dtype)
+    return CycleRecord(*([zeros] * 13 + [jnp.zeros((max_cycles,), jnp.int32)]))
+
+
+def init_carry(params: WalkParams, policy, max_cycles: int) -> WalkCarry:
+    """Carry of the scan at t = 0."""
+    command, policy_state = policy.init(params)
+    q, qd = initial_state(params, command)
+    robot = params.robot
+    feet = kin.foot_positions(robot, q)
+    com, vcom = _com_and_velocity(robot, q, qd)
+    phase = gaitlib.GaitPhase(
+        stance=jnp.int32(kin.LEG_A),
+        stance_x=feet[0, 0],
+        swing_x0=feet[1, 0],
+        x_i=feet[0, 0] - com[0],
+        step_length=command.step_length,
+        final_com_x=command.final_com_x,
+    )
+    zero = jnp.zeros((), q.dtype)
+    return WalkCarry(
+        q=q,
+        qd=qd,
+        step=jnp.int32(0),
+        phase=phase,
+        start=jnp.stack([vcom[0], vcom[1], phase.x_i, com[1]]),
+        cycle_t0=zero,
+        cycle=jnp.int32(0),
+        foot_step=jnp.array([0, -1], jnp.int32),
+        tau_prev=jnp.zeros(3, q.dtype),
+        pending=zero,
+        status=jnp.int32(st.RUNNING),
+        command=command,
+        policy_state=policy_state,
+        records=_empty_records(max_cycles, q.dtype),
+        max_penetration=zero,
+    )
+
+
+def _foot_coordinates(terrain: Terrain, feet, foot_step):
+    if terrain.basis == "step":
+        return foot_step.astype(feet.dtype)
+    return feet[:, 0]
+
+
+def _advance(params: WalkParams, policy, cfg: SimConfig, max_cycles: int, c: WalkCarry) -> WalkCarry:
+    """One integration step with event handling (only meaningful while RUNNING)."""
+    robot, terrain, gait = params.robot, params.terrain, params.gait
+    dt = cfg.dt
+    tau = gaitlib.joint_torques(robot, gait, c.phase, c.q, c.qd)
+    tau_applied = tau + c.pending * (tau - c.tau_prev)
+    feet0 = kin.foot_positions(robot, c.q)
+    q1, qd1, info = integrator.step(
+        robot, terrain, cfg, c.q, c.qd, tau_applied, _foot_coordinates(terrain, feet0, c.foot_step)
+    )
+    feet1 = kin.foot_positions(robot, q1)
+    stance, swing = c.phase.stance, 1 - c.phase.stance
+    y0, y1 = feet0[swing, 1], feet1[swing, 1]
+    supported = ~terr.in_pothole(terrain, feet1[swing, 0])
+    touchdown = (y0 > 0) & (y1 <= 0) & supported & (gaitlib.phase(robot, c.phase, q1) > TOUCHDOWN_MIN_PHASE)
+
+    # Event state by linear interpolation inside the step.
+    theta = jnp.clip(y0 / jnp.where(y0 - y1 > 0, y0 - y1, 1.0), 0.0, 1.0)
+    q_e = c.q + theta * (q1 - c.q)
+    qd_e = c.qd + theta * (qd1 - c.qd)
+    com_e, vcom_e = _com_and_velocity(robot, q_e, qd_e)
+    feet_e = kin.foot_positions(robot, q_e)
+    t_e = (c.step + theta) * dt
+    record = CycleRecord(
+        t=t_e,
+        u_i=c.start[0],
+        v_i=c.start[1],
+        x_i=c.start[2],
+        y_i=c.start[3],
+        u_f=vcom_e[0],
+        v_f=vcom_e[1],
+        x_f=com_e[0] - c.phase.stance_x,
+        y_f=com_e[1],
+        step_length=feet_e[swing, 0] - c.phase.stance_x,
+        x_fc=c.command.final_com_x,
+        u_fd=c.command.desired_speed,
+        lam=c.command.dissipation_ratio,
+        status=jnp.int32(st.RUNNING),
+    )
+    command, policy_state = jax.lax.cond(
+        touchdown,
+        lambda: policy.update(params, c.policy_state, record),
+        lambda: (c.command, c.policy_state),
+    )
+    new_phase = gaitlib.GaitPhase(
+        stance=swing,
+        stance_x=feet_e[swing, 0],
+        swing_x0=feet_e[stance, 0],
+        x_i=feet_e[swing, 0] - com_e[0],
+        step_length=command.step_length,
+        final_com_x=command.final_com_x,
+    )
+    phase = jax.tree.map(lambda a, b: jnp.where(touchdown, a, b), new_phase, c.phase)
+    cycle = c.cycle + touchdown.astype(jnp.int32)
+
+    # Falls and completion, in priority order.
+    com1, vcom1 = _com_and_velocity(robot, q1, qd1)
+    t1 = (c.step + 1) * dt
+    finite = jnp.all(jnp.isfinite(q1)) & jnp.all(jnp.isfinite(qd1))
+    cycle_t0 = jnp.where(touchdown, t_e, c.cycle_t0)
+    conditions = [
+        (~finite, st.NONFINITE),
+        (jnp.any(feet1[:, 1] < -terrain.pothole_depth), st.FOOT_IN_POTHOLE),
+        (q1[1] < gait.min_hip_height, st.HIP_COLLAPSE),
+        ((vcom1[0] < 0) & ~touchdown, st.STALL),
+        (t1 - cycle_t0 > gait.max_cycle_time, st.TIMEOUT),
+        (touchdown & (command.status != 0), st.POLICY_FAILURE),
+        (cycle >= max_cycles, st.COMPLETED),
+    ]
+    status = jnp.int32(st.RUNNING)
+    for cond, code in reversed(conditions):
+        status = jnp.where(cond, jnp.int32(code), status)
+    fell = (status != st.RUNNING) & (status != st.COMPLETED)
+
+    write = touchdown & ~fell
+    row = jnp.minimum(c.cycle, max_cycles - 1)
+    record = record._replace(status=status)
+    records = jax.tree.map(lambda buf, v: buf.at[row].set(jnp.where(write, v, buf[row])), c.records, record)
+
+    advanced = WalkCarry(
+        q=q1,
+        qd=qd1,
+        step=c.step + 1,
+        phase=phase,
+        start=jnp.where(touchdown, jnp.stack([vcom_e[0], vcom_e[1], new_phase.x_i, com_e[1]]), c.start),
+        cycle_t0=cycle_t0,
+        cycle=cycle,
+        foot_step=jnp.where(touchdown, c.foot_step.at[swing].set(c.cycle + 1), c.foot_step),
+        tau_prev=tau_applied,
+        pending=jnp.where(touchdown, 1.0 - theta, 0.0),
+        status=status,
+        command=command,
+        policy_state=policy_state,
+        records=records,
+        max_penetration=jnp.maximum(c.max_penetration, jnp.max(info.penetration)),
+    )
+    # A fall freezes the last good state (a NaN never leaks into the carry).
+    frozen = c._replace(status=status, step=c.step + 1)
+    keep = lambda new, old: jnp.where(fell, old, new)
+    small = {f: keep(getattr(advanced, f), getattr(frozen, f)) for f in ("q", "qd", "max_penetration")}
+    return advanced._replace(**small)
+
+
+def walk(
+    params: WalkParams,
+    policy: Any = FixedGait(),
+    cfg: SimConfig = SimConfig(),
+    *,
+    max_cycles: int = 30,
+    max_time: float = 20.0,
+    trajectory_every: int = 0,
+) -> WalkResult:
+    """Simulate one walk of up to ``max_cycles`` cycles or ``max_time`` seconds.
+
+    Pure and jittable (``policy``, ``cfg``, ``max_cycles``, ``max_time`` and
+    ``trajectory_every`` are static). With ``trajectory_every = n > 0`` the
+    result holds (t, q, qd) every n steps. A walk that reaches ``max_time``
+    before ``max_cycles`` ends with status TIMEOUT.
+    """
+    chunk = trajectory_every if trajectory_every > 0 else 250
+    n_chunks = max(1, math.ceil(max_time / cfg.dt / chunk))
+
+    def run_chunk(carry: WalkCarry) -> WalkCarry:
+        def body(c, _):
+            running = c.status == st.RUNNING
+            new = _advance(params, policy, cfg, max_cycles, c)
+            return jax.tree.map(lambda a, b: jnp.where(running, a, b), new, c), None
+
+        return jax.lax.scan(body, carry, None, length=chunk)[0]
+
+    def frame(carry: WalkCarry, _):
+        carry = jax.lax.cond(carry.status == st.RUNNING, jax.checkpoint(run_chunk), lambda c: c, carry)
+        sample = (carry.step * cfg.dt, carry.q, carry.qd) if trajectory_every > 0 else None
+        return carry, sample
+
+    carry, samples = jax.lax.scan(frame, init_carry(params, policy, max_cycles), None, length=n_chunks)
+    final_status = jnp.where(carry.status == st.RUNNING, jnp.int32(st.TIMEOUT), carry.status)
+    return WalkResult(
+        status=final_status,
+        cycles=carry.cycle,
+        time=carry.step * cfg.dt,
+        records=carry.records,
+        q=carry.q,
+        qd=carry.qd,
+        max_penetration=carry.max_penetration,
+        trajectory=samples,
+    )
