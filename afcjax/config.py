@@ -21,16 +21,16 @@ class SimConfig:
 
     dt: fixed time step (s). contact_model: ``sharp`` (Kelvin-Voigt with exact
     switches; the physics) or ``smooth`` (softened switches for gradients).
-    contact_passes: active-set passes of the implicit contact solve (sharp
-    model): pass 1 assumes every touching foot sticks; later passes drop feet
-    whose normal impulse came out pulling and put sliding feet on the
-    friction cone. smooth_force (N): force scale of the smooth variant's
+    contact_passes: passes of the implicit contact solve (sharp model; see
+    ``contact.contact_impulses``): 1 = stick only, 2 = frictionless pass to
+    find the pushing feet, then stick, 3 = also put sliding feet on the
+    friction cone inside the solve. smooth_force (N): force scale of the smooth variant's
     soft clamps.
     """
 
     dt: float = 1e-4
     contact_model: str = "sharp"
-    contact_passes: int = 2
+    contact_passes: int = 3
     smooth_force: float = 0.5
 
     def __post_init__(self):

@@ -66,10 +66,23 @@ def spring_energy(d, gate, k):
     return jnp.sum(gate * 0.5 * k * jnp.maximum(d, 0.0) ** 2)
 
 
-def _solve(W, w_free, a, G):
-    """P solving (I + diag(G) W) P = a - G w_free (4,)."""
+def _solve(W, w_free, a, G, slide=None, mu=None):
+    """P solving (I + diag(G) W) P = a - G w_free (4,).
+
+    Tangential rows of sliding feet (``slide`` (2,) in {-1, 0, +1}, the slip
+    direction of the friction impulse) are replaced by P_t = slide mu P_n, so
+    the Coulomb impulse stays consistent with the normal impulse it depends on.
+    """
     system = jnp.eye(4, dtype=W.dtype) + G[:, None] * W
-    return lu_solve_nopivot(system, a - G * w_free)
+    rhs = a - G * w_free
+    if slide is not None:
+        for foot in range(2):
+            n, t = 2 * foot, 2 * foot + 1
+            sliding = slide[foot] != 0
+            row = jnp.zeros(4, W.dtype).at[t].set(1.0).at[n].set(-slide[foot] * mu)
+            system = system.at[t].set(jnp.where(sliding, row, system[t]))
+            rhs = rhs.at[t].set(jnp.where(sliding, 0.0, rhs[t]))
+    return lu_solve_nopivot(system, rhs)
 
 
 def _interleave(normal, tangential):
@@ -81,29 +94,38 @@ def contact_impulses(cfg: SimConfig, terrain: Terrain, W, w_free, d, gate, k, c)
 
     W: Delassus matrix J M^-1 J^T (4, 4); w_free: contact velocities (4,) the
     step would give without contact forces; d, gate, k, c: ``ground_state``.
+
+    Sharp model, ``cfg.contact_passes`` passes: (1) frictionless normal solve,
+    which decides which touching feet push; (2) the pushing feet stick; (3)
+    feet whose stick impulse leaves the friction cone slide, with
+    P_t = +-mu P_n inside the solve. Finally P_n >= 0 and |P_t| <= mu P_n are
+    enforced. Smooth model: one stick solve, then softplus / tanh clamps.
     """
     dt = cfg.dt
     mu = terrain.friction
-    ct = terrain.tangential_damping
-    a = _interleave(dt * gate * k * d, jnp.zeros_like(d))
-    G = _interleave(dt * gate * c, dt * gate * ct)
-    P = _solve(W, w_free, a, G)
+    zero = jnp.zeros_like(d)
+    a = _interleave(dt * gate * k * d, zero)
+    G_normal = _interleave(dt * gate * c, zero)
+    G_stick = _interleave(dt * gate * c, dt * gate * terrain.tangential_damping)
     if cfg.smooth:
+        P = _solve(W, w_free, a, G_stick)
         scale = dt * cfg.smooth_force
         pn = scale * jax.nn.softplus(P[0::2] / scale)
         cone = mu * pn + dt * 1e-6
         pt = cone * jnp.tanh(P[1::2] / cone)
         return _interleave(pn, pt)
     active = gate > 0
-    for _ in range(cfg.contact_passes - 1):
-        pn, pt = P[0::2], P[1::2]
-        active = active & (pn > 0)
-        slide = jnp.abs(pt) > mu * pn
-        pt_fixed = jnp.clip(pt, -mu * pn, mu * pn)
+    if cfg.contact_passes >= 2:
+        P = _solve(W, w_free, a, G_normal)
+        active = active & (P[0::2] > 0)
         on = active.astype(d.dtype)
-        a = _interleave(on * dt * k * d, jnp.where(slide, on * pt_fixed, 0.0))
-        G = _interleave(on * dt * c, jnp.where(slide, 0.0, on * dt * ct))
-        P = _solve(W, w_free, a, G)
+        a = a * _interleave(on, on)
+        G_stick = G_stick * _interleave(on, on)
+    P = _solve(W, w_free, a, G_stick)
+    if cfg.contact_passes >= 3:
+        pn, pt = P[0::2], P[1::2]
+        slide = jnp.where(active & (jnp.abs(pt) > mu * jnp.maximum(pn, 0.0)), jnp.sign(pt), 0.0)
+        P = _solve(W, w_free, a, G_stick, slide, mu)
     pn = jnp.maximum(P[0::2], 0.0) * active
     pt = jnp.clip(P[1::2], -mu * pn, mu * pn)
     return _interleave(pn, pt)

@@ -16,7 +16,9 @@ from typing import Any
 import jax.numpy as jnp
 
 from afcjax._struct import pytree_dataclass, static_field
-from afcjax.validation import ParameterError, check_range
+import numpy as np
+
+from afcjax.validation import ParameterError, check_range, is_concrete
 
 
 @pytree_dataclass
@@ -112,7 +114,7 @@ class GaitParams:
     knee_kd: Any = 6.0
     leg_stiffness: Any = 8000.0
     leg_damping: Any = 300.0
-    initial_speed: Any = 0.45
+    initial_speed: Any = 0.7
     min_hip_height: Any = 0.3
     max_cycle_time: Any = 2.0
 
@@ -133,26 +135,28 @@ class GaitParams:
 
 
 def check_reach(robot: RobotParams, step_length, final_com_x, com_height, where: str) -> None:
-    """Reject a touchdown configuration the legs cannot reach.
+    """Reject a touchdown configuration the legs cannot reach (element-wise on batches).
 
     At touchdown both feet are on the ground: the CoM is ``final_com_x`` ahead
     of the rear (stance) foot and ``step_length - final_com_x`` behind the front
     foot, at ``com_height``; the hip is ``hip_above_com`` higher. Both
     hip-to-foot distances must stay below 98 % of the straight-leg length.
     """
-    try:
-        L = float(jnp.max(jnp.asarray(step_length)))
-        xf = jnp.asarray(final_com_x)
-        h = jnp.asarray(com_height) + hip_above_com(robot)
-    except Exception:  # tracers: nothing to check at trace time
+    values = (step_length, final_com_x, com_height, robot.leg_length, hip_above_com(robot))
+    if not all(is_concrete(v) for v in values):
         return
-    reach = 0.98 * float(robot.leg_length)
-    worst = float(jnp.max(jnp.sqrt(jnp.maximum(xf, L - xf) ** 2 + h**2)))
-    if worst > reach:
-        max_step = 2.0 * float(jnp.sqrt(jnp.maximum(reach**2 - float(jnp.max(h)) ** 2, 0.0)))
+    L, xf, h, leg, above = (np.asarray(v, dtype=np.float64) for v in values)
+    reach = 0.98 * leg
+    hip_height = h + above
+    distance = np.sqrt(np.maximum(xf, L - xf) ** 2 + hip_height**2)
+    if np.any(distance > reach):
+        max_step = 2.0 * np.sqrt(np.maximum(reach**2 - hip_height**2, 0.0))
+        bad = np.argmax(np.broadcast_to(distance - reach, np.broadcast(distance, reach).shape))
+        L_bad = float(np.broadcast_to(L, np.shape(distance)).ravel()[bad])
+        m_bad = float(np.broadcast_to(max_step, np.shape(distance)).ravel()[bad])
         raise ParameterError(
-            f"{where}.step_length = {L:g} m cannot be reached: the legs (0.98 x {float(robot.leg_length):g} m) "
-            f"reach at most about {max_step:.3f} m with the CoM centred at com_height; valid range (0, {max_step:.3f}] m"
+            f"{where}.step_length = {L_bad:g} m cannot be reached: with the CoM centred at com_height the legs "
+            f"(98 % of {float(np.max(leg)):g} m) reach at most {m_bad:.3f} m; valid range (0, {m_bad:.3f}] m"
         )
 
 

@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from afcjax._struct import pytree_dataclass, static_field
-from afcjax.validation import ParameterError, check_choice, check_range
+from afcjax.validation import ParameterError, check_choice, check_range, is_concrete
 
 BASES = ("x", "step")
 _PAD = 1e9  # "never reached" coordinate for padding (m or steps); finite so gradients stay finite
@@ -67,16 +67,21 @@ class Terrain:
         check_range("terrain.tangential_damping", self.tangential_damping, 0.0, 1e9, unit="N*s/m")
         check_range("terrain.pothole_depth", self.pothole_depth, 0.0, 10.0, unit="m", lo_open=True)
         check_range("terrain.smooth_length", self.smooth_length, 0.0, 0.1, unit="m", lo_open=True)
+        if not all(is_concrete(v) for v in (self.unit_start, self.pothole_start, self.pothole_end)):
+            return self
         starts = np.asarray(self.unit_start)
-        if starts.ndim == 1 and np.any(np.diff(starts) < 0):
+        if np.any(np.diff(starts, axis=-1) < 0):
             raise ParameterError(f"terrain.unit_start must be ascending; got {starts.tolist()}")
-        lo, hi = np.asarray(self.pothole_start), np.asarray(self.pothole_end)
-        if lo.ndim == 1 and lo.size:
-            real = lo < _PAD / 2
-            if np.any(hi[real] <= lo[real]):
+        lo = np.atleast_2d(np.asarray(self.pothole_start))
+        hi = np.atleast_2d(np.asarray(self.pothole_end))
+        if lo.size == 0:
+            return self
+        for row_lo, row_hi in zip(lo.reshape(-1, lo.shape[-1]), hi.reshape(-1, hi.shape[-1])):
+            real = row_lo < _PAD / 2
+            if np.any(row_hi[real] <= row_lo[real]):
                 raise ParameterError("terrain potholes must have positive width (end > start)")
-            order = np.argsort(lo[real])
-            a, b = lo[real][order], hi[real][order]
+            order = np.argsort(row_lo[real])
+            a, b = row_lo[real][order], row_hi[real][order]
             if np.any(a[1:] < b[:-1]):
                 raise ParameterError(f"terrain potholes overlap: intervals {list(zip(a.tolist(), b.tolist()))}")
         return self

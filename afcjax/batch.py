@@ -1,0 +1,95 @@
+"""Batched and single walks: validation at the boundary, then one jitted call.
+
+Functions in ``afcjax.walk`` simulate one walk; here they are ``vmap``ped over
+a leading batch axis of every leaf of ``WalkParams`` (build such trees with
+``stack`` or ``broadcast``). Swept values are leaves, so a new batch of values
+with the same shapes reuses the compiled program.
+"""
+from __future__ import annotations
+
+import functools
+from typing import Any, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from afcjax.config import SimConfig
+from afcjax.policy import FixedGait
+from afcjax.walk import WalkParams, WalkResult, walk
+
+_STATIC = ("policy", "cfg", "max_cycles", "max_time", "trajectory_every")
+
+
+def stack(trees: Sequence[Any]) -> Any:
+    """Stack PyTrees of identical structure along a new leading axis."""
+    return jax.tree.map(lambda *xs: jnp.stack([jnp.asarray(x) for x in xs]), *trees)
+
+
+def broadcast(tree: Any, n: int) -> Any:
+    """Repeat every leaf of ``tree`` ``n`` times along a new leading axis."""
+    return jax.tree.map(lambda x: jnp.broadcast_to(jnp.asarray(x), (n,) + jnp.shape(x)), tree)
+
+
+def batch_size(tree: Any) -> int:
+    """Leading-axis size shared by every leaf of a batched tree."""
+    sizes = {int(np.shape(x)[0]) for x in jax.tree.leaves(tree)}
+    if len(sizes) != 1:
+        raise ValueError(f"batched parameters must share one leading axis size; got sizes {sorted(sizes)}")
+    return sizes.pop()
+
+
+def unstack(tree: Any, i: int) -> Any:
+    """Element ``i`` of a batched tree."""
+    return jax.tree.map(lambda x: x[i], tree)
+
+
+@functools.partial(jax.jit, static_argnames=_STATIC)
+def _walk_one(params, policy, cfg, max_cycles, max_time, trajectory_every):
+    return walk(params, policy, cfg, max_cycles=max_cycles, max_time=max_time, trajectory_every=trajectory_every)
+
+
+@functools.partial(jax.jit, static_argnames=_STATIC)
+def _walk_many(params, policy, cfg, max_cycles, max_time, trajectory_every):
+    one = functools.partial(
+        walk, policy=policy, cfg=cfg, max_cycles=max_cycles, max_time=max_time, trajectory_every=trajectory_every
+    )
+    return jax.vmap(one)(params)
+
+
+def simulate(
+    params: WalkParams,
+    policy: Any = FixedGait(),
+    cfg: SimConfig = SimConfig(),
+    *,
+    max_cycles: int = 30,
+    max_time: float = 20.0,
+    trajectory_every: int = 0,
+    validate: bool = True,
+) -> WalkResult:
+    """Validate ``params`` and run one jitted walk (see ``afcjax.walk.walk``)."""
+    if validate:
+        params.validate()
+    return _walk_one(params, policy, cfg, max_cycles, float(max_time), trajectory_every)
+
+
+def simulate_batch(
+    params: WalkParams,
+    policy: Any = FixedGait(),
+    cfg: SimConfig = SimConfig(),
+    *,
+    max_cycles: int = 30,
+    max_time: float = 20.0,
+    trajectory_every: int = 0,
+    validate: bool = True,
+) -> WalkResult:
+    """Run a batch of walks in one jitted, vmapped call.
+
+    Every leaf of ``params`` carries a leading batch axis (``stack`` /
+    ``broadcast``). A NaN or a fall in one walk is that walk's status; the
+    others are unaffected.
+    """
+    batch_size(params)
+    if validate:
+        params.validate()
+    return _walk_many(params, policy, cfg, max_cycles, float(max_time), trajectory_every)

@@ -1,0 +1,544 @@
+"""Reduced rod model of the adaptive feedforward controller (AFC), paper eqs. (1)-(3).
+
+Every function is written for ONE instance: scalars () in, scalars () out
+(batch with ``jax.vmap`` outside). Units: m, m/s, s; lambda is dimensionless.
+Positions are positive distances measured from the stance foot: ``x_i`` the
+CoM behind it at the start of the cycle, ``x_f`` ahead of it at the end,
+``y_i`` the CoM height. Computation follows the inputs' float dtype (float32
+by default, float64 when ``jax_enable_x64`` is on). The derivation, the
+garbled parts of the print and the claims table are in ``docs/rod-model.md``.
+
+The model (eq. 1, reconstructed from Appendices A-C; the mass cancels):
+
+    U = (y_i / R_f) sqrt(r),   R_f = sqrt(x_f^2 + y_i^2)
+    r = 3/(2m) (Ke_f + W) = 3/4 [K (1 - lam a(eps)) + g (1 - lam)(x_f^2 - x_i^2) / y_i]
+    K = u_i^2 + v_i^2,  eps = x_i / y_i,  a(eps) = 2 (1 + eps^2) / (4 + eps^2)
+
+r (m^2/s^2) is affine in lam and affine in x_f^2, so eqs. (2) and (3) have
+closed forms; the "exact" modes solve them with a bounded Newton iteration and
+the closed forms are their oracles.
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from afcjax.validation import check_choice
+
+G = 9.81
+"""Gravitational acceleration (m/s^2)."""
+
+Y_FLOOR = 1e-3
+"""CoM heights (m) below this are treated as this (keeps every output finite)."""
+
+STATUS_OK = 0
+"""The equation was solved inside the admissible range."""
+STATUS_SMALL_DERIVATIVE = 1
+"""|dU/d(unknown)| < deriv_tol at the Newton point: the paper's denominator is ~0 (value not identifiable)."""
+STATUS_NO_REAL_SOLUTION = 2
+"""U = target has no real solution (target < 0 or outside U's range), or the radicand is <= 0 at the
+linearisation point of the paper mode, where eqs. (2)/(3) are undefined."""
+STATUS_CLIPPED = 3
+"""A solution exists but lies outside [lo, hi]; the result was clipped to the admissible range."""
+STATUS_NAMES = {
+    STATUS_OK: "ok",
+    STATUS_SMALL_DERIVATIVE: "small_derivative",
+    STATUS_NO_REAL_SOLUTION: "no_real_solution",
+    STATUS_CLIPPED: "clipped",
+}
+MODES = ("paper", "exact")
+
+
+def _floats(*xs):
+    """Cast scalars to one float dtype (inputs' promotion; the default float for Python numbers)."""
+    dtype = jnp.result_type(*xs, float)
+    return tuple(jnp.asarray(x, dtype) for x in xs)
+
+
+def _safe_sqrt(s):
+    """sqrt(s) for s > 0, else 0; value and gradient finite everywhere (double-where guard)."""
+    pos = s > 0
+    return jnp.where(pos, jnp.sqrt(jnp.where(pos, s, 1.0)), 0.0)
+
+
+def _safe_div(num, den):
+    """num / den where den != 0, else 0 (double-where guard)."""
+    ok = den != 0
+    return jnp.where(ok, num / jnp.where(ok, den, 1.0), 0.0)
+
+
+def impact_loss_factor(x_i, y_i):
+    """a(eps) = 2 (1 + eps^2) / (4 + eps^2), eps = x_i / y_i: dKe_f/dlam = -1/2 m K a (eq. A.4's sigma).
+
+    Dimensionless, in [0.5, 2). x_i, y_i in m; y_i floored at ``Y_FLOOR``.
+    """
+    eps = x_i / jnp.maximum(y_i, Y_FLOOR)
+    return 2.0 * (1.0 + eps**2) / (4.0 + eps**2)
+
+
+def rod_radicand(lam, v_i, u_i, x_i, x_f, y_i, *, g=G):
+    """r = 3/(2m) (Ke_f(lam) + W(lam)) (m^2/s^2): squared rod CoM speed at the end of the cycle.
+
+    Ke_f = 1/2 m K (1 - lam a(eps)) (post-double-support energy, matches eq. A.4);
+    W = 1/2 m g (1 - lam)(x_f^2 - x_i^2) / y_i (single-support gain, eq. C.6). The
+    mass cancels. ``r > 0`` tells whether eq. (1) has a real value. Shapes ().
+    """
+    y = jnp.maximum(y_i, Y_FLOOR)
+    kinetic = (u_i**2 + v_i**2) * (1.0 - lam * impact_loss_factor(x_i, y))
+    work = g * (1.0 - lam) * (x_f**2 - x_i**2) / y
+    return 0.75 * (kinetic + work)
+
+
+def rod_velocity(lam, v_i, u_i, x_i, x_f, y_i, *, g=G):
+    """U_rod, eq. (1): horizontal CoM velocity (m/s) at the end of the cycle; 0 where the radicand <= 0.
+
+    U = (y_i / R_f) sqrt(r), R_f = sqrt(x_f^2 + y_i^2), r = ``rod_radicand``. Value and
+    gradient are finite for every finite input. Independent of the mass. Shapes ().
+    """
+    y = jnp.maximum(y_i, Y_FLOOR)
+    r = rod_radicand(lam, v_i, u_i, x_i, x_f, y, g=g)
+    return y / jnp.sqrt(x_f**2 + y**2) * _safe_sqrt(r)
+
+
+def rod_beta_sigma(v_i, u_i, x_i, x_f, y_i, *, g=G):
+    """(beta^2, sigma) of eq. (A.4), both in m^3/s^2.
+
+    beta^2 = g (x_f^2 - x_i^2) + Ke_i y_i,  sigma = Ke_i y_i (1 - (2 y^2 + 2 x_i^2)/(4 y^2 + x_i^2)),
+    Ke_i = u_i^2 + v_i^2. With them U^2 = 3 y_i / (4 R_f^2) (beta^2 - lam (beta^2 - sigma)).
+    """
+    y = jnp.maximum(y_i, Y_FLOOR)
+    ke_y = (u_i**2 + v_i**2) * y
+    beta2 = g * (x_f**2 - x_i**2) + ke_y
+    sigma = ke_y * (1.0 - (2.0 * y**2 + 2.0 * x_i**2) / (4.0 * y**2 + x_i**2))
+    return beta2, sigma
+
+
+def _appendix_a_form(lam, v_i, u_i, x_i, x_f, y_i, g):
+    """(Q, R_f, beta^2, sigma, y) with Q = beta^2 - lam (beta^2 - sigma) (m^3/s^2)."""
+    y = jnp.maximum(y_i, Y_FLOOR)
+    beta2, sigma = rod_beta_sigma(v_i, u_i, x_i, x_f, y, g=g)
+    return beta2 - lam * (beta2 - sigma), jnp.sqrt(x_f**2 + y**2), beta2, sigma, y
+
+
+def rod_dU_dlam_analytic(lam, v_i, u_i, x_i, x_f, y_i, *, g=G):
+    """Hand-derived dU/dlam (m/s): -sqrt(3 y) (beta^2 - sigma) / (4 R_f sqrt(Q)); 0 where Q <= 0.
+
+    Written from eq. (A.4)'s beta, sigma only, as an independent check of autodiff.
+    """
+    q, r_f, beta2, sigma, y = _appendix_a_form(lam, v_i, u_i, x_i, x_f, y_i, g)
+    return jnp.where(q > 0, -jnp.sqrt(3.0 * y) * (beta2 - sigma) * _safe_div(1.0, 4.0 * r_f * _safe_sqrt(q)), 0.0)
+
+
+def rod_dU_dxf_analytic(lam, v_i, u_i, x_i, x_f, y_i, *, g=G):
+    """Hand-derived dU/dx_f (1/s): sqrt(3 y) x_f ((1 - lam) g R_f^2 - Q) / (2 R_f^3 sqrt(Q)); 0 where Q <= 0.
+
+    Its sign, that of (1 - lam) g (y^2 + x_i^2) - K y (1 - lam a), does not depend on x_f
+    (cf. eq. B.5). Independent check of autodiff.
+    """
+    q, r_f, _, _, y = _appendix_a_form(lam, v_i, u_i, x_i, x_f, y_i, g)
+    num = jnp.sqrt(3.0 * y) * x_f * ((1.0 - lam) * g * r_f**2 - q)
+    return jnp.where(q > 0, num * _safe_div(1.0, 2.0 * r_f**3 * _safe_sqrt(q)), 0.0)
+
+
+def _status(no_solution, small_derivative, clipped):
+    """int32 status; precedence NO_REAL_SOLUTION > SMALL_DERIVATIVE > CLIPPED > OK."""
+    code = jnp.where(clipped, STATUS_CLIPPED, STATUS_OK)
+    code = jnp.where(small_derivative, STATUS_SMALL_DERIVATIVE, code)
+    return jnp.where(no_solution, STATUS_NO_REAL_SOLUTION, code).astype(jnp.int32)
+
+
+def _bracketed_newton(f, lo, hi, n_iter):
+    """Root of scalar f in [lo, hi] (f(lo), f(hi) of opposite sign): Newton, bisection when it leaves the bracket.
+
+    Fixed ``n_iter`` iterations (``lax.fori_loop``), jittable and differentiable.
+    """
+    neg_lo = f(lo) <= 0
+    a, b = jnp.where(neg_lo, lo, hi), jnp.where(neg_lo, hi, lo)  # f(a) <= 0 < f(b)
+
+    def body(_, carry):
+        a, b, x = carry
+        fx, dfx = jax.value_and_grad(f)(x)
+        a, b = jnp.where(fx <= 0, x, a), jnp.where(fx <= 0, b, x)
+        newton = x - _safe_div(fx, dfx)
+        inside = (dfx != 0) & ((newton - a) * (newton - b) <= 0)
+        return a, b, jnp.where(inside, newton, 0.5 * (a + b))
+
+    return jax.lax.fori_loop(0, n_iter, body, (a, b, 0.5 * (a + b)))[2]
+
+
+def _solve_in_bracket(f, lo, hi, n_iter):
+    """(x, bracketed): the root of f in [lo, hi] if f changes sign there, else the end with smaller |f|."""
+    f_lo, f_hi = f(lo), f(hi)
+    bracketed = jnp.sign(f_lo) * jnp.sign(f_hi) <= 0
+    nearest = jnp.where(jnp.abs(f_lo) <= jnp.abs(f_hi), lo, hi)
+    return jnp.where(bracketed, _bracketed_newton(f, lo, hi, n_iter), nearest), bracketed
+
+
+def _lambda_root(u_f, v_i, u_i, x_i, x_f, y_i, g):
+    """(lam*, exists): the real root of U(lam) = u_f (U^2 is affine in lam), unclipped."""
+    r0 = rod_radicand(0.0, v_i, u_i, x_i, x_f, y_i, g=g)
+    slope = rod_radicand(1.0, v_i, u_i, x_i, x_f, y_i, g=g) - r0
+    y = jnp.maximum(y_i, Y_FLOOR)
+    target = u_f**2 * (x_f**2 + y**2) / y**2  # r needed for U = u_f
+    return _safe_div(target - r0, slope), (u_f >= 0) & (slope != 0)
+
+
+def identify_lambda_closed_form(u_f, v_i, u_i, x_i, x_f, y_i, *, g=G, lam_min=-1.0, lam_max=1.0, deriv_tol=1e-6):
+    """Exact eq. (2) in closed form: (lam, status), lam = (beta^2 - beta_t^2)/(beta^2 - sigma), clipped.
+
+    beta_t^2 = 4 R_f^2 u_f^2 / (3 y_i). The oracle of ``identify_lambda(mode="exact")``;
+    same status rules. Without a root, the end of [lam_min, lam_max] nearest to u_f.
+    """
+    u_f, v_i, u_i, x_i, x_f, y_i, lam_min, lam_max = _floats(u_f, v_i, u_i, x_i, x_f, y_i, lam_min, lam_max)
+    root, exists = _lambda_root(u_f, v_i, u_i, x_i, x_f, y_i, g)
+    speed = lambda lam: rod_velocity(lam, v_i, u_i, x_i, x_f, y_i, g=g)
+    nearest = jnp.where(jnp.abs(speed(lam_min) - u_f) <= jnp.abs(speed(lam_max) - u_f), lam_min, lam_max)
+    lam = jnp.where(exists, jnp.clip(root, lam_min, lam_max), nearest)
+    small = jnp.abs(jax.grad(speed)(lam)) < deriv_tol
+    return lam, _status(~exists, small, exists & (lam != root))
+
+
+def identify_lambda(
+    u_f, v_i, u_i, x_i, x_f, y_i, *, mode="paper", g=G, lam_min=-1.0, lam_max=1.0, deriv_tol=1e-6, n_iter=40
+):
+    """Dissipation ratio of the last cycle, eq. (2): (lam, status int32). Shapes ().
+
+    u_f: measured end velocity (m/s); v_i, u_i, x_i, x_f, y_i: that cycle's rod data.
+    mode "paper": one Newton step from lam = 0, lam = (u_f - U(0)) / dU/dlam|_0 (autodiff),
+    first-order accurate. mode "exact": U(lam) = u_f by bracketed Newton on
+    [lam_min, lam_max] (default |lam| <= 1, eq. B.13). Results are clipped to that range.
+    """
+    check_choice("mode", mode, MODES)
+    u_f, v_i, u_i, x_i, x_f, y_i, lam_min, lam_max = _floats(u_f, v_i, u_i, x_i, x_f, y_i, lam_min, lam_max)
+    speed = lambda lam: rod_velocity(lam, v_i, u_i, x_i, x_f, y_i, g=g)
+    _, exists = _lambda_root(u_f, v_i, u_i, x_i, x_f, y_i, g)
+    if mode == "paper":
+        zero = jnp.zeros_like(u_f)
+        u0, du0 = jax.value_and_grad(speed)(zero)
+        small = jnp.abs(du0) < deriv_tol
+        no_solution = ~exists | (rod_radicand(zero, v_i, u_i, x_i, x_f, y_i, g=g) <= 0)
+        raw = jnp.where(small, zero, (u_f - u0) * _safe_div(1.0, du0))
+        lam = jnp.clip(raw, lam_min, lam_max)
+        return lam, _status(no_solution, small, lam != raw)
+    lam, bracketed = _solve_in_bracket(lambda x: speed(x) - u_f, lam_min, lam_max, n_iter)
+    small = jnp.abs(jax.grad(speed)(lam)) < deriv_tol
+    return lam, _status(~exists, small, ~bracketed)
+
+
+def _touchdown_root(lam, v, u, x_i, y, u_fd, g):
+    """(x*, exists): the real root x_f >= 0 of U(x_f) = u_fd (U^2 is rational in s = x_f^2), unclipped.
+
+    With r = P + Q s: y^2 (P + Q s) = u_fd^2 (s + y^2), so s* = y^2 (u_fd^2 - P) / (y^2 Q - u_fd^2).
+    """
+    yy = jnp.maximum(y, Y_FLOOR)
+    p = rod_radicand(lam, v, u, x_i, 0.0, yy, g=g)
+    q = rod_radicand(lam, v, u, x_i, 1.0, yy, g=g) - p
+    num, den = yy**2 * (u_fd**2 - p), yy**2 * q - u_fd**2
+    exists = (u_fd >= 0) & (den != 0) & (num * den >= 0)
+    return _safe_sqrt(_safe_div(num, den)), exists
+
+
+def touchdown_position_closed_form(lam, v, u, x_i, y, u_fd, *, g=G, x_min=0.0, x_max=0.25, deriv_tol=1e-6):
+    """Exact eq. (3) in closed form: (x_fc, status), x_fc = sqrt(s*) clipped to [x_min, x_max] (m).
+
+    The exact touchdown position does not depend on L_S (it only sets the paper
+    mode's linearisation point). The oracle of ``touchdown_position(mode="exact")``;
+    same status rules. Without a root, the end of [x_min, x_max] nearest to u_fd.
+    """
+    lam, v, u, x_i, y, u_fd, x_min, x_max = _floats(lam, v, u, x_i, y, u_fd, x_min, x_max)
+    root, exists = _touchdown_root(lam, v, u, x_i, y, u_fd, g)
+    speed = lambda x: rod_velocity(lam, v, u, x_i, x, y, g=g)
+    nearest = jnp.where(jnp.abs(speed(x_min) - u_fd) <= jnp.abs(speed(x_max) - u_fd), x_min, x_max)
+    x = jnp.where(exists, jnp.clip(root, x_min, x_max), nearest)
+    small = jnp.abs(jax.grad(speed)(x)) < deriv_tol
+    return x, _status(~exists, small, exists & (x != root))
+
+
+def touchdown_position(
+    lam, v, u, x_i, y, L_S, u_fd, *, mode="paper", g=G, x_min=0.0, x_max=0.25, deriv_tol=1e-6, n_iter=40
+):
+    """Touchdown law, eq. (3): final CoM position x_fc (m) with U(lam, v, u, x_i, x_fc, y) = u_fd; (x_fc, status).
+
+    lam: identified ratio; (v, u): velocity at the start of this cycle (the last
+    cycle's end velocity, m/s); x_i: CoM behind the stance foot now (m); L_S: this
+    cycle's step length (m); u_fd: desired end velocity (m/s). mode "paper": one
+    Newton step in x_f from the symmetric guess x_f0 = L_S - x_i. mode "exact":
+    bracketed Newton on [x_min, x_max]. Results are clipped to [x_min, x_max]. Shapes ().
+    """
+    check_choice("mode", mode, MODES)
+    lam, v, u, x_i, y, L_S, u_fd, x_min, x_max = _floats(lam, v, u, x_i, y, L_S, u_fd, x_min, x_max)
+    speed = lambda x: rod_velocity(lam, v, u, x_i, x, y, g=g)
+    _, exists = _touchdown_root(lam, v, u, x_i, y, u_fd, g)
+    if mode == "paper":
+        x0 = L_S - x_i
+        u0, du0 = jax.value_and_grad(speed)(x0)
+        small = jnp.abs(du0) < deriv_tol
+        no_solution = ~exists | (rod_radicand(lam, v, u, x_i, x0, y, g=g) <= 0)
+        raw = jnp.where(small, x0, x0 + (u_fd - u0) * _safe_div(1.0, du0))
+        x = jnp.clip(raw, x_min, x_max)
+        return x, _status(no_solution, small, x != raw)
+    x, bracketed = _solve_in_bracket(lambda xf: speed(xf) - u_fd, x_min, x_max, n_iter)
+    small = jnp.abs(jax.grad(speed)(x)) < deriv_tol
+    return x, _status(~exists, small, ~bracketed)
+
+
+
+class RodAFCState(NamedTuple):
+    """Start-of-cycle state of the AFC closed on the rod model; every leaf is a () array."""
+
+    x_i: jax.Array  # m, CoM behind the new stance foot
+    u_i: jax.Array  # m/s, horizontal CoM velocity (the last cycle's u_f)
+    v_i: jax.Array  # m/s, vertical CoM velocity (the last cycle's v_f)
+    lam_hat: jax.Array  # lambda identified from the last cycle
+
+
+def rod_afc_cycle(state, L_S, u_fd, lam_true, y_i, *, mode="paper", g=G, x_min=0.0, x_max=0.25,
+                  lam_min=-1.0, lam_max=1.0):
+    """One AFC cycle whose plant is the rod model itself, eq. (1) with a constant true lambda.
+
+    x_fc = eq. (3) from (lam_hat, v_i, u_i, x_i, L_S, u_fd); the plant lands exactly there with
+    u_f = U(lam_true, ..., x_fc); lam_hat' = eq. (2) from that cycle; then x_i' = L_S - x_fc
+    (eq. A.1), u_i' = u_f, v_i' = -u_f x_fc / y_i (rod rotation). Returns (next state, record),
+    record = dict of () arrays x_i, x_fc, u_f, lam_hat (= lam_hat'), status_touchdown, status_identify.
+    """
+    x_fc, st_td = touchdown_position(state.lam_hat, state.v_i, state.u_i, state.x_i, y_i, L_S, u_fd,
+                                     mode=mode, g=g, x_min=x_min, x_max=x_max)
+    u_f = rod_velocity(lam_true, state.v_i, state.u_i, state.x_i, x_fc, y_i, g=g)
+    lam_hat, st_id = identify_lambda(u_f, state.v_i, state.u_i, state.x_i, x_fc, y_i,
+                                     mode=mode, g=g, lam_min=lam_min, lam_max=lam_max)
+    record = dict(x_i=state.x_i, x_fc=x_fc, u_f=u_f, lam_hat=lam_hat,
+                  status_touchdown=st_td, status_identify=st_id)
+    v_f = -u_f * x_fc / jnp.maximum(y_i, Y_FLOOR)
+    return RodAFCState(L_S - x_fc, u_f, v_f, lam_hat), record
+
+
+def rod_afc_walk(state0, L_S, u_fd, lam_true, y_i, **options):
+    """n cycles of ``rod_afc_cycle`` by ``lax.scan``: (final state, records of (n,) arrays).
+
+    L_S: (n,) step lengths (m); u_fd: () or (n,) desired end velocities (m/s); the dtype
+    is that of ``state0``; ``options`` go to ``rod_afc_cycle``.
+    """
+    dtype = jnp.result_type(state0.x_i)
+    steps = jnp.asarray(L_S, dtype)
+    targets = jnp.broadcast_to(jnp.asarray(u_fd, dtype), steps.shape)
+    lam_true, y_i = jnp.asarray(lam_true, dtype), jnp.asarray(y_i, dtype)
+
+    def body(state, inputs):
+        return rod_afc_cycle(state, inputs[0], inputs[1], lam_true, y_i, **options)
+
+    return jax.lax.scan(body, state0, (steps, targets))
+
+
+def rod_afc_periodic_state(L_S, u_fd, lam_true, y_i, *, n_newton=30, **options):
+    """Period-1 gait of the rod-model AFC at constant (L_S, u_fd, lam_true): (state*, residual, multiplier).
+
+    Newton on cycle(z) - z, z = (x_i, u_i, v_i, lam_hat), from the symmetric guess x_i = L_S / 2.
+    residual: max |cycle(z*) - z*|; multiplier: spectral radius of the cycle map's Jacobian
+    at z* (< 1: the gait is stable). ``options`` go to ``rod_afc_cycle``.
+    """
+    L_S, u_fd, lam_true, y_i = _floats(L_S, u_fd, lam_true, y_i)
+    y = jnp.maximum(y_i, Y_FLOOR)
+
+    def cycle_map(z):
+        return jnp.stack(rod_afc_cycle(RodAFCState(*z), L_S, u_fd, lam_true, y_i, **options)[0])
+
+    def newton(_, z):
+        jac = jax.jacfwd(cycle_map)(z) - jnp.eye(4, dtype=z.dtype)
+        step = jnp.linalg.solve(jac, cycle_map(z) - z)
+        return z - jnp.where(jnp.all(jnp.isfinite(step)), step, 0.0)  # singular (clipped) map: stop
+
+    z0 = jnp.stack([0.5 * L_S, u_fd, -u_fd * 0.5 * L_S / y, lam_true])
+    z = jax.lax.fori_loop(0, n_newton, newton, z0)
+    residual = jnp.max(jnp.abs(cycle_map(z) - z))
+    multiplier = jnp.max(jnp.abs(jnp.linalg.eigvals(jax.jacfwd(cycle_map)(z))))
+    return RodAFCState(*z), residual, multiplier
+
+
+# ----------------------------------------------------------------------------------------------
+# Numerical checks of the paper's qualitative claims on the rod model (docs/rod-model.md, sec. 6)
+
+_BOX = dict(lam=(-0.5, 0.9), v=(-0.1, 0.1), u=(0.3, 0.8), x_i=(0.06, 0.10), x_f=(0.06, 0.12), L_S=(0.12, 0.27))
+"""Plausible UABOT ranges (m, m/s) of the checks; the CoM height is ``_Y``."""
+_Y = 0.45
+_TIE = 1e-9
+"""Differences below this count as equal (the checks run in float64)."""
+
+
+def _grid(names, n=5, **overrides):
+    """Flat float arrays over the product of n-point linspaces of ``_BOX[name]`` (or overrides)."""
+    ranges = {**_BOX, **overrides}
+    mesh = np.meshgrid(*[np.linspace(*ranges[k], n) for k in names], indexing="ij")
+    return {k: jnp.asarray(m.ravel()) for k, m in zip(names, mesh)}
+
+
+def _claim(cid, source, text, holds, **evidence):
+    """One row of ``check_paper_claims``: numbers as Python floats/ints."""
+    cast = lambda v: v if isinstance(v, str) else (int(v) if np.asarray(v).dtype.kind in "biu" else float(v))
+    return dict(id=cid, source=source, claim=text, holds=bool(holds), evidence={k: cast(v) for k, v in evidence.items()})
+
+
+def _frac(mask):
+    return float(np.mean(np.asarray(mask)))
+
+
+def _appendix_a_claims():
+    """(A.3)-(A.8) on the (lam, v, u, x_i, x_f) grid."""
+    p = _grid(("lam", "v", "u", "x_i", "x_f"))
+    lam, v, u, x_i, x_f, y = p["lam"], p["v"], p["u"], p["x_i"], p["x_f"], _Y
+    u_f = jax.vmap(rod_velocity, (0, 0, 0, 0, 0, None))(lam, v, u, x_i, x_f, y)
+    ident = jax.vmap(lambda *a: identify_lambda(*a, _Y, lam_min=-np.inf, lam_max=np.inf)[0])
+    lam1 = ident(u_f, v, u, x_i, x_f)
+    beta2, sigma = rod_beta_sigma(v, u, x_i, x_f, y)
+    ok = beta2 > 0  # eq. (2) is defined (real U at lam = 0)
+    beta, r_f = _safe_sqrt(beta2), jnp.sqrt(x_f**2 + y**2)
+    corrected = (2 * beta2 - 4 * r_f * u_f / jnp.sqrt(3 * y) * beta) / (beta2 - sigma)
+    printed = (2 * beta2 - 4 * r_f * u_f / (jnp.sqrt(3.0) * y) * beta) / (beta2 - sigma)
+    rel = lambda a: (jnp.abs(a - lam1) / jnp.maximum(jnp.abs(lam1), 1e-3))[ok]
+    dbeta = jax.vmap(jax.grad(lambda xi, *a: _safe_sqrt(rod_beta_sigma(a[0], a[1], xi, a[2], _Y)[0])))(x_i, v, u, x_f)
+    dsigma = jax.vmap(jax.grad(lambda xi, *a: rod_beta_sigma(a[0], a[1], xi, a[2], _Y)[1]))(x_i, v, u, x_f)
+    n = int(jnp.sum(ok))
+    return [
+        _claim("A3_printed", "eq. (A.3)", "printed (A.3), numerator 2b^2 - 4 R_f u_fd b/(sqrt(3) y_i), equals eq. (2)",
+               jnp.max(rel(printed)) < 1e-6, max_rel_err=jnp.max(rel(printed)), median_rel_err=jnp.median(rel(printed)),
+               n_points=n),
+        _claim("A3_corrected", "eq. (A.3)", "(A.3) with 4 R_f u_fd b/sqrt(3 y_i) equals eq. (2) (one Newton step)",
+               jnp.max(rel(corrected)) < 1e-6, max_rel_err=jnp.max(rel(corrected)), n_points=n),
+        _claim("A5", "eq. (A.5)", "d beta / d dx <= 0 (where beta is real)", jnp.all(dbeta[ok] <= 0),
+               max_dbeta_dx=jnp.max(dbeta[ok]), n_points=n),
+        _claim("A8_sigma_positive", "eq. (A.8)", "sigma > 0", jnp.all(sigma > 0), min_sigma=jnp.min(sigma)),
+        _claim("A7_sigma_increasing", "eqs. (A.7)-(A.8)", "d sigma / d dx > 0 (printed +12 Ke_i y^3 x/(4y^2+x^2)^2)",
+               jnp.all(dsigma > 0), max_dsigma_dx=jnp.max(dsigma), min_dsigma_dx=jnp.min(dsigma)),
+    ]
+
+
+def _a15_claim():
+    """(A.15): lam_n from eq. (2) with x_i = x_id + dx, u_f = u_fd, x_f = x_fc fixed, vs dx = 0."""
+    p = _grid(("lam", "v", "u", "x_i", "x_f"))
+    dxs = jnp.asarray([-0.02, -0.01, -0.005, 0.005, 0.01, 0.02])
+    u_fd = jax.vmap(rod_velocity, (0, 0, 0, 0, 0, None))(p["lam"], p["v"], p["u"], p["x_i"], p["x_f"], _Y)
+    rows, ev = [], {}
+    for mode in MODES:
+        ident = jax.vmap(lambda uf, v, u, xi, xf, m=mode: identify_lambda(uf, v, u, xi, xf, _Y, mode=m,
+                                                                         lam_min=-10.0, lam_max=10.0))
+        lam0, st0 = ident(u_fd, p["v"], p["u"], p["x_i"], p["x_f"])
+        ok, agree = st0 == STATUS_OK, []
+        for dx in dxs:
+            lam_n, st = ident(u_fd, p["v"], p["u"], p["x_i"] + dx, p["x_f"])
+            ok = ok & (st == STATUS_OK)
+            agree.append(jnp.where(dx > 0, lam_n > lam0 + _TIE, lam_n <= lam0 + _TIE))
+            if dx == dxs[-1]:
+                ev[f"{mode}_mean_dlam_for_dx_+0.02"] = jnp.mean(lam_n - lam0)
+        agree = jnp.stack(agree)[:, ok]
+        rows.append(jnp.all(agree))
+        ev[f"{mode}_frac_agree"] = _frac(agree)
+        ev[f"{mode}_n_points"] = int(jnp.sum(ok))
+    return _claim("A15", "eqs. (4), (A.15)", "on invariant compliance with u_fn = u_fd: lam_n > lam_{n-1} if dx > 0, "
+                  "lam_n <= lam_{n-1} if dx <= 0", rows[0], **ev)
+
+
+def _monotonicity_claims():
+    """Sec. 3.1.2 / App. B on the (lam, v, u, x_i, L_S) grid with x_f = L_S - x_i, and Table 1."""
+    p = _grid(("lam", "v", "u", "x_i", "L_S"))
+    lam, v, u, x_i, L_S = p["lam"], p["v"], p["u"], p["x_i"], p["L_S"]
+    u_cal = lambda xi, ls, lm, vv, uu: rod_velocity(lm, vv, uu, xi, ls - xi, _Y)
+    d_xi, d_ls = jax.vmap(jax.grad(u_cal, (0, 1)))(x_i, L_S, lam, v, u)
+    ok = jax.vmap(rod_radicand, (0, 0, 0, 0, 0, None))(lam, v, u, x_i, L_S - x_i, _Y) > 0
+    d_xi_fixed_xf = jax.vmap(jax.grad(rod_velocity, 3), (0, 0, 0, 0, 0, None))(lam, v, u, x_i, L_S - x_i, _Y)
+    dxi_dls = -d_ls[ok] / d_xi[ok]
+    grads = jax.vmap(jax.grad(rod_velocity, (3, 4)), (0, 0, 0, 0, 0, None))
+    real = jax.vmap(rod_radicand, (0, 0, 0, 0, 0, None))
+    q = _grid(("lam", "v", "u", "x_i", "x_f"))
+    q_args = (q["lam"], q["v"], q["u"], q["x_i"], q["x_f"], _Y)
+    q_ok = real(*q_args) > 0
+    g_xi, g_xf = (d[q_ok] for d in grads(*q_args))
+    w = _grid(("lam", "v", "u", "x_i", "x_f"), n=5, lam=(-1.0, 1.0))
+    w_args = (w["lam"], w["v"], w["u"], w["x_i"], w["x_f"], _Y)
+    w_ok = real(*w_args) > 0
+    w_xf, w_lam = grads(*w_args)[1][w_ok], w["lam"][w_ok]
+    return [
+        _claim("mono1_xi", "sec. 3.1.2 (1), App. B", "x_i inversely affects u_fcal (L_S fixed, x_f = L_S - x_i)",
+               jnp.all(d_xi[ok] < 0), max_du_dxi=jnp.max(d_xi[ok]), max_du_dxi_at_fixed_xf=jnp.max(d_xi_fixed_xf[ok]),
+               n_points=int(jnp.sum(ok))),
+        _claim("mono2_LS", "sec. 3.1.2 (2), App. B", "with x_i fixed, L_S directly affects u_fcal",
+               jnp.all(d_ls[ok] > 0), min_du_dLS=jnp.min(d_ls[ok]), n_points=int(jnp.sum(ok))),
+        _claim("mono3_level_set", "sec. 3.1.2 (3), eq. (B.22)", "to keep u_fcal = u_fd, dx_i is directly "
+               "proportional to dL_S", jnp.all(dxi_dls > 0), min_dxi_dLS=jnp.min(dxi_dls), max_dxi_dLS=jnp.max(dxi_dls)),
+        _claim("table1_gait1", "Table 1", "x_i fixed, x_fc up: u_f up (x_ic = L_S - x_fc down)", jnp.all(g_xf > 0),
+               min_du_dxf=jnp.min(g_xf), n_points=int(jnp.sum(q_ok))),
+        _claim("table1_gait2", "Table 1", "x_i down, x_fc up: u_f up (x_ic down)", jnp.all(g_xf - g_xi > 0),
+               min_directional=jnp.min(g_xf - g_xi), max_du_dxi=jnp.max(g_xi), n_points=int(jnp.sum(q_ok))),
+        _claim("table1_gait3", "Table 1", "L_S up with x_i, x_fc fixed: u_f unchanged, x_ic up", True,
+               note="holds by construction: U has no L_S argument and x_ic = L_S - x_fc"),
+        _claim("B14_B19_all_lambda", "eqs. (B.14), (B.19)", "d u_fcal / d eta > 0 for every |lam| <= 1",
+               jnp.all(w_xf > 0), frac_positive=_frac(w_xf > 0),
+               smallest_failing_lam=jnp.min(jnp.where(w_xf > 0, jnp.inf, w_lam))),
+    ]
+
+
+def _closed_loop_claims():
+    """Sec. 2.1, 3.1.1 and the 3.1.3 deductions: rod-model AFC from its period-1 gait, one step changed."""
+    mesh = np.meshgrid([-0.5, -0.25, 0.0, 0.3, 0.6], [0.3, 0.5, 0.8], [0.15, 0.18, 0.21], indexing="ij")
+    lam_t, u_fd, L_d = (jnp.asarray(m.ravel()) for m in mesh)
+    ev, holds = {}, {}
+    for mode in MODES:
+        periodic = jax.vmap(lambda ls, uf, lt, m=mode: rod_afc_periodic_state(ls, uf, lt, _Y, mode=m))
+        cycle = jax.vmap(lambda st, ls, uf, lt, m=mode: rod_afc_cycle(st, ls, uf, lt, _Y, mode=m))
+        star, residual, multiplier = periodic(L_d, u_fd, lam_t)
+        clean = lambda rec: (rec["status_touchdown"] == STATUS_OK) & (rec["status_identify"] == STATUS_OK)
+        rec = cycle(star, L_d, u_fd, lam_t)[1]
+        ok = (residual < 1e-10) & clean(rec) & (star.x_i > 0) & (rec["x_fc"] > 0)
+        ev[f"{mode}_n_gaits"] = int(jnp.sum(ok))
+        ev[f"{mode}_max_rel_uf_bias"] = jnp.max(jnp.abs(star.u_i - u_fd)[ok] / u_fd[ok])
+        ev[f"{mode}_max_multiplier"] = jnp.max(multiplier[ok])
+        ev[f"{mode}_frac_stable"] = _frac(multiplier[ok] < 1)
+        ev[f"{mode}_max_lam_of_unstable_gait"] = jnp.max(jnp.where(ok & (multiplier >= 1), lam_t, -jnp.inf))
+        valid, d1, d2, d3 = [], [], [], []
+        for kappa in (-0.3, -0.1, 0.1, 0.3):  # L_S,n = (1 + kappa) L_S,n-1
+            nxt, r = cycle(star, (1 + kappa) * L_d, u_fd, lam_t)
+            valid.append(ok & clean(r))
+            d1.append(np.sign(kappa) * (r["lam_hat"] - star.lam_hat) < -_TIE)  # lam reciprocal to L_S
+            d2.append(np.sign(kappa) * (nxt.x_i - star.x_i) > _TIE)  # x_i positive in L_S
+            d3.append(np.sign(kappa) * (r["u_f"] - u_fd) > _TIE)  # u_f positive in L_S
+            if kappa == -0.3:
+                ev[f"{mode}_short_step_mean_dlam"] = jnp.mean((r["lam_hat"] - star.lam_hat)[valid[-1]])
+                ev[f"{mode}_short_step_mean_dxi"] = jnp.mean((nxt.x_i - star.x_i)[valid[-1]])
+                ev[f"{mode}_short_step_mean_uf_minus_ufd"] = jnp.mean((r["u_f"] - u_fd)[valid[-1]])
+        valid = jnp.stack(valid)
+        ev[f"{mode}_n_step_changes"] = int(jnp.sum(valid))
+        ev[f"{mode}_n_step_changes_failed"] = int(jnp.sum(ok) * 4 - jnp.sum(valid))
+        for name, d in (("D1", d1), ("D2", d2), ("D3", d3)):
+            agree = jnp.stack(d)[valid]
+            ev[f"{name}_{mode}_frac_agree"] = _frac(agree)
+            holds[name, mode] = bool(jnp.all(agree))
+        holds["bias", mode] = bool(ev[f"{mode}_max_rel_uf_bias"] < 1e-3)
+        holds["stable", mode] = bool(ev[f"{mode}_frac_stable"] == 1.0)
+    pick = lambda *keys: {k: v for k, v in ev.items() if any(s in k for s in keys)}
+    text = " (judged on the paper's AFC, eqs. (2)-(3) in paper mode; exact-mode AFC in evidence)"
+    return [
+        _claim("AFC_uf_to_ufd", "sec. 2.1", "AFC drives u_f to u_fd on invariant compliance" + text,
+               holds["bias", "paper"], **pick("n_gaits", "bias")),
+        _claim("periodic_stable", "sec. 3.1.1", "on invariant compliance the AFC reaches a stable periodic gait" + text,
+               holds["stable", "paper"], **pick("multiplier", "stable")),
+        _claim("D1_lambda_vs_LS", "sec. 3.1.3 (1)", "lam is reciprocally correlated with L_S "
+               "(L_Sn < L_Sn-1 => lam_n > lam_n-1)" + text, holds["D1", "paper"], **pick("D1", "dlam", "n_step")),
+        _claim("D2_xi_vs_LS", "sec. 3.1.3 (2)", "x_i is positively correlated with L_S "
+               "(L_Sn < L_Sn-1 => next x_i below its periodic value)" + text, holds["D2", "paper"],
+               **pick("D2", "dxi", "n_step")),
+        _claim("D3_uf_vs_LS", "sec. 3.1.3 (3)", "u_f is positively correlated with L_S "
+               "(L_Sn < L_Sn-1 => u_fcn < u_fd)" + text, holds["D3", "paper"], **pick("D3", "uf_minus", "n_step")),
+    ]
+
+
+def check_paper_claims():
+    """Evaluate the paper's qualitative claims on the rod model: a list of dicts.
+
+    Each dict: id, source (paper equation/section), claim (text), holds (bool),
+    evidence (dict of numbers). Runs in float64 (inside ``jax.enable_x64``, restored on
+    exit) on grids over the plausible UABOT box ``_BOX`` with y_i = 0.45 m. Read it with
+    docs/rod-model.md, section 6, which states the reading of every claim.
+    """
+    with jax.enable_x64(True):
+        return _appendix_a_claims() + [_a15_claim()] + _monotonicity_claims() + _closed_loop_claims()
