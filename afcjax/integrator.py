@@ -7,9 +7,14 @@ One step of length dt from (q, qd):
     qd+    = v_free + M^-1 J^T P
     q+     = q + dt qd+                               (symplectic position update)
 
-First order in dt (measured in tests/test_integrator.py and docs/model.md).
-The spring and gravity forces are explicit, so with damping off the scheme is
-symplectic Euler and energy shows a bounded O(dt) oscillation instead of drift.
+First order in dt (measured in tests/test_integrator.py, docs/model.md).
+Springs and gravity are explicit, so with damping off the scheme is
+symplectic Euler and energy shows a bounded O(dt) error instead of a drift.
+
+A step is split in ``prepare`` (everything that depends on the state only:
+mass matrix factor, Jacobians, bias forces, ground state) and ``finish``
+(torques -> next state), so the walking loop can re-finish a step with other
+torques at an event without redoing the factorisation.
 """
 from __future__ import annotations
 
@@ -27,27 +32,55 @@ from afcjax.terrain import Terrain
 
 class StepInfo(NamedTuple):
     """Diagnostics of one step: ground forces (4,) in N, rows [n_A, t_A, n_B, t_B];
-    penetration (2,) in m; stored spring energy (J) at the start of the step."""
+    penetration (2,) in m over supported ground; stored spring energy (J) at the start of the step."""
 
     force: Any
     penetration: Any
     spring_energy: Any
 
 
-def step(robot: RobotParams, terrain: Terrain, cfg: SimConfig, q, qd, tau, foot_coord):
-    """Advance one step. ``tau`` (3,) joint torques [hip, knee A, knee B] in N*m;
-    ``foot_coord`` (2,) ground-unit coordinates of the feet. Returns (q+, qd+, StepInfo)."""
-    dt = cfg.dt
-    mass = dyn.mass_matrix(robot, q)
-    chol = cholesky(mass)
+class Prepared(NamedTuple):
+    """State-only terms of a step (see ``prepare``)."""
+
+    q: Any
+    qd: Any
+    chol: Any  # (6, 6) Cholesky factor of M(q)
+    free_accel: Any  # (6,) -M^-1 h(q, qd)
+    minv_jt: Any  # (6, 4) M^-1 J^T
+    jac: Any  # (4, 6) contact Jacobian
+    delassus: Any  # (4, 4) J M^-1 J^T
+    ground: Any  # (d, gate, k, c), each (2,)
+
+
+def prepare(robot: RobotParams, terrain: Terrain, cfg: SimConfig, q, qd, foot_coord) -> Prepared:
+    """Factor M(q) and evaluate the state-dependent terms of a step.
+
+    ``foot_coord`` (2,): ground-unit coordinate of each foot (x or step index).
+    """
+    chol = cholesky(dyn.mass_matrix(robot, q))
     jac = contact.foot_jacobian(robot, q)
-    rhs = jnp.concatenate([(dyn.generalized_actuation(tau) - dyn.bias_forces(robot, q, qd))[:, None], jac.T], axis=1)
-    sol = cholesky_solve(chol, rhs)  # (6, 5): M^-1 [force | J^T]
-    v_free = qd + dt * sol[:, 0]
+    rhs = jnp.concatenate([-dyn.bias_forces(robot, q, qd)[:, None], jac.T], axis=1)
+    sol = cholesky_solve(chol, rhs)  # (6, 5): M^-1 [-h | J^T]
     minv_jt = sol[:, 1:]
-    delassus = jac @ minv_jt
-    d, gate, k, c = contact.ground_state(robot, terrain, cfg, q, foot_coord)
-    impulse = contact.contact_impulses(cfg, terrain, delassus, jac @ v_free, d, gate, k, c)
-    qd_next = v_free + minv_jt @ impulse
-    q_next = q + dt * qd_next
+    ground = contact.ground_state(robot, terrain, cfg, q, foot_coord)
+    return Prepared(q, qd, chol, sol[:, 0], minv_jt, jac, jac @ minv_jt, ground)
+
+
+def finish(terrain: Terrain, cfg: SimConfig, pre: Prepared, tau):
+    """Complete a prepared step with joint torques ``tau`` (3,) [hip, knee A, knee B] (N*m).
+
+    Returns (q+, qd+, StepInfo).
+    """
+    dt = cfg.dt
+    accel = pre.free_accel + cholesky_solve(pre.chol, dyn.generalized_actuation(tau))
+    v_free = pre.qd + dt * accel
+    d, gate, k, c = pre.ground
+    impulse = contact.contact_impulses(cfg, terrain, pre.delassus, pre.jac @ v_free, d, gate, k, c)
+    qd_next = v_free + pre.minv_jt @ impulse
+    q_next = pre.q + dt * qd_next
     return q_next, qd_next, StepInfo(impulse / dt, d * (gate > 0), contact.spring_energy(d, gate, k))
+
+
+def step(robot: RobotParams, terrain: Terrain, cfg: SimConfig, q, qd, tau, foot_coord):
+    """Advance one step with joint torques ``tau`` (3,). Returns (q+, qd+, StepInfo)."""
+    return finish(terrain, cfg, prepare(robot, terrain, cfg, q, qd, foot_coord), tau)

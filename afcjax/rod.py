@@ -285,6 +285,9 @@ def touchdown_position(
     return x, _status(~exists, small, ~bracketed)
 
 
+# ----------------------------------------------------------------------------------------------
+# The AFC closed on the rod model (no full-order plant): used by the claims checks and sweeps
+
 
 class RodAFCState(NamedTuple):
     """Start-of-cycle state of the AFC closed on the rod model; every leaf is a () array."""
@@ -368,9 +371,9 @@ _TIE = 1e-9
 
 
 def _grid(names, n=5, **overrides):
-    """Flat float arrays over the product of n-point linspaces of ``_BOX[name]`` (or overrides)."""
-    ranges = {**_BOX, **overrides}
-    mesh = np.meshgrid(*[np.linspace(*ranges[k], n) for k in names], indexing="ij")
+    """Flat float arrays over the product of linspaces of ``_BOX[name]``: n points, or (lo, hi, n) overrides."""
+    ranges = {k: (*v, n) for k, v in _BOX.items()} | overrides
+    mesh = np.meshgrid(*[np.linspace(*ranges[k]) for k in names], indexing="ij")
     return {k: jnp.asarray(m.ravel()) for k, m in zip(names, mesh)}
 
 
@@ -381,6 +384,7 @@ def _claim(cid, source, text, holds, **evidence):
 
 
 def _frac(mask):
+    """Fraction of True entries."""
     return float(np.mean(np.asarray(mask)))
 
 
@@ -389,7 +393,7 @@ def _appendix_a_claims():
     p = _grid(("lam", "v", "u", "x_i", "x_f"))
     lam, v, u, x_i, x_f, y = p["lam"], p["v"], p["u"], p["x_i"], p["x_f"], _Y
     u_f = jax.vmap(rod_velocity, (0, 0, 0, 0, 0, None))(lam, v, u, x_i, x_f, y)
-    ident = jax.vmap(lambda *a: identify_lambda(*a, _Y, lam_min=-np.inf, lam_max=np.inf)[0])
+    ident = jax.jit(jax.vmap(lambda *a: identify_lambda(*a, y, lam_min=-np.inf, lam_max=np.inf)[0]))
     lam1 = ident(u_f, v, u, x_i, x_f)
     beta2, sigma = rod_beta_sigma(v, u, x_i, x_f, y)
     ok = beta2 > 0  # eq. (2) is defined (real U at lam = 0)
@@ -397,8 +401,8 @@ def _appendix_a_claims():
     corrected = (2 * beta2 - 4 * r_f * u_f / jnp.sqrt(3 * y) * beta) / (beta2 - sigma)
     printed = (2 * beta2 - 4 * r_f * u_f / (jnp.sqrt(3.0) * y) * beta) / (beta2 - sigma)
     rel = lambda a: (jnp.abs(a - lam1) / jnp.maximum(jnp.abs(lam1), 1e-3))[ok]
-    dbeta = jax.vmap(jax.grad(lambda xi, *a: _safe_sqrt(rod_beta_sigma(a[0], a[1], xi, a[2], _Y)[0])))(x_i, v, u, x_f)
-    dsigma = jax.vmap(jax.grad(lambda xi, *a: rod_beta_sigma(a[0], a[1], xi, a[2], _Y)[1]))(x_i, v, u, x_f)
+    dbeta = jax.vmap(jax.grad(lambda xi, *a: _safe_sqrt(rod_beta_sigma(a[0], a[1], xi, a[2], y)[0])))(x_i, v, u, x_f)
+    dsigma = jax.vmap(jax.grad(lambda xi, *a: rod_beta_sigma(a[0], a[1], xi, a[2], y)[1]))(x_i, v, u, x_f)
     n = int(jnp.sum(ok))
     return [
         _claim("A3_printed", "eq. (A.3)", "printed (A.3), numerator 2b^2 - 4 R_f u_fd b/(sqrt(3) y_i), equals eq. (2)",
@@ -417,26 +421,25 @@ def _appendix_a_claims():
 def _a15_claim():
     """(A.15): lam_n from eq. (2) with x_i = x_id + dx, u_f = u_fd, x_f = x_fc fixed, vs dx = 0."""
     p = _grid(("lam", "v", "u", "x_i", "x_f"))
-    dxs = jnp.asarray([-0.02, -0.01, -0.005, 0.005, 0.01, 0.02])
     u_fd = jax.vmap(rod_velocity, (0, 0, 0, 0, 0, None))(p["lam"], p["v"], p["u"], p["x_i"], p["x_f"], _Y)
-    rows, ev = [], {}
+    holds, ev = {}, {}
     for mode in MODES:
-        ident = jax.vmap(lambda uf, v, u, xi, xf, m=mode: identify_lambda(uf, v, u, xi, xf, _Y, mode=m,
-                                                                         lam_min=-10.0, lam_max=10.0))
+        ident = jax.jit(jax.vmap(lambda uf, v, u, xi, xf, m=mode: identify_lambda(uf, v, u, xi, xf, _Y, mode=m,
+                                                                                 lam_min=-10.0, lam_max=10.0)))
         lam0, st0 = ident(u_fd, p["v"], p["u"], p["x_i"], p["x_f"])
         ok, agree = st0 == STATUS_OK, []
-        for dx in dxs:
+        for dx in (-0.02, -0.01, -0.005, 0.005, 0.01, 0.02):
             lam_n, st = ident(u_fd, p["v"], p["u"], p["x_i"] + dx, p["x_f"])
             ok = ok & (st == STATUS_OK)
-            agree.append(jnp.where(dx > 0, lam_n > lam0 + _TIE, lam_n <= lam0 + _TIE))
-            if dx == dxs[-1]:
-                ev[f"{mode}_mean_dlam_for_dx_+0.02"] = jnp.mean(lam_n - lam0)
+            agree.append(lam_n > lam0 + _TIE if dx > 0 else lam_n <= lam0 + _TIE)
+        ev[f"{mode}_mean_dlam_for_dx_+0.02"] = jnp.mean((lam_n - lam0)[ok])
         agree = jnp.stack(agree)[:, ok]
-        rows.append(jnp.all(agree))
+        holds[mode] = bool(jnp.all(agree))
         ev[f"{mode}_frac_agree"] = _frac(agree)
         ev[f"{mode}_n_points"] = int(jnp.sum(ok))
     return _claim("A15", "eqs. (4), (A.15)", "on invariant compliance with u_fn = u_fd: lam_n > lam_{n-1} if dx > 0, "
-                  "lam_n <= lam_{n-1} if dx <= 0", rows[0], **ev)
+                  "lam_n <= lam_{n-1} if dx <= 0 (judged on eq. (2) in paper mode)", holds["paper"],
+                  holds_with_exact_identification=int(holds["exact"]), **ev)
 
 
 def _monotonicity_claims():
@@ -454,7 +457,7 @@ def _monotonicity_claims():
     q_args = (q["lam"], q["v"], q["u"], q["x_i"], q["x_f"], _Y)
     q_ok = real(*q_args) > 0
     g_xi, g_xf = (d[q_ok] for d in grads(*q_args))
-    w = _grid(("lam", "v", "u", "x_i", "x_f"), n=5, lam=(-1.0, 1.0))
+    w = _grid(("lam", "v", "u", "x_i", "x_f"), lam=(-1.0, 1.0, 41))
     w_args = (w["lam"], w["v"], w["u"], w["x_i"], w["x_f"], _Y)
     w_ok = real(*w_args) > 0
     w_xf, w_lam = grads(*w_args)[1][w_ok], w["lam"][w_ok]
@@ -484,8 +487,8 @@ def _closed_loop_claims():
     lam_t, u_fd, L_d = (jnp.asarray(m.ravel()) for m in mesh)
     ev, holds = {}, {}
     for mode in MODES:
-        periodic = jax.vmap(lambda ls, uf, lt, m=mode: rod_afc_periodic_state(ls, uf, lt, _Y, mode=m))
-        cycle = jax.vmap(lambda st, ls, uf, lt, m=mode: rod_afc_cycle(st, ls, uf, lt, _Y, mode=m))
+        periodic = jax.jit(jax.vmap(lambda ls, uf, lt, m=mode: rod_afc_periodic_state(ls, uf, lt, _Y, mode=m)))
+        cycle = jax.jit(jax.vmap(lambda st, ls, uf, lt, m=mode: rod_afc_cycle(st, ls, uf, lt, _Y, mode=m)))
         star, residual, multiplier = periodic(L_d, u_fd, lam_t)
         clean = lambda rec: (rec["status_touchdown"] == STATUS_OK) & (rec["status_identify"] == STATUS_OK)
         rec = cycle(star, L_d, u_fd, lam_t)[1]
@@ -495,40 +498,45 @@ def _closed_loop_claims():
         ev[f"{mode}_max_multiplier"] = jnp.max(multiplier[ok])
         ev[f"{mode}_frac_stable"] = _frac(multiplier[ok] < 1)
         ev[f"{mode}_max_lam_of_unstable_gait"] = jnp.max(jnp.where(ok & (multiplier >= 1), lam_t, -jnp.inf))
-        valid, d1, d2, d3 = [], [], [], []
+        valid, d1, d2, d3, d3_periodic = [], [], [], [], []
         for kappa in (-0.3, -0.1, 0.1, 0.3):  # L_S,n = (1 + kappa) L_S,n-1
             nxt, r = cycle(star, (1 + kappa) * L_d, u_fd, lam_t)
             valid.append(ok & clean(r))
             d1.append(np.sign(kappa) * (r["lam_hat"] - star.lam_hat) < -_TIE)  # lam reciprocal to L_S
             d2.append(np.sign(kappa) * (nxt.x_i - star.x_i) > _TIE)  # x_i positive in L_S
             d3.append(np.sign(kappa) * (r["u_f"] - u_fd) > _TIE)  # u_f positive in L_S
+            d3_periodic.append(np.sign(kappa) * (r["u_f"] - star.u_i) > _TIE)  # ... vs the periodic u_f
             if kappa == -0.3:
                 ev[f"{mode}_short_step_mean_dlam"] = jnp.mean((r["lam_hat"] - star.lam_hat)[valid[-1]])
                 ev[f"{mode}_short_step_mean_dxi"] = jnp.mean((nxt.x_i - star.x_i)[valid[-1]])
+                ev[f"{mode}_short_step_min_next_xi"] = jnp.min(nxt.x_i[valid[-1]])
                 ev[f"{mode}_short_step_mean_uf_minus_ufd"] = jnp.mean((r["u_f"] - u_fd)[valid[-1]])
         valid = jnp.stack(valid)
         ev[f"{mode}_n_step_changes"] = int(jnp.sum(valid))
         ev[f"{mode}_n_step_changes_failed"] = int(jnp.sum(ok) * 4 - jnp.sum(valid))
-        for name, d in (("D1", d1), ("D2", d2), ("D3", d3)):
+        for name, d in (("D1", d1), ("D2", d2), ("D3", d3), ("D3_vs_periodic_uf", d3_periodic)):
             agree = jnp.stack(d)[valid]
             ev[f"{name}_{mode}_frac_agree"] = _frac(agree)
             holds[name, mode] = bool(jnp.all(agree))
         holds["bias", mode] = bool(ev[f"{mode}_max_rel_uf_bias"] < 1e-3)
         holds["stable", mode] = bool(ev[f"{mode}_frac_stable"] == 1.0)
-    pick = lambda *keys: {k: v for k, v in ev.items() if any(s in k for s in keys)}
     text = " (judged on the paper's AFC, eqs. (2)-(3) in paper mode; exact-mode AFC in evidence)"
+
+    def row(cid, source, claim, key, *evidence_keys):
+        picked = {k: v for k, v in ev.items() if any(s in k for s in evidence_keys)}
+        return _claim(cid, source, claim + text, holds[key, "paper"],
+                      holds_with_exact_afc=int(holds[key, "exact"]), **picked)
+
     return [
-        _claim("AFC_uf_to_ufd", "sec. 2.1", "AFC drives u_f to u_fd on invariant compliance" + text,
-               holds["bias", "paper"], **pick("n_gaits", "bias")),
-        _claim("periodic_stable", "sec. 3.1.1", "on invariant compliance the AFC reaches a stable periodic gait" + text,
-               holds["stable", "paper"], **pick("multiplier", "stable")),
-        _claim("D1_lambda_vs_LS", "sec. 3.1.3 (1)", "lam is reciprocally correlated with L_S "
-               "(L_Sn < L_Sn-1 => lam_n > lam_n-1)" + text, holds["D1", "paper"], **pick("D1", "dlam", "n_step")),
-        _claim("D2_xi_vs_LS", "sec. 3.1.3 (2)", "x_i is positively correlated with L_S "
-               "(L_Sn < L_Sn-1 => next x_i below its periodic value)" + text, holds["D2", "paper"],
-               **pick("D2", "dxi", "n_step")),
-        _claim("D3_uf_vs_LS", "sec. 3.1.3 (3)", "u_f is positively correlated with L_S "
-               "(L_Sn < L_Sn-1 => u_fcn < u_fd)" + text, holds["D3", "paper"], **pick("D3", "uf_minus", "n_step")),
+        row("AFC_uf_to_ufd", "sec. 2.1", "AFC drives u_f to u_fd on invariant compliance", "bias", "n_gaits", "bias"),
+        row("periodic_stable", "sec. 3.1.1", "on invariant compliance the AFC reaches a stable periodic gait",
+            "stable", "multiplier", "stable"),
+        row("D1_lambda_vs_LS", "sec. 3.1.3 (1)", "lam is reciprocally correlated with L_S "
+            "(L_Sn < L_Sn-1 => lam_n > lam_n-1)", "D1", "D1", "dlam", "n_step"),
+        row("D2_xi_vs_LS", "sec. 3.1.3 (2)", "x_i is positively correlated with L_S "
+            "(L_Sn < L_Sn-1 => next x_i below its periodic value)", "D2", "D2", "xi", "n_step"),
+        row("D3_uf_vs_LS", "sec. 3.1.3 (3)", "u_f is positively correlated with L_S "
+            "(L_Sn < L_Sn-1 => u_fcn < u_fd)", "D3", "D3", "uf_minus", "n_step"),
     ]
 
 

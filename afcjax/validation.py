@@ -47,7 +47,7 @@ def check_range(
     too_low = arr <= lo if lo_open else arr < lo
     too_high = arr >= hi if hi_open else arr > hi
     if np.any(too_low) or np.any(too_high):
-        raise ParameterError(f"{name} must be in {rng}; got {_show(arr)}")
+        raise ParameterError(f"{name} must be in {rng}; got {_show(arr, too_low | too_high)}")
 
 
 def check_choice(name: str, value: Any, choices: tuple[str, ...]) -> None:
@@ -56,8 +56,11 @@ def check_choice(name: str, value: Any, choices: tuple[str, ...]) -> None:
         raise ParameterError(f"{name} must be one of {', '.join(map(repr, choices))}; got {value!r}")
 
 
-def _show(arr: np.ndarray) -> str:
-    if arr.ndim == 0:
-        return f"{float(arr):g}"
-    bad = arr.ravel()
-    return f"array of shape {arr.shape} (min {np.nanmin(bad) if np.any(np.isfinite(bad)) else bad[0]:g}, contains {bad[~np.isfinite(bad)][:1].tolist() or 'out-of-range values'})"
+def _show(arr: np.ndarray, bad: np.ndarray | None = None) -> str:
+    """The value, or for arrays the first offending elements with their indices."""
+    if arr.size == 1:
+        return f"{float(arr.ravel()[0]):g}"
+    mask = ~np.isfinite(arr) if bad is None else bad
+    idx = np.argwhere(mask)[:3]
+    shown = ", ".join(f"[{','.join(map(str, i))}]={float(arr[tuple(i)]):g}" for i in idx)
+    return f"{shown} (array of shape {arr.shape})"

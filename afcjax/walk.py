@@ -5,11 +5,12 @@ One function simulates ONE walk (``walk``); batches are a ``vmap`` outside
 
 - touchdown: the swing foot crosses the ground surface (y = 0 over supported
   ground) after mid-swing (phase > 0.5). The crossing time is interpolated
-  linearly inside the step (theta in [0, 1]), the cycle record is taken from
-  the interpolated state, the legs swap, and the torque of the step in which
-  the event fell is corrected on the next step by (1 - theta)(tau_new -
-  tau_old), so the switch happens at the event time to first order. Both make
-  event times, and so whole walks, differentiable.
+  linearly inside the step (fraction theta in [0, 1]), the cycle record is
+  taken from the interpolated state, the legs swap, and the event step is
+  re-finished with the torque theta tau_old + (1 - theta) tau_new, so the
+  controller switches at the event time. This makes the outcome continuous
+  when an event moves across a step boundary, so event times, and whole
+  walks, are differentiable.
 - falls: status codes (``afcjax.status``); the state freezes at the first
   non-RUNNING code.
 """
@@ -89,8 +90,6 @@ class WalkCarry(NamedTuple):
     cycle_t0: Any
     cycle: Any
     foot_step: Any  # (2,) index of the footstep each foot stands on
-    tau_prev: Any
-    pending: Any
     status: Any
     command: Command
     policy_state: Any
@@ -182,8 +181,6 @@ def init_carry(params: WalkParams, policy, max_cycles: int) -> WalkCarry:
         cycle_t0=zero,
         cycle=jnp.int32(0),
         foot_step=jnp.array([0, -1], jnp.int32),
-        tau_prev=jnp.zeros(3, q.dtype),
-        pending=zero,
         status=jnp.int32(st.RUNNING),
         command=command,
         policy_state=policy_state,
@@ -202,12 +199,10 @@ def _advance(params: WalkParams, policy, cfg: SimConfig, max_cycles: int, c: Wal
     """One integration step with event handling (only meaningful while RUNNING)."""
     robot, terrain, gait = params.robot, params.terrain, params.gait
     dt = cfg.dt
-    tau = gaitlib.joint_torques(robot, gait, c.phase, c.q, c.qd)
-    tau_applied = tau + c.pending * (tau - c.tau_prev)
+    tau_old = gaitlib.joint_torques(robot, gait, c.phase, c.q, c.qd)
     feet0 = kin.foot_positions(robot, c.q)
-    q1, qd1, info = integrator.step(
-        robot, terrain, cfg, c.q, c.qd, tau_applied, _foot_coordinates(terrain, feet0, c.foot_step)
-    )
+    prepared = integrator.prepare(robot, terrain, cfg, c.q, c.qd, _foot_coordinates(terrain, feet0, c.foot_step))
+    q1, qd1, info = integrator.finish(terrain, cfg, prepared, tau_old)
     feet1 = kin.foot_positions(robot, q1)
     stance, swing = c.phase.stance, 1 - c.phase.stance
     y0, y1 = feet0[swing, 1], feet1[swing, 1]
@@ -253,6 +248,14 @@ def _advance(params: WalkParams, policy, cfg: SimConfig, max_cycles: int, c: Wal
     phase = jax.tree.map(lambda a, b: jnp.where(touchdown, a, b), new_phase, c.phase)
     cycle = c.cycle + touchdown.astype(jnp.int32)
 
+    # Redo the event step with the new gait's torques for the part after the event.
+    tau_new = gaitlib.joint_torques(robot, gait, new_phase, c.q, c.qd)
+    q1e, qd1e, info_e = integrator.finish(terrain, cfg, prepared, theta * tau_old + (1.0 - theta) * tau_new)
+    q1 = jnp.where(touchdown, q1e, q1)
+    qd1 = jnp.where(touchdown, qd1e, qd1)
+    info = jax.tree.map(lambda a, b: jnp.where(touchdown, a, b), info_e, info)
+    feet1 = kin.foot_positions(robot, q1)
+
     # Falls and completion, in priority order.
     com1, vcom1 = _com_and_velocity(robot, q1, qd1)
     t1 = (c.step + 1) * dt
@@ -286,8 +289,6 @@ def _advance(params: WalkParams, policy, cfg: SimConfig, max_cycles: int, c: Wal
         cycle_t0=cycle_t0,
         cycle=cycle,
         foot_step=jnp.where(touchdown, c.foot_step.at[swing].set(c.cycle + 1), c.foot_step),
-        tau_prev=tau_applied,
-        pending=jnp.where(touchdown, 1.0 - theta, 0.0),
         status=status,
         command=command,
         policy_state=policy_state,

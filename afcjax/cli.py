@@ -1,0 +1,165 @@
+"""Command-line interface: ``afcjax <command> ...`` (``afcjax --help``).
+
+Exit codes: 0 success, 2 bad input (nothing is written), 1 other failure.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Sequence
+
+import numpy as np
+
+from afcjax.validation import ParameterError
+
+EXIT_BAD_INPUT = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """ArgumentParser whose errors name the option and exit with code 2."""
+
+    def error(self, message: str):  # pragma: no cover - argparse calls sys.exit
+        self.print_usage(sys.stderr)
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
+
+
+def _pothole(text: str) -> tuple[float, float]:
+    """Parse START:WIDTH (m)."""
+    try:
+        start, width = (float(v) for v in text.split(":"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--pothole expects START:WIDTH in m (e.g. 1.0:0.2); got {text!r}") from None
+    return start, width
+
+
+def _add_walk(sub) -> None:
+    p = sub.add_parser(
+        "walk",
+        help="simulate one walk and print a per-cycle table",
+        description="Simulate one walk of the UABOT biped and print one row per walking cycle.",
+    )
+    g = p.add_argument_group("ground")
+    g.add_argument("--stiffness", "-k", type=float, default=48e4, help="ground stiffness k (N/m), default 48e4")
+    g.add_argument("--damping", "-c", type=float, default=100.0, help="ground damping c (N*s/m), default 100")
+    g.add_argument("--friction", type=float, default=0.8, help="Coulomb friction coefficient, default 0.8")
+    g.add_argument(
+        "--pothole", type=_pothole, action="append", default=[], metavar="START:WIDTH",
+        help="pothole from x = START m of WIDTH m (repeatable)",
+    )
+    a = p.add_argument_group("gait (fixed nominal policy)")
+    a.add_argument("--step-length", type=float, default=0.18, help="step length L_S (m), default 0.18")
+    a.add_argument("--final-com-x", type=float, default=0.10, help="CoM x_f ahead of the stance foot at touchdown (m), default 0.10")
+    a.add_argument("--com-height", type=float, default=0.40, help="CoM height (m), default 0.40")
+    a.add_argument("--clearance", type=float, default=0.04, help="swing-foot clearance (m), default 0.04")
+    a.add_argument("--initial-speed", type=float, default=0.7, help="CoM speed at the first touchdown (m/s), default 0.7")
+    s = p.add_argument_group("simulation")
+    s.add_argument("--cycles", type=int, default=30, help="walking cycles to simulate, default 30")
+    s.add_argument("--max-time", type=float, default=None, help="simulated time limit (s), default 0.5 s per cycle + 2")
+    s.add_argument("--dt", type=float, default=1e-4, help="time step (s), default 1e-4")
+    s.add_argument("--contact-model", choices=("sharp", "smooth"), default="sharp")
+    s.add_argument("--float64", action="store_true", help="simulate in float64")
+    o = p.add_argument_group("output")
+    o.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    o.add_argument("--plot", metavar="FILE.png", help="write CoM velocity per cycle and stick figures")
+    p.set_defaults(func=_cmd_walk)
+
+
+def _cmd_walk(args) -> int:
+    import contextlib
+
+    from afcjax import status as st
+    from afcjax.config import SimConfig, float64
+    from afcjax.batch import simulate
+    from afcjax.params import GaitParams, RobotParams
+    from afcjax.terrain import ground
+    from afcjax.walk import WalkParams
+
+    if args.cycles < 1 or args.cycles > 10000:
+        raise ParameterError(f"--cycles must be in [1, 10000]; got {args.cycles}")
+    if args.plot and not args.plot.lower().endswith(".png"):
+        raise ParameterError(f"--plot must name a .png file; got {args.plot!r}")
+    max_time = args.max_time if args.max_time is not None else 0.5 * args.cycles + 2.0
+    if not 0 < max_time <= 3600:
+        raise ParameterError(f"--max-time must be in (0, 3600] s; got {max_time}")
+    ctx = float64() if args.float64 else contextlib.nullcontext()
+    with ctx:
+        cfg = SimConfig(dt=args.dt, contact_model=args.contact_model)
+        terrain = ground([-1e9], [args.stiffness], [args.damping], potholes=args.pothole, friction=args.friction)
+        gait = GaitParams(
+            step_length=args.step_length, final_com_x=args.final_com_x, com_height=args.com_height,
+            clearance=args.clearance, initial_speed=args.initial_speed,
+        )
+        params = WalkParams(RobotParams(), terrain, gait).validate()
+        every = max(1, int(round(0.01 / args.dt))) if args.plot else 0
+        result = simulate(params, cfg=cfg, max_cycles=args.cycles, max_time=max_time, trajectory_every=every)
+        rows = _cycle_rows(result)
+        summary = {
+            "status": st.name(int(result.status)),
+            "cycles": int(result.cycles),
+            "time_s": float(result.time),
+            "max_penetration_m": float(result.max_penetration),
+        }
+        if args.plot:
+            from afcjax.plotting import plot_walk
+
+            plot_walk(result, params, args.dt, args.plot)
+    if args.json:
+        print(json.dumps({"summary": summary, "cycles": rows}, indent=1))
+    else:
+        print(_table(rows))
+        print(f"status: {summary['status']}, cycles: {summary['cycles']}, time: {summary['time_s']:.3f} s, "
+              f"max penetration: {summary['max_penetration_m'] * 1e3:.2f} mm")
+    return 0
+
+
+_COLUMNS = ("t", "u_i", "v_i", "x_i", "y_i", "u_f", "v_f", "x_f", "y_f", "step_length", "x_fc", "u_fd", "lam")
+
+
+def _cycle_rows(result) -> list[dict]:
+    from afcjax import status as st
+
+    n = int(result.cycles)
+    rec = result.records
+    rows = []
+    for i in range(n):
+        row = {"cycle": i + 1}
+        row.update({name: float(np.asarray(getattr(rec, name))[i]) for name in _COLUMNS})
+        row["status"] = st.name(int(np.asarray(rec.status)[i]))
+        rows.append(row)
+    return rows
+
+
+def _table(rows: list[dict]) -> str:
+    head = ["cycle", "t[s]", "u_i[m/s]", "x_i[m]", "y_i[m]", "u_f[m/s]", "v_f[m/s]", "x_f[m]", "L_S[m]", "x_fc[m]"]
+    keys = ["cycle", "t", "u_i", "x_i", "y_i", "u_f", "v_f", "x_f", "step_length", "x_fc"]
+    lines = ["  ".join(f"{h:>9}" for h in head)]
+    for r in rows:
+        lines.append("  ".join(f"{r[k]:>9d}" if k == "cycle" else f"{r[k]:>9.4f}" for k in keys))
+    return "\n".join(lines)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="afcjax",
+        description="afcjax: differentiable batch simulator of the UABOT planar biped on compliant, "
+        "discontinuous ground.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    _add_walk(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except ParameterError as exc:
+        print(f"afcjax {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,70 @@
+"""MJX throughput on the equivalent biped, for comparison with our batch simulator.
+
+``mjx_steps_per_second`` builds the same robot on a compliant plane (friction,
+condim 3, elliptic cone: the model our walking runs), starts ``batch`` copies
+standing with both feet on the ground, holds the posture with PD torques
+computed in JAX every step (as a controller would), sweeps the ground
+stiffness across the batch through ``geom_solref`` (as our sweeps vary
+parameters), and times ``jax.jit(jax.vmap(scan of mjx.step))``. Precision is
+whatever JAX is set to (float32 unless x64 is on), like our benchmarks.
+"""
+from __future__ import annotations
+
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from mujoco import mjx
+
+from afcjax import terrain as terr
+from afcjax.mjx import drop, mjcf
+from afcjax.mjx import solref as sr
+from afcjax.params import uabot
+
+
+def _standing(robot):
+    q, qd = drop.drop_state(robot)
+    q[1] -= drop.DROP_HEIGHT + 2e-4  # feet 0.2 mm into the ground
+    return q, qd
+
+
+def mjx_steps_per_second(batch: int, n_steps: int, dt: float = 1e-4, *, repeats: int = 1) -> float:
+    """Simulated steps per wall-clock second summed over the batch (batch * n_steps / s), compile excluded.
+
+    batch: parallel worlds (vmapped); n_steps: steps per world in one
+    ``lax.scan``; dt: time step (s). Grounds: k from 3e4 to 48e4 N/m across
+    the batch, c = 0.32e4 N*s/m, friction 0.8. The best of ``repeats`` timed
+    runs is returned.
+    """
+    robot = uabot()
+    terrain = terr.flat(12e4, 0.32e4)
+    built = mjcf.build(robot, terrain, dt=dt, options=mjcf.ContactOptions(condim=3, cone="elliptic"))
+    model = mjx.put_model(built.model)
+    g = built.ground_geoms[0]
+    k = np.geomspace(3e4, 48e4, batch)
+    refs, imps = sr.contact_params(k, np.full(batch, 0.32e4), built.invweight, dt)
+    dtype = model.geom_solref.dtype
+    solref = jnp.broadcast_to(model.geom_solref, (batch,) + model.geom_solref.shape).at[:, g].set(refs.astype(dtype))
+    solimp = jnp.broadcast_to(model.geom_solimp, (batch,) + model.geom_solimp.shape).at[:, g].set(imps.astype(dtype))
+    q0, qd0 = _standing(robot)
+    qpos0, qvel0 = (jnp.asarray(x, dtype) for x in mjcf.to_mujoco(q0, qd0))
+
+    def one(ref, imp):
+        m = model.replace(geom_solref=ref, geom_solimp=imp)
+        data = mjx.make_data(m).replace(qpos=qpos0, qvel=qvel0)
+
+        def body(d, _):
+            d = d.replace(ctrl=drop.hold_torque(qpos0, d.qpos, d.qvel).astype(dtype))
+            return drop.mjcf_step(m, d), None
+
+        return jax.lax.scan(body, data, None, length=n_steps)[0].qpos
+
+    run = jax.jit(jax.vmap(one))
+    jax.block_until_ready(run(solref, solimp))  # compile
+    best = np.inf
+    for _ in range(max(1, repeats)):
+        t0 = time.perf_counter()
+        jax.block_until_ready(run(solref, solimp))
+        best = min(best, time.perf_counter() - t0)
+    return batch * n_steps / best

@@ -1,0 +1,84 @@
+"""Multibody dynamics as physics: Lagrangian identities and energy conservation."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import afcjax
+from afcjax import dynamics as dyn
+from afcjax import integrator, terrain
+
+
+def _random_states(n, seed=0):
+    rng = np.random.default_rng(seed)
+    q = np.column_stack([rng.uniform(-1, 1, n), rng.uniform(0.3, 0.7, n), rng.uniform(-1.5, 1.5, (n, 4))])
+    qd = rng.normal(0, 2, (n, 6))
+    return jnp.asarray(q), jnp.asarray(qd)
+
+
+def test_mass_matrix_symmetric_positive_definite(x64):
+    robot = afcjax.RobotParams()
+    q, _ = _random_states(50)
+    M = jax.vmap(lambda qq: afcjax.mass_matrix(robot, qq))(q)
+    np.testing.assert_allclose(M, jnp.swapaxes(M, 1, 2), atol=1e-14)
+    assert float(jnp.min(jnp.linalg.eigvalsh(M))) > 0
+
+
+def test_bias_forces_match_euler_lagrange(x64):
+    """h(q, qd) = d/dt(dT/dqd) - dL/dq - M qdd terms, from autodiff of L = T - V."""
+    robot = afcjax.RobotParams()
+    q, qd = _random_states(20, seed=1)
+
+    def reference(q, qd):
+        lag = lambda q, qd: dyn.kinetic_energy(robot, q, qd) - dyn.potential_energy(robot, q)
+        mdot_qd = jax.jvp(lambda qq: afcjax.mass_matrix(robot, qq) @ qd, (q,), (qd,))[1]
+        return mdot_qd - jax.grad(lag, 0)(q, qd)
+
+    got = jax.vmap(lambda a, b: afcjax.bias_forces(robot, a, b))(q, qd)
+    want = jax.vmap(reference)(q, qd)
+    np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-10)
+
+
+def test_total_mass_and_cage_inertia(x64):
+    robot = afcjax.RobotParams()
+    q, _ = _random_states(1, seed=2)
+    M = afcjax.mass_matrix(robot, q[0])
+    assert float(M[1, 1]) == pytest.approx(6.5, rel=1e-12)  # vertical: robot mass only
+    caged = afcjax.mass_matrix(robot.replace(with_cage=True), q[0])
+    diff = np.array(caged - M)
+    assert diff[0, 0] == pytest.approx(5.8)
+    diff[0, 0] = 0.0
+    assert np.all(diff == 0.0)  # horizontal-only inertia
+
+
+def _energy_drift(ground, dt, q0, qd0, duration=1.0):
+    robot = afcjax.RobotParams()
+    cfg = afcjax.SimConfig(dt=dt)
+
+    def body(carry, _):
+        q, qd = carry
+        q1, qd1, info = integrator.step(robot, ground, cfg, q, qd, jnp.zeros(3), jnp.zeros(2))
+        return (q1, qd1), dyn.total_energy(robot, q, qd, info.spring_energy)
+
+    _, energy = jax.jit(lambda: jax.lax.scan(body, (q0, qd0), None, length=int(round(duration / dt))))()
+    return float(jnp.max(jnp.abs(energy - energy[0])) / energy[0])
+
+
+def test_energy_conserved_without_ground_damping_or_actuation(x64):
+    """Ground off (one pothole over everything), no torques: a tumbling robot in free fall."""
+    ground = terrain.ground([-1e9], [1.0], [0.0], potholes=[(-1e3, 2e3)], friction=0.0, pothole_depth=10.0)
+    q0 = jnp.array([0.0, 1.5, 0.15, -0.25, -0.2, -0.05])
+    qd0 = jnp.array([0.3, 0.5, 1.0, -1.0, 0.5, 0.2])
+    assert _energy_drift(ground, 1e-4, q0, qd0) < 1e-3
+
+
+def test_energy_conserved_with_ground_springs_and_no_damping(x64):
+    """Frictionless undamped ground (k = 48e4 N/m): the robot drops, bounces and folds.
+
+    Symplectic Euler's energy error is O(dt) and dominated by contact onsets
+    between grid points: 1.8e-2 at dt = 1e-4, 1.6e-3 at 1e-5, 3.3e-4 at 2e-6
+    (docs/model.md), so the check runs at dt = 2e-6.
+    """
+    ground = afcjax.flat_ground(48e4, 0.0, friction=0.0)
+    q0 = jnp.array([0.0, 0.62, 0.15, -0.25, -0.15, -0.25])
+    assert _energy_drift(ground, 2e-6, q0, jnp.zeros(6)) < 1e-3

@@ -1,0 +1,77 @@
+"""Integrator: convergence order in dt, and stability on every printed ground."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import afcjax
+from afcjax import integrator, terrain
+
+ROBOT = afcjax.RobotParams()
+
+
+def _posture_torques(q, qd, q_hold, gain):
+    """Joint PD holding the posture q_hold: [hip = theta_B - theta_A, knee A, knee B] (N*m)."""
+    joints = lambda x: jnp.stack([x[4] - x[2], x[3], x[5]])
+    return -gain * (joints(q) - joints(q_hold)) - 0.05 * gain * joints(qd)
+
+
+def _final_state(ground, dt, q0, qd0, duration, gain=0.0):
+    cfg = afcjax.SimConfig(dt=dt)
+
+    def body(carry, _):
+        q, qd = carry
+        tau = _posture_torques(q, qd, q0, gain)
+        q1, qd1, _ = integrator.step(ROBOT, ground, cfg, q, qd, tau, jnp.zeros(2))
+        return (q1, qd1), None
+
+    (q, qd), _ = jax.lax.scan(body, (q0, qd0), None, length=int(round(duration / dt)))
+    return jnp.concatenate([q, qd])
+
+
+def _observed_order(ground, q0, qd0, duration=0.2, gain=0.0):
+    steps = np.array([4e-4, 2e-4, 1e-4, 5e-5])
+    final = lambda h: _final_state(ground, h, q0, qd0, duration, gain)
+    reference = final(3.125e-6)
+    errors = np.array([float(jnp.linalg.norm(final(h) - reference)) for h in steps])
+    slope = np.polyfit(np.log(steps), np.log(errors), 1)[0]
+    return slope, errors
+
+
+def test_first_order_in_free_flight(x64):
+    ground = terrain.ground([-1e9], [1.0], [0.0], potholes=[(-1e3, 2e3)], pothole_depth=10.0)
+    slope, errors = _observed_order(ground, jnp.array([0.0, 1.5, 0.15, -0.25, -0.2, -0.05]),
+                                    jnp.array([0.3, 0.5, 1.0, -1.0, 0.5, 0.2]))
+    assert 0.9 < slope < 1.15, (slope, errors)
+
+
+def test_first_order_in_persistent_compliant_contact(x64):
+    """Both feet stay loaded on soft damped ground (no contact switching), posture held
+    by joint PD: the scheme's own order with the implicit contact dampers active."""
+    ground = afcjax.flat_ground(3e4, 200.0)
+    params = afcjax.WalkParams(ROBOT, ground, afcjax.GaitParams(initial_speed=0.0))
+    from afcjax.walk import initial_state
+
+    q0, _ = initial_state(params, afcjax.FixedGait().init(params)[0])
+    q0 = q0.at[1].add(-0.002)  # 2 mm into the ground: about twice the static sinkage
+    slope, errors = _observed_order(ground, q0, jnp.zeros(6).at[0].set(0.1), duration=0.1, gain=200.0)
+    assert 0.9 < slope < 1.15, (slope, errors)
+
+
+def test_posture_hold_keeps_both_feet_loaded(x64):
+    """Guard for the test above: its normal forces never drop to zero."""
+    ground = afcjax.flat_ground(3e4, 200.0)
+    params = afcjax.WalkParams(ROBOT, ground, afcjax.GaitParams(initial_speed=0.0))
+    from afcjax.walk import initial_state
+
+    q0, _ = initial_state(params, afcjax.FixedGait().init(params)[0])
+    q0 = q0.at[1].add(-0.002)
+    cfg = afcjax.SimConfig(dt=1e-4)
+
+    def body(carry, _):
+        q, qd = carry
+        q1, qd1, info = integrator.step(ROBOT, ground, cfg, q, qd, _posture_torques(q, qd, q0, 200.0), jnp.zeros(2))
+        return (q1, qd1), info.force[0::2]
+
+    _, normal = jax.lax.scan(body, (q0, jnp.zeros(6).at[0].set(0.1)), None, length=1000)
+    assert float(jnp.min(normal)) > 1.0
