@@ -80,7 +80,7 @@ def multibody_rows(n_states: int, quick: bool = False, seed: int = 0):
     rng = np.random.default_rng(seed)
     robots = _robots(quick, seed)
     per = -(-n_states // len(robots))
-    err = {"M": 0.0, "M_entry": 0.0, "h": 0.0, "kin": 0.0, "act": 0.0}
+    err = {"M": 0.0, "M_entry": 0.0, "M64": 0.0, "h": 0.0, "kin": 0.0, "act": 0.0}
     for robot in robots:
         m = mjcf.build(robot).model
         d = mujoco.MjData(m)
@@ -89,6 +89,7 @@ def multibody_rows(n_states: int, quick: bool = False, seed: int = 0):
         ours = jax.jit(lambda q, qd, tau: (dyn.mass_matrix(robot, q), dyn.bias_forces(robot, q, qd),
                                            kin.foot_positions(robot, q), kin.com_position(robot, q),
                                            dyn.generalized_actuation(tau)))
+        mass64 = jax.jit(lambda q: dyn.mass_matrix(as_float64(robot), q))
         for q, qd, tau in zip(*random_states(rng, per)):
             d.qpos[:], d.qvel[:] = mjcf.to_mujoco(q, qd)
             d.ctrl[:] = tau
@@ -99,6 +100,7 @@ def multibody_rows(n_states: int, quick: bool = False, seed: int = 0):
             err["M"] = max(err["M"], np.abs(M - Mo).max() / np.abs(M).max())
             nz = np.abs(M) > 1e-12
             err["M_entry"] = max(err["M_entry"], (np.abs(M - Mo)[nz] / np.abs(M)[nz]).max())
+            err["M64"] = max(err["M64"], np.abs(M - np.asarray(mass64(jnp.asarray(q)))).max() / np.abs(M).max())
             err["h"] = max(err["h"], np.abs(d.qfrc_bias - ho).max() / np.abs(d.qfrc_bias).max())
             kin_mj = np.concatenate([d.site_xpos[feet_site][:, [0, 2]].ravel(), d.subtree_com[hip][[0, 2]]])
             err["kin"] = max(err["kin"], np.abs(kin_mj - np.concatenate([fo.ravel(), co])).max())
@@ -107,6 +109,8 @@ def multibody_rows(n_states: int, quick: bool = False, seed: int = 0):
     return [
         row("multibody", "mass matrix vs mj_fullM, max|dM|/max|M|", err["M"], TOL_MULTIBODY,
             f"{where}; worst entry-wise relative {err['M_entry']:.2g}"),
+        row("multibody", "mass matrix, float64-array robot leaves, max|dM|/max|M|", err["M64"], TOL_MULTIBODY,
+            f"{where}; Python-float leaves round the rotational term to float32 (docs: bugs found)"),
         row("multibody", "bias forces vs qfrc_bias, max|dh|/max|h|", err["h"], TOL_MULTIBODY, where),
         row("multibody", "feet (sites) and CoM (subtree_com), m", err["kin"], TOL_KINEMATICS, where),
         row("multibody", "actuation B tau vs qfrc_actuator, N*m", err["act"], TOL_KINEMATICS, where),

@@ -1,0 +1,131 @@
+"""MuJoCo / MJX cross-check (quick size) and the pieces it is built from.
+
+mujoco is the optional extra ``afcjax[mjx]``; CI installs it, so these run there.
+"""
+import subprocess
+import sys
+
+import pytest
+
+pytest.importorskip("mujoco")
+pytest.importorskip("mujoco.mjx")
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+import afcjax  # noqa: E402
+from afcjax.mjx import checks, drop, mjcf, report, solref  # noqa: E402
+
+KEYS = {"check", "quantity", "error", "tolerance", "passed", "detail"}
+# The tolerances the docs state; a change here must be a change in docs/mjx-crosscheck.md too.
+STATED = {
+    "multibody": 1e-9,
+    "multibody-mjx": 1e-9,
+    "contact-law": 1e-6,
+    "drop": 1e-6,
+    "walk": 5e-3,
+}
+
+
+@pytest.fixture(scope="module")
+def rows():
+    return checks.run_checks(quick=True)
+
+
+def test_quick_checks_pass(rows):
+    failed = [r for r in rows if not r["passed"]]
+    assert not failed, report.format_table(failed)
+
+
+def test_rows_have_the_stated_shape_and_tolerances(rows):
+    families = {r["check"] for r in rows}
+    assert families == set(STATED)
+    for r in rows:
+        assert set(r) == KEYS
+        assert isinstance(r["error"], float) and isinstance(r["passed"], bool)
+        if "kinematics" in r["quantity"] or "CoM)" in r["quantity"] or "N*m" in r["quantity"]:
+            assert r["tolerance"] == checks.TOL_KINEMATICS
+        elif "start of step" in r["quantity"]:
+            assert r["tolerance"] == checks.TOL_EXPLICIT
+        elif "settle" in r["quantity"]:
+            assert r["tolerance"] == checks.TOL_SETTLE
+        else:
+            assert r["tolerance"] == STATED[r["check"]], r
+        if not r["quantity"].startswith("time before"):
+            assert r["error"] <= r["tolerance"], r
+
+
+def test_contact_equivalence_is_exact(rows):
+    """The solref mapping is exact: rounding-level agreement, far inside the 1 % the issue asks for."""
+    for r in rows:
+        if r["check"] in ("contact-law", "drop") and "start of step" not in r["quantity"] and "settle" not in r["quantity"]:
+            assert r["error"] < 1e-9, r
+
+
+def test_format_table_and_json(rows):
+    table = report.format_table(rows)
+    assert table.splitlines()[-1].startswith(f"{len(rows)}/{len(rows)} passed")
+    import json
+
+    back = json.loads(report.format_json(rows + [report.row("x", "y", float("inf"), 1.0)]))
+    assert back[-1]["error"] == "inf" and back[-1]["passed"] is False
+
+
+def test_state_mapping_roundtrip():
+    rng = np.random.default_rng(0)
+    q, qd = rng.normal(size=6), rng.normal(size=6)
+    qpos, qvel = mjcf.to_mujoco(q, qd)
+    q2, qd2 = mjcf.from_mujoco(qpos, qvel)
+    np.testing.assert_array_equal(q, q2)
+    np.testing.assert_array_equal(qd, qd2)
+    m = mjcf.build(afcjax.uabot()).model
+    assert [m.joint(i).name for i in range(m.njnt)] == list(mjcf.JOINTS)
+
+
+def test_xml_is_self_contained():
+    """The written MJCF reloads to the same model, with the cage as armature on x only."""
+    robot = afcjax.uabot(with_cage=True)
+    built = mjcf.build(robot, stiffness=24e4, damping=0.32e4)
+    again = mujoco.MjModel.from_xml_string(built.xml)
+    np.testing.assert_array_equal(again.geom_solref, built.model.geom_solref)
+    np.testing.assert_array_equal(again.geom_solimp, built.model.geom_solimp)
+    np.testing.assert_array_equal(again.dof_armature, [robot.cage_mass, 0, 0, 0, 0, 0])
+
+
+def test_solref_gives_our_regulariser():
+    """In the engine: R = 1/(dt c), B = 1/dt, K*imp = k/(dt c) for each contact row."""
+    robot = afcjax.uabot()
+    k, c, dt = 12e4, 1.28e4, 1e-4
+    built = mjcf.build(robot, dt=dt, stiffness=k, damping=c)
+    m, d = built.model, mujoco.MjData(built.model)
+    q, _ = drop.drop_state(robot)
+    q[1] -= drop.DROP_HEIGHT + 1e-3
+    d.qpos[:] = q
+    mujoco.mj_forward(m, d)
+    assert d.nefc == 2
+    np.testing.assert_allclose(d.efc_R[:2], 1.0 / (dt * c), rtol=1e-12)
+    np.testing.assert_allclose(d.efc_KBIP[:2, 1], 1.0 / dt, rtol=1e-12)
+    np.testing.assert_allclose(d.efc_KBIP[:2, 0] * d.efc_KBIP[:2, 2], k / (dt * c), rtol=1e-12)
+    ref, imp = solref.contact_params([k, 2 * k], [c, 2 * c], built.invweight, dt)
+    assert ref.shape == (2, 2) and imp.shape == (2, 5)
+
+
+def test_ground_units_and_potholes_become_boxes():
+    t = afcjax.ground(unit_start=[-1.0, 0.5], stiffness=[3e4, 48e4], damping=[200.0, 5.12e4], potholes=[(1.0, 0.2)])
+    segs = mjcf.ground_segments(t)
+    assert [(round(a, 9), round(b, 9)) for a, b, _, _ in segs] == [(-50.0, 0.5), (0.5, 1.0), (1.2, 50.0)]
+    built = mjcf.build(afcjax.uabot(), t)
+    solrefs = built.model.geom_solref[list(built.ground_geoms)]
+    assert solrefs[1, 0] == solrefs[2, 0] != solrefs[0, 0]
+
+
+def test_import_afcjax_does_not_import_mujoco():
+    code = "import sys; sys.modules['mujoco'] = None; import afcjax; print('ok')"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0 and "ok" in out.stdout, out.stderr
+
+
+def test_bench_runs():
+    from afcjax.mjx import mjx_steps_per_second
+
+    assert mjx_steps_per_second(batch=2, n_steps=5) > 0

@@ -1,0 +1,93 @@
+"""Bad input is rejected at the boundary with the field and its valid range; the CLI exits 2."""
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import afcjax
+from afcjax.cli import main
+
+
+@pytest.mark.parametrize(
+    "make, field",
+    [
+        (lambda: afcjax.flat_ground(-1.0, 100.0), "terrain.unit_stiffness"),
+        (lambda: afcjax.flat_ground(48e4, float("nan")), "terrain.unit_damping"),
+        (lambda: afcjax.flat_ground(48e4, 100.0, friction=-0.1), "terrain.friction"),
+        (lambda: afcjax.uabot(thigh_mass=0.0), "robot.thigh_mass"),
+        (lambda: afcjax.GaitParams(step_length=0.18, final_com_x=0.3).validate(), "gait.final_com_x"),
+        (lambda: afcjax.GaitParams(step_length=0.6, final_com_x=0.3).validate(afcjax.RobotParams()), "gait.step_length"),
+        (lambda: afcjax.SimConfig(contact_model="rigid"), "config.contact_model"),
+        (lambda: afcjax.SimConfig(dt=-1e-4), "config.dt"),
+        (lambda: afcjax.ground([0.0], [1e5], [10.0], potholes=[(1.0, 0.3), (1.2, 0.3)]), "overlap"),
+        (lambda: afcjax.ground([0.0, 1.0], [1e5], [10.0]), "unit_start, stiffness and damping"),
+    ],
+)
+def test_bad_parameters_name_the_field(make, field):
+    with pytest.raises(afcjax.ParameterError, match=field.replace(".", r"\.")) as info:
+        make()
+    message = str(info.value)
+    assert any(word in message for word in ("must", "one of", "overlap", "valid range"))
+
+
+def test_message_gives_the_valid_range():
+    with pytest.raises(afcjax.ParameterError) as info:
+        afcjax.flat_ground(-5.0, 100.0)
+    assert "(0, 1e+09] N/m" in str(info.value) and "got -5" in str(info.value)
+
+
+def test_unknown_parameter_is_rejected():
+    with pytest.raises(afcjax.ParameterError, match="unknown robot parameter"):
+        afcjax.uabot(thigh_lenght=0.3)
+
+
+def test_batched_validation_names_the_bad_element():
+    good = afcjax.WalkParams(afcjax.RobotParams(), afcjax.flat_ground(48e4, 100.0), afcjax.GaitParams())
+    batch = afcjax.broadcast(good, 3)
+    batch = batch.replace(terrain=batch.terrain.replace(unit_stiffness=np.array([[1e5], [-2.0], [1e5]])))
+    with pytest.raises(afcjax.ParameterError, match=r"\[1,0\]=-2"):
+        afcjax.simulate_batch(batch, max_cycles=1, max_time=0.01)
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["walk", "--stiffness", "-1"],
+        ["walk", "--damping", "nan"],
+        ["walk", "--step-length", "0.6"],
+        ["walk", "--contact-model", "rigid"],
+        ["walk", "--pothole", "1.0"],
+        ["walk", "--no-such-option"],
+        ["walk", "--cycles", "0"],
+    ],
+)
+def test_cli_bad_input_exits_2_and_writes_nothing(argv, tmp_path, capsys):
+    plot = tmp_path / "walk.png"
+    with pytest.raises(SystemExit) as info:
+        sys.exit(main(argv + ["--plot", str(plot)]))
+    assert info.value.code == 2
+    assert not plot.exists() and list(tmp_path.iterdir()) == []
+    out = capsys.readouterr()
+    assert out.out == ""
+    assert "error" in out.err
+
+
+def test_cli_walk_json_and_plot(tmp_path):
+    plot = tmp_path / "walk.png"
+    proc = subprocess.run(
+        [sys.executable, "-m", "afcjax.cli", "walk", "--cycles", "3", "--json", "--plot", str(plot)],
+        capture_output=True, text=True, check=True,
+    )
+    data = json.loads(proc.stdout)
+    assert data["summary"]["status"] == "completed" and len(data["cycles"]) == 3
+    assert {"u_f", "x_f", "step_length", "status"} <= set(data["cycles"][0])
+    assert plot.stat().st_size > 10_000
+    assert [p.name for p in tmp_path.iterdir()] == ["walk.png"]  # no temporary files left
+
+
+def test_cli_help_lists_commands():
+    proc = subprocess.run([sys.executable, "-m", "afcjax.cli", "--help"], capture_output=True, text=True, check=True)
+    assert "walk" in proc.stdout
