@@ -1,0 +1,111 @@
+"""Integration steps per second: afcjax's step and walking loop, and MuJoCo MJX, same batch and dt.
+
+    python benchmarks/throughput.py --batches 1 64 1024 16384 [--mjx] [--steps 2000] [--json OUT.json]
+
+Three rates per batch size (instance-steps per second, compile excluded, best of ``--repeats``):
+- ``physics``: one ``afcjax.step`` per instance per step (mass matrix by autodiff, implicit contact
+  solve, joint PD torques holding a posture on compliant ground), no walking logic;
+- ``walk``: the full walking loop (gait controller, events, records, status) of ``afcjax.walk``;
+- ``mjx``: ``mujoco.mjx.step`` on the equivalent MJCF biped (``afcjax.mjx.bench``), if ``--mjx``.
+Results are printed as a table with the device and appended as JSON if ``--json`` is given.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import afcjax
+from afcjax import integrator
+from afcjax.walk import initial_state
+
+
+def _time(fn, *args, repeats: int) -> float:
+    jax.block_until_ready(fn(*args))  # compile and warm up
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def _params(batch: int):
+    base = afcjax.WalkParams(afcjax.RobotParams(), afcjax.flat_ground(48e4, 100.0), afcjax.GaitParams())
+    params = afcjax.broadcast(base, batch)
+    k = jnp.linspace(3e4, 6e5, batch)[:, None]
+    return base, params.replace(terrain=params.terrain.replace(unit_stiffness=k))
+
+
+def physics_rate(batch: int, n_steps: int, repeats: int, dt: float = 1e-4) -> float:
+    base, params = _params(batch)
+    cfg = afcjax.SimConfig(dt=dt)
+    q0, _ = initial_state(base, afcjax.FixedGait().init(base)[0])
+    joints = lambda x: jnp.stack([x[4] - x[2], x[3], x[5]])
+
+    def one(p):
+        def body(carry, _):
+            q, qd = carry
+            tau = -200.0 * (joints(q) - joints(q0)) - 10.0 * joints(qd)
+            q1, qd1, _ = integrator.step(p.robot, p.terrain, cfg, q, qd, tau, jnp.zeros(2))
+            return (q1, qd1), None
+
+        return jax.lax.scan(body, (q0, jnp.zeros(6).at[0].set(0.1)), None, length=n_steps)[0]
+
+    fn = jax.jit(jax.vmap(one))
+    return batch * n_steps / _time(fn, params, repeats=repeats)
+
+
+def walk_rate(batch: int, n_steps: int, repeats: int, dt: float = 1e-4) -> float:
+    _, params = _params(batch)
+    cfg = afcjax.SimConfig(dt=dt)
+    fn = lambda p: afcjax.simulate_batch(p, cfg=cfg, max_cycles=1000, max_time=n_steps * dt, validate=False)
+    return batch * n_steps / _time(fn, params, repeats=repeats)
+
+
+def mjx_rate(batch: int, n_steps: int, repeats: int, dt: float = 1e-4) -> float:
+    from afcjax.mjx.bench import mjx_steps_per_second
+
+    return mjx_steps_per_second(batch, n_steps, dt=dt)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--batches", type=int, nargs="+", default=[1, 64, 1024])
+    ap.add_argument("--steps", type=int, default=2000, help="integration steps per timed call")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--mjx", action="store_true", help="also time MuJoCo MJX")
+    ap.add_argument("--skip-walk", action="store_true")
+    ap.add_argument("--json", help="append results to this JSON-lines file")
+    args = ap.parse_args()
+    device = jax.devices()[0]
+    info = {
+        "device": f"{device.platform}:{getattr(device, 'device_kind', '')}",
+        "cpu": platform.processor() or platform.machine(),
+        "jax": jax.__version__,
+        "x64": bool(jax.config.jax_enable_x64),
+        "steps": args.steps,
+    }
+    print(f"# {info}")
+    print(f"{'batch':>7} {'physics steps/s':>16} {'walk steps/s':>14} {'mjx steps/s':>13} {'physics/mjx':>12}")
+    rows = []
+    for b in args.batches:
+        row = {"batch": b, "physics": physics_rate(b, args.steps, args.repeats)}
+        row["walk"] = None if args.skip_walk else walk_rate(b, args.steps, args.repeats)
+        row["mjx"] = mjx_rate(b, args.steps, args.repeats) if args.mjx else None
+        ratio = row["physics"] / row["mjx"] if row["mjx"] else float("nan")
+        fmt = lambda v: f"{v:.3g}" if v else "-"
+        print(f"{b:>7} {fmt(row['physics']):>16} {fmt(row['walk']):>14} {fmt(row['mjx']):>13} {ratio:>12.3g}", flush=True)
+        rows.append(row)
+    if args.json:
+        with open(args.json, "a") as fh:
+            fh.write(json.dumps({**info, "rows": rows}) + "\n")
+
+
+if __name__ == "__main__":
+    main()
