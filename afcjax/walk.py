@@ -257,7 +257,7 @@ def _advance(params: WalkParams, policy, cfg: SimConfig, max_cycles: int, c: Wal
     feet1 = kin.foot_positions(robot, q1)
 
     # Falls and completion, in priority order.
-    com1, vcom1 = _com_and_velocity(robot, q1, qd1)
+    _, vcom1 = _com_and_velocity(robot, q1, qd1)
     t1 = (c.step + 1) * dt
     finite = jnp.all(jnp.isfinite(q1)) & jnp.all(jnp.isfinite(qd1))
     cycle_t0 = jnp.where(touchdown, t_e, c.cycle_t0)
@@ -296,10 +296,11 @@ def _advance(params: WalkParams, policy, cfg: SimConfig, max_cycles: int, c: Wal
         max_penetration=jnp.maximum(c.max_penetration, jnp.max(info.penetration)),
     )
     # A fall freezes the last good state (a NaN never leaks into the carry).
-    frozen = c._replace(status=status, step=c.step + 1)
-    keep = lambda new, old: jnp.where(fell, old, new)
-    small = {f: keep(getattr(advanced, f), getattr(frozen, f)) for f in ("q", "qd", "max_penetration")}
-    return advanced._replace(**small)
+    return advanced._replace(
+        q=jnp.where(fell, c.q, q1),
+        qd=jnp.where(fell, c.qd, qd1),
+        max_penetration=jnp.where(fell, c.max_penetration, advanced.max_penetration),
+    )
 
 
 def walk(
