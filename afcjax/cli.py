@@ -139,6 +139,29 @@ def _table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def _add_mjx_check(sub) -> None:
+    p = sub.add_parser(
+        "mjx-check",
+        help="cross-check dynamics and contact against MuJoCo / MJX (needs afcjax[mjx])",
+        description="Compare mass matrix, bias forces, contact forces, drop tests on the Table 3 x 4 grounds "
+        "and an open-loop walking replay against MuJoCo and MJX; print each quantity, its error and tolerance.",
+    )
+    p.add_argument("--json", action="store_true", help="print JSON rows instead of a table")
+    p.add_argument("--quick", action="store_true", help="the small CI version (fewer states and grounds)")
+    p.set_defaults(func=_cmd_mjx_check)
+
+
+def _cmd_mjx_check(args) -> int:
+    try:
+        from afcjax import mjx as mjx_checks
+    except ImportError as exc:
+        print(f"afcjax mjx-check: MuJoCo is not installed ({exc}); pip install 'afcjax[mjx]'", file=sys.stderr)
+        return 1
+    rows = mjx_checks.run_checks(quick=args.quick)
+    print(mjx_checks.format_json(rows) if args.json else mjx_checks.format_table(rows))
+    return 0 if all(r["passed"] for r in rows) else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="afcjax",
@@ -148,6 +171,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     _add_walk(sub)
+    _add_mjx_check(sub)
     return parser
 
 

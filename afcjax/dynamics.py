@@ -21,12 +21,14 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from afcjax import kinematics as kin
 from afcjax.params import RobotParams
 
+# NumPy constants (not jnp): they take the dtype of the traced values they meet, so float64 stays float64.
 # Angular Jacobians: link absolute angles [thigh A, shank A, thigh B, shank B] w.r.t. q.
-_ANGLE_JACOBIAN = jnp.array(
+_ANGLE_JACOBIAN = np.array(
     [
         [0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
         [0.0, 0.0, 1.0, 1.0, 0.0, 0.0],
@@ -35,7 +37,7 @@ _ANGLE_JACOBIAN = jnp.array(
     ]
 )
 # Joint-to-generalised-force map B (6, 3): columns hip (theta_B - theta_A), knee A, knee B.
-ACTUATION = jnp.array(
+ACTUATION = np.array(
     [
         [0.0, 0.0, 0.0],
         [0.0, 0.0, 0.0],

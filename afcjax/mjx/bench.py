@@ -4,9 +4,10 @@
 condim 3, elliptic cone: the model our walking runs), starts ``batch`` copies
 standing with both feet on the ground, holds the posture with PD torques
 computed in JAX every step (as a controller would), sweeps the ground
-stiffness across the batch through ``geom_solref`` (as our sweeps vary
-parameters), and times ``jax.jit(jax.vmap(scan of mjx.step))``. Precision is
-whatever JAX is set to (float32 unless x64 is on), like our benchmarks.
+stiffness across the batch through ``geom_solref`` (as
+benchmarks/throughput.py sweeps ``unit_stiffness``: k = linspace(3e4, 6e5),
+c = 100 N*s/m) and times ``jax.jit(jax.vmap(scan of mjx.step))``. Precision
+is whatever JAX is set to (float32 unless x64 is on), like our benchmarks.
 """
 from __future__ import annotations
 
@@ -33,17 +34,17 @@ def mjx_steps_per_second(batch: int, n_steps: int, dt: float = 1e-4, *, repeats:
     """Simulated steps per wall-clock second summed over the batch (batch * n_steps / s), compile excluded.
 
     batch: parallel worlds (vmapped); n_steps: steps per world in one
-    ``lax.scan``; dt: time step (s). Grounds: k from 3e4 to 48e4 N/m across
-    the batch, c = 0.32e4 N*s/m, friction 0.8. The best of ``repeats`` timed
-    runs is returned.
+    ``lax.scan``; dt: time step (s). Grounds: k = linspace(3e4, 6e5) N/m
+    across the batch, c = 100 N*s/m, friction 0.8. The best of ``repeats``
+    timed runs is returned.
     """
     robot = uabot()
-    terrain = terr.flat(12e4, 0.32e4)
+    terrain = terr.flat(48e4, 100.0)
     built = mjcf.build(robot, terrain, dt=dt, options=mjcf.ContactOptions(condim=3, cone="elliptic"))
     model = mjx.put_model(built.model)
     g = built.ground_geoms[0]
-    k = np.geomspace(3e4, 48e4, batch)
-    refs, imps = sr.contact_params(k, np.full(batch, 0.32e4), built.invweight, dt)
+    k = np.linspace(3e4, 6e5, batch)
+    refs, imps = sr.contact_params(k, np.full(batch, 100.0), built.invweight, dt)
     dtype = model.geom_solref.dtype
     solref = jnp.broadcast_to(model.geom_solref, (batch,) + model.geom_solref.shape).at[:, g].set(refs.astype(dtype))
     solimp = jnp.broadcast_to(model.geom_solimp, (batch,) + model.geom_solimp.shape).at[:, g].set(imps.astype(dtype))
@@ -56,7 +57,7 @@ def mjx_steps_per_second(batch: int, n_steps: int, dt: float = 1e-4, *, repeats:
 
         def body(d, _):
             d = d.replace(ctrl=drop.hold_torque(qpos0, d.qpos, d.qvel).astype(dtype))
-            return drop.mjcf_step(m, d), None
+            return drop.mjx_step(m, d), None
 
         return jax.lax.scan(body, data, None, length=n_steps)[0].qpos
 

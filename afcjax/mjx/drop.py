@@ -79,12 +79,10 @@ def ours(robot: RobotParams, k, c, n_steps: int, dt: float = 1e-4) -> Series:
     q0, qd0 = (jnp.asarray(x) for x in drop_state(robot))
     cfg = SimConfig(dt=dt)
 
+    base = terr.flat(1e5, 1e3, friction=0.0, tangential_damping=0.0)
+
     def one(k1, c1):
-        ground = terr.Terrain(
-            unit_start=jnp.array([-1e9]), unit_stiffness=k1[None], unit_damping=c1[None],
-            pothole_start=jnp.zeros((0,)), pothole_end=jnp.zeros((0,)),
-            friction=jnp.asarray(0.0), tangential_damping=jnp.asarray(0.0),
-        )
+        ground = base.replace(unit_stiffness=k1[None], unit_damping=c1[None])
 
         def body(state, _):
             q, qd = state
@@ -118,7 +116,7 @@ def mjx_drop(robot: RobotParams, k, c, n_steps: int, dt: float = 1e-4, form: str
         data = mjx.make_data(m).replace(qpos=qpos0, qvel=qvel0)
 
         def body(d, _):
-            d = mjcf_step(m, d.replace(ctrl=hold_torque(q_ref, d.qpos, d.qvel)))
+            d = mjx_step(m, d.replace(ctrl=hold_torque(q_ref, d.qpos, d.qvel)))
             y, vy = _com_y(robot, d.qpos, d.qvel)
             pen = -kin.foot_positions(robot, d.qpos)[:, 1]
             return d, (d.qfrc_constraint[1], pen, y, vy)
@@ -150,7 +148,7 @@ def c_drop(robot: RobotParams, k: float, c: float, n_steps: int, dt: float = 1e-
     return Series(np.array(force)[None], np.asarray(pen)[None], np.asarray(y)[None], np.asarray(vy)[None])
 
 
-def mjcf_step(m, d):
+def mjx_step(m, d):
     """``mjx.step`` with the carry's dtypes kept (x64 turns some int32 tendon fields into int64)."""
     return jax.tree.map(lambda new, old: new.astype(old.dtype), mjx.step(m, d), d)
 

@@ -3,7 +3,8 @@
 Tree (MuJoCo z = our y; the model lives in the x-z plane)::
 
     world
-      ground unit geoms (plane, or boxes per unit with potholes cut out)
+      ground unit geoms (one plane for a single unit without potholes, else a box
+    per unit and per piece between potholes)
       hip            slide x (armature = cage mass if robot.with_cage), slide z; point mass
         thigh_A      hinge hip_A,  axis (0,-1,0): counter-clockwise in the x-z plane = our theta
           shank_A    hinge knee_A, axis (0,-1,0) at the knee: our psi (relative)
@@ -79,7 +80,8 @@ def ground_segments(terrain: Terrain | None):
     segments = []
     for i, (lo, k, c) in enumerate(zip(starts, ks, cs)):
         hi = starts[i + 1] if i + 1 < starts.size else np.inf
-        lo, hi = max(lo, -GROUND_EXTENT), min(hi, GROUND_EXTENT)
+        lo = -GROUND_EXTENT if i == 0 else max(lo, -GROUND_EXTENT)  # the first unit also covers x < its start
+        hi = min(hi, GROUND_EXTENT)
         pieces = [(lo, hi)]
         for a, b in holes:
             pieces = [p for x0, x1 in pieces for p in ((x0, min(x1, a)), (max(x0, b), x1))]
@@ -116,7 +118,7 @@ def _leg(robot: RobotParams, side: str, condim: int) -> str:
 def _ground(segments, params, friction: float, condim: int) -> str:
     z = -FOOT_RADIUS
     common = f'contype="0" conaffinity="1" condim="{condim}" priority="1" friction="{_f(friction)} 0 0"'
-    if segments is None:
+    if segments is None or (len(segments) == 1 and segments[0][0] <= -GROUND_EXTENT and segments[0][1] >= GROUND_EXTENT):
         ref, imp = params[0]
         return f'    <geom name="ground_0" type="plane" size="0 0 1" pos="0 0 {_f(z)}" {common} solref="{_vec(*ref)}" solimp="{_vec(*imp)}"/>'
     rows = []

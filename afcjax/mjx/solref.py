@@ -62,7 +62,3 @@ def impratio(c, c_t):
     """MuJoCo opt.impratio giving elliptic friction rows the tangential damping ``c_t`` on a ground of damping ``c``."""
     return float(c_t) / float(c)
 
-
-def expected_force(k, c, penetration, rate):
-    """Our Kelvin-Voigt normal force max(0, k d + c d_dot) (N); ``rate`` = d_dot (m/s, positive sinking)."""
-    return np.maximum(0.0, k * penetration + c * rate)
