@@ -68,9 +68,7 @@ def simulate(
     validate: bool = True,
 ) -> WalkResult:
     """Validate ``params`` and run one jitted walk (see ``afcjax.walk.walk``)."""
-    if validate:
-        params.validate()
-    return _walk_one(params, policy, cfg, max_cycles, float(max_time), trajectory_every)
+    return _run(_walk_one, params, policy, cfg, max_cycles, max_time, trajectory_every, validate)
 
 
 def simulate_batch(
@@ -90,6 +88,10 @@ def simulate_batch(
     others are unaffected.
     """
     batch_size(params)
+    return _run(_walk_many, params, policy, cfg, max_cycles, max_time, trajectory_every, validate)
+
+
+def _run(jitted, params, policy, cfg, max_cycles, max_time, trajectory_every, validate) -> WalkResult:
     if validate:
         params.validate()
-    return _walk_many(params, policy, cfg, max_cycles, float(max_time), trajectory_every)
+    return jitted(params, policy, cfg, max_cycles, float(max_time), trajectory_every)

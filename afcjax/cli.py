@@ -103,7 +103,7 @@ def _cmd_walk(args) -> int:
         if args.plot:
             from afcjax.plotting import plot_walk
 
-            plot_walk(result, params, args.dt, args.plot)
+            plot_walk(result, params, args.plot)
     if args.json:
         print(json.dumps({"summary": summary, "cycles": rows}, indent=1))
     else:

@@ -40,11 +40,6 @@ def link_angles(q):
     return jnp.stack([q[2], q[2] + q[3], q[4], q[4] + q[5]])
 
 
-def hip_position(q):
-    """Hip position (2,) in m."""
-    return q[:2]
-
-
 def knee_positions(robot: RobotParams, q):
     """Knee positions (2, 2): rows leg A, leg B (m)."""
     hip = q[:2]
@@ -91,12 +86,6 @@ def com_position(robot: RobotParams, q):
     """Whole-robot CoM (2,) in m (the cage is not part of the CoM)."""
     m = link_masses(robot)
     return jnp.sum(m[:, None] * link_com_positions(robot, q), axis=0) / jnp.sum(m)
-
-
-def leg_reach(robot: RobotParams, psi):
-    """Hip-to-foot distance (m) of a leg with knee angle ``psi`` (law of cosines)."""
-    l1, l2 = robot.thigh_length, robot.shank_length
-    return jnp.sqrt(l1**2 + l2**2 + 2.0 * l1 * l2 * jnp.cos(psi))
 
 
 def leg_inverse_kinematics(robot: RobotParams, offset):

@@ -45,7 +45,7 @@ def draw_terrain(ax, terrain: Terrain, x_min: float, x_max: float) -> None:
                 ax.axvline(s, color="0.7", lw=0.5, ls=":")
 
 
-def plot_walk(result, params, dt: float, path: str, title: str = "") -> None:
+def plot_walk(result, params, path: str, title: str = "") -> None:
     """Write a two-panel PNG: u_i / u_f per cycle, and stick figures along the walk.
 
     ``result`` is a single (unbatched) ``WalkResult`` with a trajectory.

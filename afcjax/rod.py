@@ -186,6 +186,17 @@ def _lambda_root(u_f, v_i, u_i, x_i, x_f, y_i, g):
     return _safe_div(target - r0, slope), (u_f >= 0) & (slope != 0)
 
 
+def _clipped_root(speed, target, root, exists, lo, hi, deriv_tol):
+    """(value, status) of a closed-form root of speed(value) = target, clipped to [lo, hi].
+
+    Without a root, the end of [lo, hi] whose speed is nearest to ``target``.
+    """
+    nearest = jnp.where(jnp.abs(speed(lo) - target) <= jnp.abs(speed(hi) - target), lo, hi)
+    value = jnp.where(exists, jnp.clip(root, lo, hi), nearest)
+    small = jnp.abs(jax.grad(speed)(value)) < deriv_tol
+    return value, _status(~exists, small, exists & (value != root))
+
+
 def identify_lambda_closed_form(u_f, v_i, u_i, x_i, x_f, y_i, *, g=G, lam_min=-1.0, lam_max=1.0, deriv_tol=1e-6):
     """Exact eq. (2) in closed form: (lam, status), lam = (beta^2 - beta_t^2)/(beta^2 - sigma), clipped.
 
@@ -195,10 +206,7 @@ def identify_lambda_closed_form(u_f, v_i, u_i, x_i, x_f, y_i, *, g=G, lam_min=-1
     u_f, v_i, u_i, x_i, x_f, y_i, lam_min, lam_max = _floats(u_f, v_i, u_i, x_i, x_f, y_i, lam_min, lam_max)
     root, exists = _lambda_root(u_f, v_i, u_i, x_i, x_f, y_i, g)
     speed = lambda lam: rod_velocity(lam, v_i, u_i, x_i, x_f, y_i, g=g)
-    nearest = jnp.where(jnp.abs(speed(lam_min) - u_f) <= jnp.abs(speed(lam_max) - u_f), lam_min, lam_max)
-    lam = jnp.where(exists, jnp.clip(root, lam_min, lam_max), nearest)
-    small = jnp.abs(jax.grad(speed)(lam)) < deriv_tol
-    return lam, _status(~exists, small, exists & (lam != root))
+    return _clipped_root(speed, u_f, root, exists, lam_min, lam_max, deriv_tol)
 
 
 def identify_lambda(
@@ -251,10 +259,7 @@ def touchdown_position_closed_form(lam, v, u, x_i, y, u_fd, *, g=G, x_min=0.0, x
     lam, v, u, x_i, y, u_fd, x_min, x_max = _floats(lam, v, u, x_i, y, u_fd, x_min, x_max)
     root, exists = _touchdown_root(lam, v, u, x_i, y, u_fd, g)
     speed = lambda x: rod_velocity(lam, v, u, x_i, x, y, g=g)
-    nearest = jnp.where(jnp.abs(speed(x_min) - u_fd) <= jnp.abs(speed(x_max) - u_fd), x_min, x_max)
-    x = jnp.where(exists, jnp.clip(root, x_min, x_max), nearest)
-    small = jnp.abs(jax.grad(speed)(x)) < deriv_tol
-    return x, _status(~exists, small, exists & (x != root))
+    return _clipped_root(speed, u_fd, root, exists, x_min, x_max, deriv_tol)
 
 
 def touchdown_position(

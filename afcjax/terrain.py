@@ -144,9 +144,6 @@ def ground(
     return t.validate()
 
 
-def _logistic(z):
-    return jax.nn.sigmoid(z)
-
 
 def unit_properties(terrain: Terrain, coord, smooth: bool):
     """(k, c) of the ground unit at ``coord`` (x in m, or step index).
@@ -157,7 +154,7 @@ def unit_properties(terrain: Terrain, coord, smooth: bool):
     """
     k, c, s = terrain.unit_stiffness, terrain.unit_damping, terrain.unit_start
     if smooth and terrain.basis == "x":
-        w = _logistic((coord - s[1:]) / terrain.smooth_length)
+        w = jax.nn.sigmoid((coord - s[1:]) / terrain.smooth_length)
         return k[0] + jnp.sum(w * jnp.diff(k)), c[0] + jnp.sum(w * jnp.diff(c))
     idx = jnp.clip(jnp.sum(coord >= s) - 1, 0, s.shape[0] - 1)
     return k[idx], c[idx]
@@ -167,7 +164,7 @@ def support(terrain: Terrain, x, smooth: bool):
     """1 where the ground supports a foot at ``x`` (m), 0 over a pothole; smooth blend optional."""
     lo, hi = terrain.pothole_start, terrain.pothole_end
     if smooth:
-        inside = _logistic((x - lo) / terrain.smooth_length) * _logistic((hi - x) / terrain.smooth_length)
+        inside = jax.nn.sigmoid((x - lo) / terrain.smooth_length) * jax.nn.sigmoid((hi - x) / terrain.smooth_length)
         return jnp.prod(1.0 - inside)
     inside = (x >= lo) & (x < hi)
     return 1.0 - jnp.any(inside).astype(jnp.result_type(x))
