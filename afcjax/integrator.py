@@ -25,7 +25,7 @@ import jax.numpy as jnp
 from afcjax import contact
 from afcjax import dynamics as dyn
 from afcjax.config import SimConfig
-from afcjax.linalg import cholesky, cholesky_solve
+from afcjax.linalg import cholesky, cholesky_solve, matmul, matvec
 from afcjax.params import RobotParams
 from afcjax.terrain import Terrain
 
@@ -63,7 +63,7 @@ def prepare(robot: RobotParams, terrain: Terrain, cfg: SimConfig, q, qd, foot_co
     sol = cholesky_solve(chol, rhs)  # (6, 5): M^-1 [-h | J^T]
     minv_jt = sol[:, 1:]
     ground = contact.ground_state(robot, terrain, cfg, q, foot_coord)
-    return Prepared(q, qd, chol, sol[:, 0], minv_jt, jac, jac @ minv_jt, ground)
+    return Prepared(q, qd, chol, sol[:, 0], minv_jt, jac, matmul(jac, minv_jt), ground)
 
 
 def finish(terrain: Terrain, cfg: SimConfig, pre: Prepared, tau):
@@ -75,8 +75,8 @@ def finish(terrain: Terrain, cfg: SimConfig, pre: Prepared, tau):
     accel = pre.free_accel + cholesky_solve(pre.chol, dyn.generalized_actuation(tau))
     v_free = pre.qd + dt * accel
     d, gate, k, c = pre.ground
-    impulse = contact.contact_impulses(cfg, terrain, pre.delassus, pre.jac @ v_free, d, gate, k, c)
-    qd_next = v_free + pre.minv_jt @ impulse
+    impulse = contact.contact_impulses(cfg, terrain, pre.delassus, matvec(pre.jac, v_free), d, gate, k, c)
+    qd_next = v_free + matvec(pre.minv_jt, impulse)
     q_next = pre.q + dt * qd_next
     return q_next, qd_next, StepInfo(impulse / dt, d * (gate > 0), contact.spring_energy(d, gate, k))
 

@@ -4,6 +4,8 @@
 surrounding element-wise work nor batch cheaply for 6x6 matrices. These
 routines unroll over the (static) matrix size, so under ``vmap`` every
 operation is an element-wise op across the batch and XLA fuses the whole step.
+``matmul`` / ``matvec`` do the same for tiny products: on the CPU a vmapped
+4x6 @ 6x4 ``dot_general`` costs about 3x the broadcast-and-sum form.
 """
 from __future__ import annotations
 
@@ -57,3 +59,13 @@ def lu_solve_nopivot(a, b):
     for i in reversed(range(n)):
         x[i] = (r[i] - sum(m[i][j] * x[j] for j in range(i + 1, n))) / m[i][i]
     return jnp.stack(x)
+
+
+def matmul(a, b):
+    """a (n, k) @ b (k, m) as broadcast multiply-and-sum (fuses under vmap, unlike dot_general)."""
+    return jnp.sum(a[:, :, None] * b[None, :, :], axis=1)
+
+
+def matvec(a, x):
+    """a (n, k) @ x (k,) as broadcast multiply-and-sum."""
+    return jnp.sum(a * x[None, :], axis=1)

@@ -275,7 +275,7 @@ def _advance(params: WalkParams, policy, cfg: SimConfig, max_cycles: int, c: Wal
         status = jnp.where(cond, jnp.int32(code), status)
     fell = (status != st.RUNNING) & (status != st.COMPLETED)
 
-    write = touchdown & ~fell
+    write = touchdown & ~fell & (c.status == st.RUNNING)
     row = jnp.minimum(c.cycle, max_cycles - 1)
     record = record._replace(status=status)
     records = jax.tree.map(lambda buf, v: buf.at[row].set(jnp.where(write, v, buf[row])), c.records, record)
@@ -326,7 +326,9 @@ def walk(
         def body(c, _):
             running = c.status == st.RUNNING
             new = _advance(params, policy, cfg, max_cycles, c)
-            return jax.tree.map(lambda a, b: jnp.where(running, a, b), new, c), None
+            # Records are written only while running (inside _advance): no per-step select of the buffers.
+            held = jax.tree.map(lambda a, b: jnp.where(running, a, b), new._replace(records=()), c._replace(records=()))
+            return held._replace(records=new.records), None
 
         return jax.lax.scan(body, carry, None, length=chunk)[0]
 

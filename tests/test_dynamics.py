@@ -7,6 +7,7 @@ import pytest
 import afcjax
 from afcjax import dynamics as dyn
 from afcjax import integrator, terrain
+from afcjax import kinematics as kin
 
 
 def _random_states(n, seed=0):
@@ -14,6 +15,34 @@ def _random_states(n, seed=0):
     q = np.column_stack([rng.uniform(-1, 1, n), rng.uniform(0.3, 0.7, n), rng.uniform(-1.5, 1.5, (n, 4))])
     qd = rng.normal(0, 2, (n, 6))
     return jnp.asarray(q), jnp.asarray(qd)
+
+
+def _mass_matrix_autodiff(robot, q):
+    """Reference M = sum_k m_k J_k^T J_k + I_k a_k a_k^T (+ cage), J_k by forward-mode autodiff."""
+    jac = dyn.com_jacobians(robot, q)
+    m = kin.link_masses(robot)
+    angles = jax.jacfwd(kin.link_angles)(q)  # (4, 6)
+    inertia = jnp.stack([robot.thigh_inertia, robot.shank_inertia] * 2)
+    M = jnp.einsum("k,kai,kaj->ij", m, jac, jac) + jnp.einsum("k,ki,kj->ij", inertia, angles, angles)
+    return M.at[0, 0].add(robot.cage_mass if robot.with_cage else 0.0)
+
+
+def _bias_autodiff(robot, q, qd):
+    """Reference h = sum_k m_k J_k^T (Jdot_k qd - g), Jdot_k qd by jvp of jvp."""
+    pos = lambda qq: kin.link_com_positions(robot, qq)
+    _, accel = jax.jvp(lambda qq: jax.jvp(pos, (qq,), (qd,))[1], (q,), (qd,))
+    gravity = jnp.array([0.0, -robot.gravity])
+    return jnp.einsum("k,kai,ka->i", kin.link_masses(robot), dyn.com_jacobians(robot, q), accel - gravity)
+
+
+@pytest.mark.parametrize("with_cage", [False, True])
+def test_closed_form_terms_match_autodiff_of_the_kinematics(x64, with_cage):
+    robot = afcjax.RobotParams(thigh_com=0.11, shank_com=0.14, with_cage=with_cage)
+    q, qd = _random_states(50, seed=3)
+    M = jax.vmap(lambda a: afcjax.mass_matrix(robot, a))(q)
+    np.testing.assert_allclose(M, jax.vmap(lambda a: _mass_matrix_autodiff(robot, a))(q), rtol=1e-12, atol=1e-12)
+    h = jax.vmap(lambda a, b: afcjax.bias_forces(robot, a, b))(q, qd)
+    np.testing.assert_allclose(h, jax.vmap(lambda a, b: _bias_autodiff(robot, a, b))(q, qd), rtol=1e-12, atol=1e-10)
 
 
 def test_mass_matrix_symmetric_positive_definite(x64):
@@ -82,3 +111,8 @@ def test_energy_conserved_with_ground_springs_and_no_damping(x64):
     ground = afcjax.flat_ground(48e4, 0.0, friction=0.0)
     q0 = jnp.array([0.0, 0.62, 0.15, -0.25, -0.15, -0.25])
     assert _energy_drift(ground, 2e-6, q0, jnp.zeros(6)) < 1e-3
+
+
+def test_generalized_actuation_is_the_actuation_map():
+    tau = jnp.array([1.5, -2.0, 0.7])
+    np.testing.assert_allclose(dyn.generalized_actuation(tau), dyn.ACTUATION @ tau, rtol=1e-7)
