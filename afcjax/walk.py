@@ -49,6 +49,8 @@ class WalkParams:
         self.robot.validate()
         self.terrain.validate()
         self.gait.validate(self.robot)
+        if hasattr(self.policy, "validate"):
+            self.policy.validate()
         return self
 
 
