@@ -11,6 +11,7 @@ from typing import Sequence
 
 import numpy as np
 
+from afcjax import sweep_cli
 from afcjax.validation import ParameterError
 
 EXIT_BAD_INPUT = 2
@@ -172,6 +173,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
     _add_walk(sub)
     _add_mjx_check(sub)
+    sweep_cli.add_parsers(sub)  # sweep, map
     return parser
 
 

@@ -1,0 +1,60 @@
+"""A plain-text progress line for long batch runs (no dependencies).
+
+On a terminal the line is redrawn in place (``\\r``); otherwise one line is
+printed per update, so logs stay readable.
+"""
+from __future__ import annotations
+
+import sys
+import time
+from typing import TextIO
+
+
+def _clock(seconds: float) -> str:
+    seconds = int(round(seconds))
+    return f"{seconds // 3600:d}:{seconds // 60 % 60:02d}:{seconds % 60:02d}"
+
+
+class Progress:
+    """Counts finished items out of ``total``; ``update(n)`` after each batch, ``close()`` at the end.
+
+    Rates and the ETA use only the items done in this session (``done`` at
+    construction counts items finished earlier, e.g. by a resumed run).
+    """
+
+    def __init__(self, total: int, done: int = 0, label: str = "walks", stream: TextIO = sys.stderr, width: int = 30):
+        self.total, self.done, self.label, self.stream, self.width = total, done, label, stream, width
+        self._start_done = done
+        self._t0 = time.perf_counter()
+        self._tty = stream.isatty()
+        self._draw()
+
+    @property
+    def elapsed(self) -> float:
+        return time.perf_counter() - self._t0
+
+    @property
+    def rate(self) -> float:
+        """Items per second finished in this session."""
+        return (self.done - self._start_done) / max(self.elapsed, 1e-9)
+
+    def update(self, n: int) -> None:
+        self.done += n
+        self._draw()
+
+    def close(self) -> None:
+        if self._tty:
+            self.stream.write("\n")
+            self.stream.flush()
+
+    def _draw(self) -> None:
+        frac = self.done / self.total if self.total else 1.0
+        bar = "#" * int(round(frac * self.width))
+        rate = self.rate
+        eta = _clock((self.total - self.done) / rate) if rate > 0 else "?"
+        line = (
+            f"[{bar:<{self.width}}] {self.done}/{self.total} {self.label} {frac:6.1%}  "
+            f"{rate:.2f} {self.label}/s  elapsed {_clock(self.elapsed)}  ETA {eta}"
+        )
+        self.stream.write(("\r" + line) if self._tty else line + "\n")
+        self.stream.flush()

@@ -1,0 +1,88 @@
+"""``afcjax sweep`` and ``afcjax map``: argument definitions and handlers (registered by ``afcjax.cli``).
+
+Spec and input errors raise ``ParameterError`` before any work; ``afcjax.cli``
+turns them into exit code 2.
+"""
+from __future__ import annotations
+
+import os
+import sys
+
+from afcjax.validation import ParameterError
+
+
+def add_parsers(sub) -> None:
+    """Add the ``sweep`` and ``map`` subcommands to an argparse subparsers object."""
+    p = sub.add_parser(
+        "sweep",
+        help="run a TOML sweep spec (grids, Monte Carlo) into a Parquet dataset",
+        description="Run every walk of a sweep spec (sweeps/*.toml, docs/sweeps.md) in fixed-size jitted "
+        "chunks and write one Parquet row per walk under OUT/results plus OUT/manifest.json.",
+    )
+    p.add_argument("spec", metavar="SPEC.toml", help="sweep spec file")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder (manifest.json, results/)")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted sweep in DIR (same spec)")
+    p.add_argument("--chunk-size", type=int, default=None, metavar="N",
+                   help="walks per compiled call (default: all walks up to 256, a multiple of the devices)")
+    p.add_argument("--max-walks", type=int, default=None, metavar="N", help="run only the first N walks")
+    p.set_defaults(func=_cmd_sweep)
+
+    m = sub.add_parser(
+        "map",
+        help="stability maps (heatmaps per cell) and a summary table from a sweep folder",
+        description="Aggregate a sweep's rows over two axes (and an optional facet) into a heatmap PNG "
+        "with annotated cells and a summary table (Markdown on stdout, CSV next to the PNG).",
+    )
+    m.add_argument("dir", metavar="DIR", help="sweep output folder")
+    m.add_argument("--x", required=True, help="column on the x axis (a path, or an alias such as k, c, x_fc)")
+    m.add_argument("--y", required=True, help="column on the y axis")
+    m.add_argument("--facet", default=None, help="one panel per value of this column (e.g. strategy)")
+    m.add_argument("--metric", default="success",
+                   help="'success' (probability with Wilson interval) or a numeric column (mean), default success")
+    m.add_argument("--bins", type=int, default=6, help="bins per continuous axis (random draws), default 6")
+    m.add_argument("--ci", action="store_true", help="annotate cells with the 95%% Wilson interval")
+    m.add_argument("--out", required=True, metavar="FILE.png", help="figure to write")
+    m.add_argument("--table", default=None, metavar="FILE.csv|FILE.md",
+                   help="summary table file (default: FILE.csv next to the PNG)")
+    m.set_defaults(func=_cmd_map)
+
+
+def _cmd_sweep(args) -> int:
+    from afcjax import sweep_run, sweep_spec
+
+    if args.chunk_size is not None and args.chunk_size < 1:
+        raise ParameterError(f"--chunk-size must be >= 1; got {args.chunk_size}")
+    if args.max_walks is not None and args.max_walks < 1:
+        raise ParameterError(f"--max-walks must be >= 1; got {args.max_walks}")
+    spec = sweep_spec.load(args.spec)
+    manifest = sweep_run.run_sweep(
+        spec, args.out, chunk_size=args.chunk_size, max_walks=args.max_walks, resume=args.resume
+    )
+    meta, session = manifest["metadata"], manifest["sessions"][-1]
+    print(
+        f"{spec.name}: {meta['n_walks']} walks in {meta['n_chunks']} chunks of {meta['chunk_size']} "
+        f"({meta['n_programs']} program(s)) on {meta['device']['count']} {meta['device']['platform']} device(s); "
+        f"this session {session['wall_s']:.1f} s, {session['walks_per_s']:.2f} walks/s; "
+        f"results in {os.path.join(args.out, 'results')}"
+    )
+    return 0
+
+
+def _cmd_map(args) -> int:
+    from analysis import maps
+
+    if not args.out.lower().endswith(".png"):
+        raise ParameterError(f"--out must name a .png file; got {args.out!r}")
+    if args.bins < 1:
+        raise ParameterError(f"--bins must be >= 1; got {args.bins}")
+    table_path = args.table or os.path.splitext(args.out)[0] + ".csv"
+    if not table_path.lower().endswith((".csv", ".md")):
+        raise ParameterError(f"--table must name a .csv or .md file; got {table_path!r}")
+    summary = maps.stability_map(
+        args.dir, x=args.x, y=args.y, facet=args.facet, metric=args.metric, bins=args.bins,
+        out=args.out, annotate_ci=args.ci,
+    )
+    maps.write_table(summary, table_path)
+    sys.stdout.write(maps.markdown(summary) + "\n")
+    print(f"map: {args.out}; table: {table_path}")
+    return 0

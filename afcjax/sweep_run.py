@@ -1,0 +1,418 @@
+"""Running a sweep: plan, fixed-size chunks on the local devices, one row of outcomes per walk.
+
+``make_plan`` builds and validates every walk before any simulation (so spec
+errors cost nothing), groups walks by static configuration (policy, static
+fields, array shapes: one compiled program each) and cuts each group into
+chunks of ``chunk_size`` walks; every chunk is padded (repeating its last
+walk) to ``compiled_size``, so all chunks have one shape and compile once.
+Walks are independent, so rows do not depend on the chunk size or the order
+in which chunks run (bit for bit, see ``compiled_size``; across device
+counts to rounding). ``run_sweep`` executes the chunks not
+yet recorded in the manifest (``afcjax.sweep_store``), sharding each chunk
+over the local devices along a 1-D mesh when there are several.
+"""
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from typing import Any, TextIO
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pyarrow as pa
+
+from afcjax import status as st
+from afcjax import sweep_registry as registry
+from afcjax import sweep_store as store
+from afcjax.batch import simulate_batch
+from afcjax.config import SimConfig, float64
+from afcjax.progress import Progress
+from afcjax.sweep_spec import Spec, SpecError, WalkBuilder, get_path
+from afcjax.validation import ParameterError
+from afcjax.walk import WalkResult
+
+DEFAULT_MAX_CHUNK = 256
+LANES = 8  # walks per SIMD vector we pad to (float32 on AVX2), see compiled_size
+# Fixed parameters written as columns of every row (besides the swept ones and [params]).
+MAIN_PATHS = ("gait.step_length", "gait.final_com_x", "gait.initial_speed", "robot.with_cage")
+
+# Outcome columns: name -> (Arrow type, unit, meaning).
+OUTCOMES = {
+    "walk_index": (pa.int64(), "", "position of the walk in the spec's expansion (0-based)"),
+    "status": (pa.string(), "", "final status name (afcjax.status)"),
+    "status_code": (pa.int32(), "", "final status code (afcjax.status)"),
+    "success": (pa.bool_(), "", "status == completed (walked max_cycles cycles)"),
+    "cycles": (pa.int32(), "", "completed walking cycles"),
+    "fall_cycle": (pa.int32(), "", "1-based cycle in which the walk fell or failed; null if it did not"),
+    "fall_cause": (pa.string(), "", "status name of the fall or failure; null if none"),
+    "u_f_min": (pa.float64(), "m/s", "smallest CoM end velocity u_f over completed cycles (NaN if none)"),
+    "u_f_final": (pa.float64(), "m/s", "u_f of the last completed cycle (NaN if none)"),
+    "speed_reference": (pa.string(), "", "'u_fd' (controller's desired speed) or 'own_mean' (mean u_f)"),
+    "u_ref": (pa.float64(), "m/s", "reference velocity of the error: mean u_fd or mean u_f over completed cycles"),
+    "u_f_error_rms": (pa.float64(), "m/s", "RMS over completed cycles of u_f - reference (u_fd per cycle or mean u_f)"),
+    "u_f_error_rel": (pa.float64(), "", "u_f_error_rms / u_ref"),
+    "distance": (pa.float64(), "m", "sum of step lengths L_S over completed cycles"),
+    "walk_time": (pa.float64(), "s", "time of the last completed touchdown"),
+    "mean_speed": (pa.float64(), "m/s", "distance / walk_time"),
+    "sim_time": (pa.float64(), "s", "simulated time at the end or the fall"),
+    "max_penetration": (pa.float64(), "m", "deepest foot penetration over supported ground"),
+    "actuator_work": (pa.float64(), "J", "actuator work from WalkResult.actuator_work; NaN where the result has none"),
+    "cost_of_transport": (pa.float64(), "", "actuator_work / (robot mass * g * distance); NaN without actuator_work"),
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class Chunk:
+    """Walk indices computed together (all of one static group); ``index`` names its file."""
+
+    index: int
+    group: int
+    walks: tuple[int, ...]
+
+
+@dataclasses.dataclass(frozen=True)
+class Plan:
+    """Validated sweep layout: ``n_walks`` walks in ``chunks`` of ``chunk_size`` (one program per group)."""
+
+    spec: Spec
+    n_walks: int
+    chunk_size: int
+    chunks: tuple[Chunk, ...]
+    n_groups: int
+    column_types: dict
+
+
+def _stack_np(trees: list) -> Any:
+    return jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *trees)
+
+
+def _describe(point: dict) -> str:
+    return ", ".join(f"{k} = {_cell(v)}" for k, v in point.items())
+
+
+def make_plan(spec: Spec, chunk_size: int, max_walks: int | None = None) -> Plan:
+    """Build and validate every walk (``SpecError`` naming the walk and field), group and chunk them."""
+    if chunk_size < 1:
+        raise SpecError(f"--chunk-size must be >= 1; got {chunk_size}")
+    n = spec.n_walks if max_walks is None else min(spec.n_walks, max_walks)
+    if n < 1:
+        raise SpecError(f"--max-walks must be >= 1; got {max_walks}")
+    builder = WalkBuilder(spec)
+    groups: dict[Any, int] = {}
+    members: list[list[int]] = []
+    pending: list[list[tuple[int, Any]]] = []
+
+    def check(block: list[tuple[int, Any]]) -> None:
+        try:
+            _stack_np([p for _, p in block]).validate()
+        except ParameterError:
+            for i, p in block:  # locate the offending walk; a batch-only failure is a false alarm
+                try:
+                    p.validate()
+                except ParameterError as exc:
+                    raise SpecError(f"walk {i} ({_describe(spec.point(i))}): {exc}") from None
+
+    for i in range(n):
+        policy, params = builder(spec.point(i))
+        leaves, treedef = jax.tree.flatten(params)
+        key = (policy, treedef, tuple(np.shape(x) for x in leaves))
+        if key not in groups:
+            groups[key] = len(groups)
+            members.append([])
+            pending.append([])
+        g = groups[key]
+        members[g].append(i)
+        pending[g].append((i, params))
+        if len(pending[g]) == chunk_size:
+            check(pending[g])
+            pending[g] = []
+    for block in pending:
+        if block:
+            check(block)
+    chunks = []
+    for g, walks in enumerate(members):
+        for start in range(0, len(walks), chunk_size):
+            chunks.append(Chunk(len(chunks), g, tuple(walks[start : start + chunk_size])))
+    return Plan(spec, n, chunk_size, tuple(chunks), len(groups), _column_types(spec))
+
+
+def _arrow_type(values) -> pa.DataType:
+    values = list(values)
+    if all(isinstance(v, bool) for v in values):
+        return pa.bool_()
+    if all(isinstance(v, int) and not isinstance(v, bool) for v in values):
+        return pa.int64()
+    if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+        return pa.float64()
+    return pa.string()
+
+
+def _column_types(spec: Spec) -> dict[str, pa.DataType]:
+    """Arrow type of every parameter column (from the spec, so every chunk has one schema)."""
+    types = {a.path: _arrow_type(a.values) for a in spec.axes}
+    for path, value in spec.params.items():
+        types[path] = _arrow_type([value])
+    types.setdefault("controller", pa.string())
+    types.setdefault("terrain.builder", pa.string())
+    for path in MAIN_PATHS:
+        types.setdefault(path, pa.bool_() if path == "robot.with_cage" else pa.float64())
+    return types
+
+
+def _cell(value: Any) -> Any:
+    """A parameter value as a table cell: controllers by label, lists and tables as JSON."""
+    if isinstance(value, dict) and "label" in value:
+        return value["label"]
+    if isinstance(value, (list, tuple, dict)):
+        return json.dumps(value)
+    return value
+
+
+def _param_value(spec: Spec, point: dict, params: Any, path: str) -> Any:
+    if path in point:
+        return _cell(point[path])
+    if path in spec.params:
+        return spec.params[path]
+    if path == "controller":
+        return spec.controller["label"]
+    if path == "terrain.builder":
+        return spec.terrain["builder"]
+    value = get_path(params, path)
+    return value if isinstance(value, bool) else float(np.asarray(value))
+
+
+def outcomes(result: WalkResult, params: Any, has_target_speed: bool) -> dict[str, np.ndarray]:
+    """Per-walk outcome arrays (see ``OUTCOMES``) from a batched, host-side ``WalkResult``.
+
+    ``params`` is the batched ``WalkParams`` (for the robot's mass and g in
+    the cost of transport). Statistics run over completed cycles only.
+    """
+    status = np.asarray(result.status).astype(np.int32)
+    cycles = np.asarray(result.cycles).astype(np.int32)
+    rec = result.records
+    u_f = np.asarray(rec.u_f, dtype=np.float64)
+    mask = np.arange(u_f.shape[1])[None, :] < cycles[:, None]
+    count = mask.sum(axis=1)
+    any_cycle = count > 0
+    last = np.maximum(cycles - 1, 0)[:, None]
+
+    def mean(x):
+        return np.where(any_cycle, np.where(mask, x, 0.0).sum(axis=1) / np.maximum(count, 1), np.nan)
+
+    u_f_min = np.where(any_cycle, np.where(mask, u_f, np.inf).min(axis=1), np.nan)
+    u_f_final = np.where(any_cycle, np.take_along_axis(u_f, last, axis=1)[:, 0], np.nan)
+    reference = np.asarray(rec.u_fd, dtype=np.float64) if has_target_speed else mean(u_f)[:, None]
+    u_ref = mean(np.broadcast_to(reference, u_f.shape))
+    err = np.sqrt(mean((u_f - reference) ** 2))
+    distance = np.where(mask, np.asarray(rec.step_length, dtype=np.float64), 0.0).sum(axis=1)
+    walk_time = np.where(any_cycle, np.take_along_axis(np.asarray(rec.t, dtype=np.float64), last, axis=1)[:, 0], np.nan)
+    fell = status >= st.STALL
+    robot = params.robot
+    weight = np.asarray(robot.total_mass, dtype=np.float64) * np.asarray(robot.gravity, dtype=np.float64)
+    work = getattr(result, "actuator_work", None)
+    work = np.full(status.shape, np.nan) if work is None else np.asarray(work, dtype=np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return {
+            "status": np.array([st.name(s) for s in status], dtype=object),
+            "status_code": status,
+            "success": status == st.COMPLETED,
+            "cycles": cycles,
+            "fall_cycle": np.ma.masked_array(cycles + 1, mask=~fell),
+            "fall_cause": np.ma.masked_array(np.array([st.name(s) for s in status], dtype=object), mask=~fell),
+            "u_f_min": u_f_min,
+            "u_f_final": u_f_final,
+            "speed_reference": np.full(status.shape, "u_fd" if has_target_speed else "own_mean", dtype=object),
+            "u_ref": u_ref,
+            "u_f_error_rms": err,
+            "u_f_error_rel": err / u_ref,
+            "distance": distance,
+            "walk_time": walk_time,
+            "mean_speed": np.where(any_cycle, distance / walk_time, np.nan),
+            "sim_time": np.asarray(result.time, dtype=np.float64),
+            "max_penetration": np.asarray(result.max_penetration, dtype=np.float64),
+            "actuator_work": work,
+            "cost_of_transport": work / (weight * distance),
+        }
+
+
+def _arrow(values: Any, type_: pa.DataType) -> pa.Array:
+    if isinstance(values, np.ma.MaskedArray):
+        return pa.array(values.data, type=type_, mask=np.ma.getmaskarray(values))
+    return pa.array(values, type=type_)
+
+
+def run_chunk(plan: Plan, chunk: Chunk, builder: WalkBuilder, cfg: SimConfig, sharding, metadata: dict) -> pa.Table:
+    """Simulate one chunk (padded to ``compiled_size``) and return its rows as an Arrow table."""
+    spec = plan.spec
+    points = [spec.point(i) for i in chunk.walks]
+    built = [builder(p) for p in points]
+    policy = built[0][0]
+    trees = [params for _, params in built]
+    n_dev = 1 if sharding is None else len(jax.local_devices())
+    padded = trees + [trees[-1]] * (compiled_size(plan.chunk_size, n_dev) - len(trees))
+    batch = jax.tree.map(lambda *xs: jnp.asarray(np.stack([np.asarray(x) for x in xs])), *padded)
+    if sharding is not None:
+        batch = jax.device_put(batch, sharding)
+    result = simulate_batch(batch, policy, cfg, max_cycles=spec.max_cycles, max_time=spec.max_time, validate=False)
+    result = jax.tree.map(lambda x: np.asarray(x)[: len(trees)], jax.device_get(result))
+    host = jax.tree.map(lambda x: np.asarray(x)[: len(trees)], batch)
+    entry = points[0].get("controller", spec.controller)
+    outs = outcomes(result, host, registry.controller(entry["name"]).has_target_speed)
+    columns = {"walk_index": pa.array(chunk.walks, type=pa.int64())}
+    for path, type_ in plan.column_types.items():
+        columns[path] = pa.array([_param_value(spec, p, t, path) for p, t in zip(points, trees)], type=type_)
+    for name, (type_, _, _) in OUTCOMES.items():
+        if name != "walk_index":
+            columns[name] = _arrow(outs[name], type_)
+    table = pa.table(columns)
+    return table.replace_schema_metadata({store.METADATA_KEY: json.dumps(metadata, sort_keys=True).encode()})
+
+
+def _git_revision() -> str:
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    try:
+        out = subprocess.run(["git", "-C", root, "describe", "--always", "--dirty"], capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.TimeoutExpired):
+        return "unknown"
+    return out.stdout.strip() if out.returncode == 0 else "unknown"
+
+
+def _versions() -> dict[str, str]:
+    import jaxlib
+    import afcjax
+
+    return {
+        "afcjax": afcjax.__version__, "jax": jax.__version__, "jaxlib": jaxlib.__version__,
+        "numpy": np.__version__, "pyarrow": pa.__version__, "python": platform.python_version(),
+    }
+
+
+def _device() -> dict[str, Any]:
+    devices = jax.local_devices()
+    return {"platform": devices[0].platform, "kind": devices[0].device_kind, "count": len(devices)}
+
+
+def sweep_metadata(plan: Plan, max_walks: int | None) -> dict[str, Any]:
+    """Provenance of a sweep (also the Parquet schema metadata of every chunk)."""
+    spec = plan.spec
+    return {
+        "spec_hash": spec.hash, "spec_name": spec.name, "n_walks": plan.n_walks, "max_walks": max_walks,
+        "chunk_size": plan.chunk_size, "n_chunks": len(plan.chunks), "n_programs": plan.n_groups,
+        "precision": spec.precision, "max_cycles": spec.max_cycles, "max_time": spec.max_time, "dt": spec.dt,
+        "contact_model": spec.contact_model, "versions": _versions(), "device": _device(),
+        "git_revision": _git_revision(), "actuator_work_available": "actuator_work" in WalkResult._fields,
+    }
+
+
+def _precision(spec: Spec):
+    if spec.precision == "float64":
+        return float64()
+    if jax.config.jax_enable_x64:
+        raise SpecError("sweep.precision = 'float32' but JAX_ENABLE_X64 is on; unset it or use 'float64'")
+    return contextlib.nullcontext()
+
+
+def _sharding():
+    """Sharding of a chunk's leading (walk) axis over a 1-D mesh of the local devices; None for one device."""
+    devices = jax.local_devices()
+    if len(devices) == 1:
+        return None
+    mesh = jax.sharding.Mesh(np.array(devices), ("walks",))
+    return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("walks"))
+
+
+def compiled_size(chunk_size: int, n_devices: int) -> int:
+    """Walks per compiled call: each device's share of a chunk padded to a multiple of ``LANES``.
+
+    XLA's CPU code rounds differently in walks that fall outside full SIMD
+    vectors (float32: a batch of 12 differs from 8 or 16 in the 6th digit),
+    so every device always sees whole vectors; on a given device count rows
+    are then the same bit for bit for any chunk size. Across device counts
+    the sharded program rounds differently (float32: ~1e-4 relative in u_f
+    over 3 cycles); statuses agree, floats only to rounding.
+    """
+    per_device = -(-chunk_size // n_devices)
+    return n_devices * (-(-per_device // LANES) * LANES)
+
+
+def default_chunk_size(n_walks: int) -> int:
+    """All walks in one chunk, at most ``DEFAULT_MAX_CHUNK``."""
+    return min(DEFAULT_MAX_CHUNK, n_walks)
+
+
+def _settings(spec: Spec, out_dir: str, chunk_size, max_walks, resume: bool):
+    """(manifest or None, chunk_size, max_walks) after the resume checks."""
+    existing = store.read_manifest(out_dir)
+    if existing is None:
+        n = spec.n_walks if max_walks is None else min(spec.n_walks, max_walks)
+        return None, chunk_size or default_chunk_size(n), max_walks
+    if not resume:
+        raise SpecError(f"{out_dir!r} already holds a sweep (manifest.json); pass --resume to continue it")
+    if existing["spec_hash"] != spec.hash:
+        raise SpecError(
+            f"cannot resume {out_dir!r}: the spec changed (hash {spec.hash[:12]} vs {existing['spec_hash'][:12]} "
+            "in the manifest); use a new --out"
+        )
+    meta = existing["metadata"]
+    for name, given in (("chunk_size", chunk_size), ("max_walks", max_walks)):
+        if given is not None and given != meta[name]:
+            raise SpecError(f"cannot resume {out_dir!r} with --{name.replace('_', '-')} {given}: it was {meta[name]}")
+    return existing, meta["chunk_size"], meta["max_walks"]
+
+
+def run_sweep(
+    spec: Spec,
+    out_dir: str,
+    *,
+    chunk_size: int | None = None,
+    max_walks: int | None = None,
+    resume: bool = False,
+    progress: TextIO = sys.stderr,
+) -> dict[str, Any]:
+    """Run (or resume) ``spec`` into ``out_dir``; returns the final manifest.
+
+    Every check (spec, parameters, resume compatibility, chunk size vs
+    devices) runs before the first simulation and raises ``SpecError``.
+    """
+    with _precision(spec):
+        manifest, chunk_size, max_walks = _settings(spec, out_dir, chunk_size, max_walks, resume)
+        sharding = _sharding()
+        plan = make_plan(spec, chunk_size, max_walks)
+        metadata = sweep_metadata(plan, max_walks)
+        if manifest is None:
+            manifest = {
+                "format": store.FORMAT, "spec_hash": spec.hash, "spec": spec.raw, "metadata": metadata,
+                "axes": {a.path: {"kind": a.kind, "scale": a.scale} for a in spec.axes},
+                "columns": {name: {"unit": unit, "meaning": meaning} for name, (_, unit, meaning) in OUTCOMES.items()},
+                "completed": [], "sessions": [], "complete": False,
+            }
+        os.makedirs(out_dir, exist_ok=True)
+        store.remove_temporaries(out_dir)
+        completed = set(manifest["completed"])
+        todo = [c for c in plan.chunks if c.index not in completed]
+        manifest["sessions"].append({"device": metadata["device"], "chunks_todo": len(todo)})
+        store.write_manifest(out_dir, manifest)
+        cfg = SimConfig(dt=spec.dt, contact_model=spec.contact_model)
+        builder = WalkBuilder(spec)
+        bar = Progress(plan.n_walks, done=plan.n_walks - sum(len(c.walks) for c in todo), stream=progress)
+        for chunk in todo:
+            store.write_chunk(out_dir, chunk.index, run_chunk(plan, chunk, builder, cfg, sharding, metadata))
+            completed.add(chunk.index)
+            manifest["completed"] = sorted(completed)
+            store.write_manifest(out_dir, manifest)
+            bar.update(len(chunk.walks))
+        bar.close()
+        index = np.asarray(store.read_results(out_dir)["walk_index"])
+        if not np.array_equal(index, np.arange(plan.n_walks)):
+            raise RuntimeError(f"sweep in {out_dir!r} has {index.size} rows, not walks 0..{plan.n_walks - 1} once each")
+        manifest["sessions"][-1].update(wall_s=bar.elapsed, walks_per_s=bar.rate)
+        manifest["complete"] = True
+        store.write_manifest(out_dir, manifest)
+    return manifest

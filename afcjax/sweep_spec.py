@@ -1,0 +1,416 @@
+"""Sweep specs (TOML): parsing, axis expansion and per-walk parameter trees.
+
+A spec (docs/sweeps.md has the full schema) has the sections
+
+- ``[sweep]``: ``name``, ``description``, ``max_cycles``, ``max_time`` (s),
+  ``dt`` (s), ``contact_model``, ``precision`` (``float32`` / ``float64``),
+  ``seed`` (random draws);
+- ``[controller]``: ``name`` (``afcjax.sweep_registry``), ``options`` (static
+  constructor arguments), ``params`` (its parameter leaves);
+- ``[terrain]``: ``builder`` (registry name or ``module:function``) and ``args``;
+- ``[params]``: fixed values by dotted path into ``WalkParams``;
+- ``[[axes]]``: groups of axes, ``mode = "product"`` (default) or ``"zip"``,
+  every other key a path with a value list or generator. Groups combine as
+  a Cartesian product, the first group varying slowest.
+
+Paths: ``robot.*``, ``gait.*``, ``terrain.*`` and ``policy.*`` name fields of
+``WalkParams`` (array fields take a scalar broadcast to their shape;
+``terrain.stiffness`` / ``terrain.damping`` are every ground unit's k and c);
+``terrain.builder``, ``terrain.args.NAME``, ``controller`` (a name or a table
+``{name, label, options, params}``) and ``controller.options.NAME`` choose
+the builder, its arguments and the controller. Static fields
+(``robot.with_cage``, ``terrain.basis``, controller and its options) are
+accepted as static choices: walks are grouped by their static configuration
+and array shapes, one compiled program per group.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import tomllib
+import zlib
+from typing import Any
+
+import numpy as np
+
+from afcjax import sweep_registry as registry
+from afcjax.params import GaitParams, RobotParams
+from afcjax.validation import ParameterError
+from afcjax.walk import WalkParams
+
+
+class SpecError(ParameterError):
+    """A sweep spec is malformed; the message names the key and the problem."""
+
+
+PRECISIONS = ("float32", "float64")
+ALIASES = {"terrain.stiffness": "terrain.unit_stiffness", "terrain.damping": "terrain.unit_damping"}
+GENERATORS = ("linspace", "logspace", "uniform", "loguniform", "range")
+# Without a [terrain] section: the nominal ground of the README (k = 48e4 N/m, c = 100 N*s/m).
+DEFAULT_TERRAIN = {"builder": "flat", "args": {"stiffness": 48e4, "damping": 100.0}}
+LOG_KINDS = ("logspace", "loguniform")
+RANDOM_KINDS = ("uniform", "loguniform")
+
+_SECTIONS = {
+    "sweep": ("name", "description", "max_cycles", "max_time", "dt", "contact_model", "precision", "seed"),
+    "controller": ("name", "options", "params"),
+    "terrain": ("builder", "args"),
+    "params": None,
+    "axes": None,
+}
+_CONTROLLER_KEYS = ("name", "label", "options", "params")
+
+
+@dataclasses.dataclass(frozen=True)
+class Axis:
+    """One swept path: its values, how they were given (``kind``) and a plotting ``scale``."""
+
+    path: str
+    values: tuple
+    kind: str
+    scale: str  # "log", "linear" or "categorical"
+
+
+@dataclasses.dataclass(frozen=True)
+class Group:
+    """Axes combined by ``mode``: ``product`` (every combination, first axis slowest) or ``zip``."""
+
+    mode: str
+    axes: tuple[Axis, ...]
+
+    @property
+    def size(self) -> int:
+        lengths = [len(a.values) for a in self.axes]
+        return math.prod(lengths) if self.mode == "product" else lengths[0]
+
+    def point(self, i: int) -> dict[str, Any]:
+        if self.mode == "zip":
+            return {a.path: a.values[i] for a in self.axes}
+        idx = np.unravel_index(i, [len(a.values) for a in self.axes])
+        return {a.path: a.values[j] for a, j in zip(self.axes, idx)}
+
+
+@dataclasses.dataclass(frozen=True)
+class Spec:
+    """A parsed sweep. ``point(i)`` is walk i's {path: value} over every axis."""
+
+    name: str
+    description: str
+    max_cycles: int
+    max_time: float
+    dt: float
+    contact_model: str
+    precision: str
+    seed: int
+    controller: dict
+    terrain: dict
+    params: dict
+    groups: tuple[Group, ...]
+    raw: dict
+    hash: str
+
+    @property
+    def n_walks(self) -> int:
+        return math.prod(g.size for g in self.groups)
+
+    @property
+    def axes(self) -> tuple[Axis, ...]:
+        return tuple(a for g in self.groups for a in g.axes)
+
+    def point(self, i: int) -> dict[str, Any]:
+        point: dict[str, Any] = {}
+        for group, j in zip(self.groups, np.unravel_index(i, [g.size for g in self.groups])):
+            point.update(group.point(int(j)))
+        return point
+
+
+def load(path: str) -> Spec:
+    """Read and parse a TOML spec file (``SpecError`` on any problem)."""
+    try:
+        with open(path, "rb") as f:
+            data = tomllib.load(f)
+    except OSError as exc:
+        raise SpecError(f"cannot read spec {path!r}: {exc.strerror}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise SpecError(f"spec {path!r} is not valid TOML: {exc}") from None
+    return parse(data)
+
+
+def spec_hash(data: dict) -> str:
+    """SHA-256 of the spec's content (canonical JSON: independent of formatting and comments)."""
+    text = json.dumps(data, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def parse(data: dict) -> Spec:
+    """Check a spec's keys and types and expand its axes (walk parameters are checked by ``WalkBuilder``)."""
+    for key in data:
+        if key not in _SECTIONS:
+            raise SpecError(f"unknown top-level key {key!r}; known: {', '.join(_SECTIONS)}")
+    for section, keys in _SECTIONS.items():
+        if keys is not None:
+            _known(section, _table(data, section), keys)
+    sweep = _table(data, "sweep")
+    max_cycles = _int(sweep, "sweep.max_cycles", 30, 1, 10000)
+    max_time = _float(sweep, "sweep.max_time", 0.5 * max_cycles + 2.0, 0.0, 3600.0)
+    dt = _float(sweep, "sweep.dt", 1e-4, 0.0, 1e-2)
+    contact_model = _choice(sweep, "sweep.contact_model", "sharp", ("sharp", "smooth"))
+    precision = _choice(sweep, "sweep.precision", "float32", PRECISIONS)
+    seed = _int(sweep, "sweep.seed", 0, 0, 2**63 - 1)
+    controller = _controller_entry("controller", _table(data, "controller") or {"name": "fixed"})
+    terrain = _table(data, "terrain") or DEFAULT_TERRAIN
+    builder = terrain.get("builder", "flat")
+    if not isinstance(builder, str):
+        raise SpecError(f"terrain.builder must be a string; got {builder!r}")
+    terrain = {"builder": builder, "args": dict(_table(terrain, "args", "terrain.args"))}
+    params = _flatten(_table(data, "params"), "params")
+    axes = data.get("axes", [])
+    if not isinstance(axes, list) or not all(isinstance(g, dict) for g in axes):
+        raise SpecError("axes must be an array of tables ([[axes]])")
+    groups = tuple(_group(g, f"axes[{i}]", seed) for i, g in enumerate(axes))
+    seen: dict[str, str] = {p: "params" for p in params}
+    for i, group in enumerate(groups):
+        for axis in group.axes:
+            if axis.path in seen:
+                raise SpecError(f"axes[{i}] key {axis.path!r}: already set in {seen[axis.path]}")
+            seen[axis.path] = f"axes[{i}]"
+    return Spec(
+        name=str(sweep.get("name", "sweep")), description=str(sweep.get("description", "")),
+        max_cycles=max_cycles, max_time=max_time, dt=dt, contact_model=contact_model, precision=precision,
+        seed=seed, controller=controller, terrain=terrain, params=params, groups=groups, raw=data,
+        hash=spec_hash(data),
+    )
+
+
+def _table(data: dict, key: str, where: str | None = None) -> dict:
+    value = data.get(key, {})
+    if not isinstance(value, dict):
+        raise SpecError(f"{where or key} must be a table; got {value!r}")
+    return value
+
+
+def _known(where: str, table: dict, keys: tuple[str, ...]) -> None:
+    for key in table:
+        if key not in keys:
+            raise SpecError(f"unknown key {where}.{key}; known: {', '.join(keys)}")
+
+
+def _int(table, key, default, lo, hi) -> int:
+    value = table.get(key.split(".")[-1], default)
+    if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
+        raise SpecError(f"{key} must be an integer in [{lo}, {hi}]; got {value!r}")
+    return value
+
+
+def _float(table, key, default, lo, hi) -> float:
+    value = table.get(key.split(".")[-1], default)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not lo < value <= hi:
+        raise SpecError(f"{key} must be a number in ({lo:g}, {hi:g}]; got {value!r}")
+    return float(value)
+
+
+def _choice(table, key, default, choices) -> str:
+    value = table.get(key.split(".")[-1], default)
+    if value not in choices:
+        raise SpecError(f"{key} must be one of {', '.join(map(repr, choices))}; got {value!r}")
+    return value
+
+
+def _controller_entry(where: str, value: Any) -> dict:
+    """Normalise a controller given as a name or a table {name, label, options, params}."""
+    if isinstance(value, str):
+        value = {"name": value}
+    if not isinstance(value, dict) or not isinstance(value.get("name"), str):
+        raise SpecError(f"{where} must be a controller name or a table with a string 'name'; got {value!r}")
+    _known(where, value, _CONTROLLER_KEYS)
+    entry = {
+        "name": value["name"],
+        "label": str(value.get("label", value["name"])),
+        "options": dict(_table(value, "options", f"{where}.options")),
+        "params": dict(_table(value, "params", f"{where}.params")),
+    }
+    _call(registry.controller, {"name": entry["name"]}, where)
+    return entry
+
+
+def _flatten(table: dict, where: str, prefix: str = "") -> dict[str, Any]:
+    """Nested tables to dotted paths; a table holding a generator key is a value, not a level."""
+    out: dict[str, Any] = {}
+    for key, value in table.items():
+        path = f"{prefix}{key}"
+        if isinstance(value, dict) and not any(g in value for g in GENERATORS):
+            out.update(_flatten(value, where, path + "."))
+        else:
+            out[path] = value
+    return out
+
+
+def _group(table: dict, where: str, seed: int) -> Group:
+    mode = table.get("mode", "product")
+    if mode not in ("product", "zip"):
+        raise SpecError(f"{where}.mode must be 'product' or 'zip'; got {mode!r}")
+    entries = _flatten({k: v for k, v in table.items() if k != "mode"}, where)
+    if not entries:
+        raise SpecError(f"{where} has no axes (give 'path = [values]')")
+    axes = tuple(_axis(path, value, f"{where} key {path!r}", seed) for path, value in entries.items())
+    lengths = {a.path: len(a.values) for a in axes}
+    if mode == "zip" and len(set(lengths.values())) > 1:
+        raise SpecError(f"{where}: zipped axes must have one length; got {lengths}")
+    return Group(mode=mode, axes=axes)
+
+
+def _axis(path: str, value: Any, where: str, seed: int) -> Axis:
+    if path == "controller":
+        if not isinstance(value, list) or not value:
+            raise SpecError(f"{where}: expected a non-empty list of controllers")
+        entries = tuple(_controller_entry(f"{where}[{i}]", v) for i, v in enumerate(value))
+        return Axis(path, entries, "list", "categorical")
+    if isinstance(value, list):
+        if not value:
+            raise SpecError(f"{where}: empty value list")
+        return Axis(path, tuple(value), "list", value_scale(value))
+    if not isinstance(value, dict):
+        raise SpecError(f"{where}: expected a list of values or a generator table ({', '.join(GENERATORS)}); got {value!r}")
+    kinds = [g for g in GENERATORS if g in value]
+    if len(kinds) != 1:
+        raise SpecError(f"{where}: give exactly one of {', '.join(GENERATORS)}; got keys {sorted(value)}")
+    kind = kinds[0]
+    allowed = {kind, "num", "seed"} if kind in RANDOM_KINDS else {kind} if kind == "range" else {kind, "num"}
+    extra = set(value) - allowed
+    if extra:
+        raise SpecError(f"{where}: unknown key(s) {sorted(extra)} for {kind}; allowed: {sorted(allowed)}")
+    bounds = value[kind]
+    if kind == "range":
+        if not (isinstance(bounds, list) and len(bounds) in (2, 3) and all(isinstance(b, int) for b in bounds)):
+            raise SpecError(f"{where}: range must be [start, stop] or [start, stop, step] integers; got {bounds!r}")
+        values = tuple(range(*bounds))
+        if not values:
+            raise SpecError(f"{where}: range {bounds} is empty")
+        return Axis(path, values, kind, "linear")
+    if not (isinstance(bounds, list) and len(bounds) == 2 and all(_is_number(b) for b in bounds)):
+        raise SpecError(f"{where}: {kind} must be [low, high] numbers; got {bounds!r}")
+    num = value.get("num")
+    if isinstance(num, bool) or not isinstance(num, int) or num < 1:
+        raise SpecError(f"{where}: {kind} needs an integer num >= 1; got {num!r}")
+    lo, hi = (float(b) for b in bounds)
+    if kind in LOG_KINDS and not (lo > 0 and hi > 0):
+        raise SpecError(f"{where}: {kind} bounds must be > 0; got {bounds!r}")
+    if kind == "linspace":
+        values = np.linspace(lo, hi, num)
+    elif kind == "logspace":
+        values = np.geomspace(lo, hi, num)
+    else:
+        draw_seed = value.get("seed", [seed, zlib.crc32(path.encode())])
+        rng = np.random.default_rng(draw_seed)
+        values = rng.uniform(lo, hi, num) if kind == "uniform" else np.exp(rng.uniform(np.log(lo), np.log(hi), num))
+    return Axis(path, tuple(float(v) for v in values), kind, "log" if kind in LOG_KINDS else "linear")
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def value_scale(values: list) -> str:
+    """``log`` for >= 3 positive values with a constant ratio, ``linear`` for other numbers, else categorical."""
+    if not all(_is_number(v) for v in values):
+        return "categorical"
+    v = np.sort(np.asarray(values, dtype=float))
+    if v.size >= 3 and v[0] > 0:
+        ratios = v[1:] / v[:-1]
+        if np.all(ratios > 1.0) and np.ptp(np.log(ratios)) < 0.01 * np.mean(np.log(ratios)) + 1e-12:
+            return "log"
+    return "linear"
+
+
+class WalkBuilder:
+    """Builds (policy, WalkParams) for points of one spec; caches terrains per builder arguments.
+
+    Leaves are NumPy float64 (converted to the run's precision when placed
+    on the device). Every problem raises ``SpecError`` naming the path.
+    """
+
+    def __init__(self, spec: Spec):
+        self.spec = spec
+        self._terrains: dict[str, Any] = {}
+
+    def __call__(self, point: dict[str, Any]):
+        spec = self.spec
+        entry = point.get("controller", spec.controller)
+        options = dict(entry["options"])
+        terrain_args = dict(spec.terrain["args"])
+        builder = spec.terrain["builder"]
+        leaves = dict(spec.params)
+        for path, value in point.items():
+            if path.startswith("controller.options."):
+                options[path.removeprefix("controller.options.")] = value
+            elif path.startswith("terrain.args."):
+                terrain_args[path.removeprefix("terrain.args.")] = value
+            elif path == "terrain.builder":
+                builder = value
+            elif path != "controller":
+                leaves[path] = value
+        ctrl = registry.controller(entry["name"])
+        policy = _call(ctrl.policy, options, f"controller {entry['name']!r} options")
+        policy_params = _call(ctrl.params, entry["params"], f"controller {entry['name']!r} params")
+        params = WalkParams(RobotParams(), self._terrain(builder, terrain_args), GaitParams(), policy_params)
+        for path, value in leaves.items():
+            params = set_path(params, path, value)
+        return policy, params
+
+    def _terrain(self, builder: Any, args: dict):
+        if not isinstance(builder, str):
+            raise SpecError(f"terrain.builder must be a string; got {builder!r}")
+        key = json.dumps([builder, args], sort_keys=True, default=str)
+        if key not in self._terrains:
+            fn = _call(registry.terrain_builder, {"name": builder}, "terrain.builder")
+            self._terrains[key] = _call(fn, args, f"terrain builder {builder!r}")
+        return self._terrains[key]
+
+
+def _call(fn, kwargs: dict, where: str):
+    try:
+        return fn(**kwargs)
+    except (TypeError, ParameterError) as exc:
+        raise SpecError(f"{where}: {exc}") from None
+
+
+def set_path(tree: Any, path: str, value: Any) -> Any:
+    """``tree`` with the field at dotted ``path`` set to ``value`` (scalars broadcast to array fields)."""
+    return _set(tree, ALIASES.get(path, path).split("."), value, path)
+
+
+def get_path(tree: Any, path: str) -> Any:
+    """The field of ``tree`` at dotted ``path``."""
+    for part in ALIASES.get(path, path).split("."):
+        _field(tree, part, path)
+        tree = getattr(tree, part)
+    return tree
+
+
+def _field(obj: Any, name: str, path: str) -> dataclasses.Field:
+    if isinstance(obj, tuple) and not obj:
+        raise SpecError(f"unknown parameter path {path!r}: the controller has no parameters")
+    if not dataclasses.is_dataclass(obj):
+        raise SpecError(f"unknown parameter path {path!r}: {type(obj).__name__} has no field {name!r}")
+    fields = {f.name: f for f in dataclasses.fields(obj)}
+    if name not in fields:
+        raise SpecError(
+            f"unknown parameter path {path!r}: {type(obj).__name__} has no field {name!r}; known: {', '.join(fields)}"
+        )
+    return fields[name]
+
+
+def _set(obj: Any, parts: list[str], value: Any, path: str) -> Any:
+    field = _field(obj, parts[0], path)
+    current = getattr(obj, parts[0])
+    if len(parts) > 1:
+        return obj.replace(**{parts[0]: _set(current, parts[1:], value, path)})
+    if field.metadata.get("static", False):
+        if type(value) is not type(current):
+            raise SpecError(f"{path} is a static choice of type {type(current).__name__}; got {value!r}")
+        return obj.replace(**{parts[0]: value})
+    if not _is_number(value):
+        raise SpecError(f"{path} must be a number; got {value!r}")
+    return obj.replace(**{parts[0]: np.broadcast_to(np.float64(value), np.shape(current))})

@@ -1,0 +1,217 @@
+"""Stability maps from a sweep folder: cells over two axes, heatmaps, summary tables.
+
+A cell is one value of a discrete axis (grid values, controllers) or one bin
+of a continuous axis (random draws, or more than ``MAX_DISCRETE`` distinct
+values): ``bins`` equal bins, log-spaced where the axis is (manifest
+``scale``, or values with a constant ratio). A boolean metric (``success``)
+is aggregated as a probability with its 95 % Wilson interval, any numeric
+column as mean and standard deviation over the cell's walks.
+"""
+from __future__ import annotations
+
+import dataclasses
+import os
+
+import numpy as np
+import pandas as pd
+
+from afcjax import sweep_store as store
+from afcjax.plotting import _pyplot, save_atomic
+from afcjax.sweep_spec import RANDOM_KINDS, value_scale
+from afcjax.validation import ParameterError
+from analysis.stats import wilson_interval
+
+MAX_DISCRETE = 12
+# Short names accepted for --x / --y / --facet / --metric.
+ALIASES = {
+    "k": "terrain.stiffness",
+    "c": "terrain.damping",
+    "x_fc": "gait.final_com_x",
+    "L_S": "gait.step_length",
+    "u_fd": "policy.desired_speed",
+    "strategy": "controller",
+    "controller": "controller",
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class Cells:
+    """One map axis: ``codes`` (cell of each row), cell ``labels``, plotting ``edges``/``centres``, ``scale``."""
+
+    column: str
+    codes: np.ndarray
+    labels: tuple[str, ...]
+    edges: np.ndarray
+    centres: np.ndarray
+    scale: str  # "log", "linear" or "categorical"
+
+
+@dataclasses.dataclass(frozen=True)
+class Summary:
+    """Aggregated cells: ``table`` has one row per (facet, y, x) cell with n and the metric's statistics."""
+
+    table: pd.DataFrame
+    x: Cells
+    y: Cells
+    facet: str | None
+    metric: str
+    probability: bool
+
+
+def load(out_dir: str) -> tuple[pd.DataFrame, dict]:
+    """A sweep folder's rows (one per walk) and its manifest."""
+    try:
+        table = store.read_results(out_dir)
+    except FileNotFoundError as exc:
+        raise ParameterError(str(exc)) from None
+    return table.to_pandas(), store.read_manifest(out_dir)
+
+
+def resolve(df: pd.DataFrame, name: str) -> str:
+    """Column named ``name``: exact, an alias (``ALIASES``) or the unique column ending in ``.name``."""
+    if name in df.columns:
+        return name
+    if ALIASES.get(name) in df.columns:
+        return ALIASES[name]
+    matches = [c for c in df.columns if c.endswith("." + name)]
+    if len(matches) == 1:
+        return matches[0]
+    raise ParameterError(f"no column {name!r} in the sweep (aliases: {', '.join(ALIASES)}); columns: {', '.join(df.columns)}")
+
+
+def _midpoint_edges(values: np.ndarray, log: bool) -> np.ndarray:
+    v = np.log(values) if log else values.astype(np.float64)
+    if v.size == 1:
+        pad = 0.1 if log else (0.1 * abs(v[0]) or 0.5)
+        edges = np.array([v[0] - pad, v[0] + pad])
+    else:
+        mid = (v[1:] + v[:-1]) / 2
+        edges = np.concatenate([[2 * v[0] - mid[0]], mid, [2 * v[-1] - mid[-1]]])
+    return np.exp(edges) if log else edges
+
+
+def cells(df: pd.DataFrame, column: str, manifest: dict, bins: int) -> Cells:
+    """Cells of ``column``: discrete values, categories, or ``bins`` bins of a continuous axis."""
+    values = df[column].to_numpy()
+    numeric = pd.api.types.is_numeric_dtype(df[column]) and not pd.api.types.is_bool_dtype(df[column])
+    if not numeric:
+        labels = tuple(str(v) for v in pd.unique(values))
+        codes = np.array([labels.index(str(v)) for v in values])
+        return Cells(column, codes, labels, np.arange(len(labels) + 1) - 0.5, np.arange(len(labels)), "categorical")
+    axis = manifest.get("axes", {}).get(column, {})
+    unique = np.unique(values.astype(np.float64))
+    scale = axis.get("scale") or value_scale(unique.tolist())
+    log = scale == "log" and unique[0] > 0
+    scale = "log" if log else "linear"
+    if axis.get("kind") in RANDOM_KINDS or unique.size > MAX_DISCRETE:
+        lo, hi = unique[0], unique[-1]
+        edges = np.geomspace(lo, hi, bins + 1) if log else np.linspace(lo, hi, bins + 1)
+        codes = np.clip(np.searchsorted(edges, values, side="right") - 1, 0, bins - 1)
+        centres = np.sqrt(edges[1:] * edges[:-1]) if log else (edges[1:] + edges[:-1]) / 2
+        labels = tuple(f"[{a:.3g}, {b:.3g}{']' if i == bins - 1 else ')'}" for i, (a, b) in enumerate(zip(edges[:-1], edges[1:])))
+        return Cells(column, codes, labels, edges, centres, scale)
+    codes = np.searchsorted(unique, values.astype(np.float64))
+    return Cells(column, codes, tuple(f"{v:.4g}" for v in unique), _midpoint_edges(unique, log), unique, scale)
+
+
+def aggregate(df: pd.DataFrame, manifest: dict, x: str, y: str, facet: str | None, metric: str, bins: int) -> Summary:
+    """Group rows into (facet, y, x) cells; probability + Wilson interval for a boolean metric, else mean/std."""
+    x, y, metric = resolve(df, x), resolve(df, y), resolve(df, metric)
+    facet = resolve(df, facet) if facet else None
+    cx, cy = cells(df, x, manifest, bins), cells(df, y, manifest, bins)
+    probability = pd.api.types.is_bool_dtype(df[metric])
+    if not probability and not pd.api.types.is_numeric_dtype(df[metric]):
+        raise ParameterError(f"--metric {metric!r} is neither boolean nor numeric")
+    frame = pd.DataFrame({
+        "facet": df[facet].astype(str) if facet else "all",
+        "x_cell": cx.codes, "y_cell": cy.codes, "value": df[metric].astype(np.float64),
+    })
+    grouped = frame.groupby(["facet", "y_cell", "x_cell"], sort=False)["value"]
+    table = grouped.agg(n="count", total="sum", mean="mean", std="std").reset_index()
+    table.insert(1, y, [cy.labels[i] for i in table["y_cell"]])
+    table.insert(2, x, [cx.labels[i] for i in table["x_cell"]])
+    if probability:
+        table = table.rename(columns={"total": "successes", "mean": "p"}).drop(columns="std")
+        table["successes"] = table["successes"].astype(int)
+        table["ci_low"], table["ci_high"] = wilson_interval(table["successes"], table["n"])
+    else:
+        table = table.drop(columns="total")
+    if not facet:
+        table = table.drop(columns="facet")
+    else:
+        table = table.rename(columns={"facet": facet})
+    return Summary(table.sort_values([c for c in (facet, "y_cell", "x_cell") if c]).reset_index(drop=True),
+                   cx, cy, facet, metric, probability)
+
+
+def plot(summary: Summary, path: str, annotate_ci: bool = False) -> None:
+    """Heatmap per facet, cells annotated with the value (and Wilson interval), log axes where log-spaced."""
+    plt = _pyplot()
+    t, cx, cy = summary.table, summary.x, summary.y
+    facets = list(pd.unique(t[summary.facet])) if summary.facet else [None]
+    value = "p" if summary.probability else "mean"
+    vmin, vmax = (0.0, 1.0) if summary.probability else (np.nanmin(t[value]), np.nanmax(t[value]))
+    show_n = int(t["n"].max()) > 1
+    fig, axes = plt.subplots(1, len(facets), figsize=(4.8 * len(facets) + 1.2, 4.4), squeeze=False)
+    for ax, facet in zip(axes[0], facets):
+        rows = t if facet is None else t[t[summary.facet] == facet]
+        grid = np.full((len(cy.labels), len(cx.labels)), np.nan)
+        grid[rows["y_cell"], rows["x_cell"]] = rows[value]
+        mesh = ax.pcolormesh(cx.edges, cy.edges, grid, vmin=vmin, vmax=vmax,
+                             cmap="RdYlGn" if summary.probability else "viridis", shading="flat")
+        for _, r in rows.iterrows():
+            lines = [f"{r[value]:.2f}"]
+            if annotate_ci and summary.probability:
+                lines.append(f"[{r['ci_low']:.2f}, {r['ci_high']:.2f}]")
+            if show_n:
+                lines.append(f"n={int(r['n'])}")
+            ax.text(cx.centres[r["x_cell"]], cy.centres[r["y_cell"]], "\n".join(lines), ha="center", va="center", fontsize=7)
+        for cells_, set_scale, set_ticks, set_labels in (
+            (cx, ax.set_xscale, ax.set_xticks, ax.set_xticklabels),
+            (cy, ax.set_yscale, ax.set_yticks, ax.set_yticklabels),
+        ):
+            if cells_.scale == "log":
+                set_scale("log")
+            if cells_.scale == "categorical" or len(cells_.labels) <= MAX_DISCRETE:
+                set_ticks(cells_.centres, minor=False)
+                set_labels(cells_.labels if cells_.scale == "categorical" else [f"{v:.3g}" for v in cells_.centres],
+                           rotation=0, fontsize=7)
+        ax.set_xlabel(cx.column)
+        ax.set_ylabel(cy.column)
+        ax.set_title(f"{summary.facet} = {facet}" if facet is not None else summary.metric)
+    fig.colorbar(mesh, ax=axes[0].tolist(), label=f"P({summary.metric})" if summary.probability else summary.metric)
+    save_atomic(fig, path)
+    plt.close(fig)
+
+
+def stability_map(out_dir: str, *, x: str, y: str, facet: str | None = None, metric: str = "success",
+                  bins: int = 6, out: str, annotate_ci: bool = False) -> Summary:
+    """Load ``out_dir``, aggregate, write the heatmap PNG to ``out``; returns the summary."""
+    df, manifest = load(out_dir)
+    summary = aggregate(df, manifest, x, y, facet, metric, bins)
+    plot(summary, out, annotate_ci)
+    return summary
+
+
+def _public(summary: Summary) -> pd.DataFrame:
+    return summary.table.drop(columns=["x_cell", "y_cell"])
+
+
+def markdown(summary: Summary) -> str:
+    """The summary as a Markdown table."""
+    t = _public(summary)
+    fmt = lambda v: f"{v:.4g}" if isinstance(v, (float, np.floating)) else str(v)
+    lines = ["| " + " | ".join(t.columns) + " |", "|" + "---|" * len(t.columns)]
+    lines += ["| " + " | ".join(fmt(v) for v in row) + " |" for row in t.itertuples(index=False)]
+    return "\n".join(lines)
+
+
+def write_table(summary: Summary, path: str) -> None:
+    """Save the summary as CSV or Markdown (by extension), atomically."""
+    text = markdown(summary) + "\n" if path.lower().endswith(".md") else _public(summary).to_csv(index=False)
+
+    def write(tmp: str) -> None:
+        with open(tmp, "w") as f:
+            f.write(text)
+
+    store.atomic_write(os.path.abspath(path), write)

@@ -1,0 +1,310 @@
+"""Sweep specs, chunked execution, resume after SIGKILL, stability maps (afcjax sweep / afcjax map).
+
+JIT budget: every run uses one tiny spec (3 cycles); the in-process runs compile one program (8 walks,
+1 device), the subprocess runs one more (16 walks on 2 forced host devices), shared through a
+persistent compilation cache.
+"""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pandas as pd
+import pyarrow.parquet as pq
+import pytest
+
+from afcjax import cli
+from afcjax import sweep_registry as registry
+from afcjax import sweep_run, sweep_spec, sweep_store
+from afcjax.sweep_spec import SpecError
+from afcjax.walk import WalkResult
+from analysis import maps, stats
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+TINY = """
+[sweep]
+name = "tiny"
+max_cycles = 3
+max_time = 4.0
+
+[terrain]
+builder = "ground"
+args = { unit_start = [-1e9], stiffness = [48e4], damping = [100.0], n_potholes = 1 }
+
+[[axes]]
+"terrain.args.potholes" = [[], [[0.45, 0.25]]]   # the third footfall (x ~ 0.53 m) lands in the pothole
+
+[[axes]]
+mode = "product"
+"terrain.stiffness" = [3e4, 48e4]
+"terrain.damping" = [200.0, 51200.0]
+"gait.final_com_x" = [0.09, 0.11]
+"""
+N_TINY = 16
+
+
+def _write(tmp_path, text, name="spec.toml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return str(path)
+
+
+def _parse(text):
+    import tomllib
+
+    return sweep_spec.parse(tomllib.loads(text))
+
+
+def _rows(out_dir) -> pd.DataFrame:
+    return sweep_store.read_results(out_dir).to_pandas()
+
+
+# --- spec parsing and expansion (no simulation) ---------------------------------------------------
+
+
+def test_table3x4_spec_expands_product_first_axis_slowest():
+    spec = sweep_spec.load(os.path.join(ROOT, "sweeps", "table3x4-fixed.toml"))
+    assert spec.n_walks == 25 and spec.max_cycles == 30
+    points = [spec.point(i) for i in range(spec.n_walks)]
+    assert points[0] == {"terrain.stiffness": 3e4, "terrain.damping": 200.0}
+    assert points[1] == {"terrain.stiffness": 3e4, "terrain.damping": 800.0}
+    assert points[24] == {"terrain.stiffness": 48e4, "terrain.damping": 51200.0}
+    assert {a.scale for a in spec.axes} == {"log"}
+    plan = sweep_run.make_plan(spec, chunk_size=8)
+    assert [len(c.walks) for c in plan.chunks] == [8, 8, 8, 1] and plan.n_groups == 1
+
+
+def test_every_shipped_spec_parses_and_validates():
+    for name in sorted(os.listdir(os.path.join(ROOT, "sweeps"))):
+        spec = sweep_spec.load(os.path.join(ROOT, "sweeps", name))
+        sweep_run.make_plan(spec, chunk_size=64)
+
+
+def test_zip_and_product_groups_and_generators():
+    spec = _parse("""
+[sweep]
+seed = 7
+[[axes]]
+mode = "zip"
+"gait.final_com_x" = { linspace = [0.09, 0.11], num = 3 }
+"terrain.stiffness" = { logspace = [1e4, 1e6], num = 3 }
+[[axes]]
+gait = { step_length = [0.17, 0.18] }      # nested table = dotted path
+""")
+    assert spec.n_walks == 6
+    assert [a.path for a in spec.axes] == ["gait.final_com_x", "terrain.stiffness", "gait.step_length"]
+    assert spec.point(0) == {"gait.final_com_x": 0.09, "terrain.stiffness": 1e4, "gait.step_length": 0.17}
+    assert spec.point(3) == pytest.approx({"gait.final_com_x": 0.10, "terrain.stiffness": 1e5, "gait.step_length": 0.18})
+    assert spec.axes[1].scale == "log" and spec.axes[0].scale == "linear"
+
+
+def test_random_draws_are_seeded():
+    text = '[sweep]\nseed = {seed}\n[[axes]]\nmode = "zip"\n"terrain.damping" = {{ loguniform = [200.0, 51200.0], num = 50 }}\n'
+    a, b, c = (_parse(text.format(seed=s)) for s in (1, 1, 2))
+    va = np.array(a.axes[0].values)
+    assert np.array_equal(va, b.axes[0].values) and not np.array_equal(va, c.axes[0].values)
+    assert va.min() >= 200.0 and va.max() <= 51200.0 and a.axes[0].scale == "log"
+    assert a.hash == b.hash != c.hash
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("[swep]\nname = 'x'\n", "unknown top-level key 'swep'"),
+        ("[sweep]\nmax_cycle = 3\n", "unknown key sweep.max_cycle"),
+        ("[sweep]\nmax_cycles = 0\n", "sweep.max_cycles must be an integer in [1, 10000]"),
+        ("[controller]\nname = 'nope'\n", "controller 'nope' is not registered"),
+        ("[[axes]]\nmode = 'zip'\n'gait.step_length' = [0.17, 0.18]\n'gait.final_com_x' = [0.1]\n",
+         "axes[0]: zipped axes must have one length"),
+        ("[[axes]]\n'gait.step_length' = { linspace = [0.1, 0.2] }\n", "axes[0] key 'gait.step_length': linspace needs an integer num"),
+        ("[[axes]]\n'terrain.damping' = { logspace = [0.0, 10.0], num = 3 }\n", "logspace bounds must be > 0"),
+        ("[params]\n'gait.step_length' = 0.2\n[[axes]]\n'gait.step_length' = [0.17]\n", "already set in params"),
+    ],
+)
+def test_spec_errors_name_the_key(text, message):
+    with pytest.raises(SpecError, match=message.replace("[", r"\[").replace("(", r"\(")):
+        _parse(text)
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("[[axes]]\n'gait.foo' = [1.0]\n", "unknown parameter path 'gait.foo'"),
+        ("[[axes]]\n'policy.desired_speed' = [0.5]\n", "the controller has no parameters"),
+        ("[[axes]]\n'terrain.stiffness' = [3e4, -1.0]\n", "walk 1 (terrain.stiffness = -1.0): terrain.unit_stiffness must be in"),
+        ("[controller]\nname = 'afc'\n[[axes]]\n'policy.desired_speed' = [0.6, 9.0]\n", "walk 1 .*afc.desired_speed must be in"),
+        ("[[axes]]\n'robot.with_cage' = [1]\n", "robot.with_cage is a static choice of type bool"),
+        ("[terrain]\nbuilder = 'flat'\nargs = { stiffness = 1e4 }\n", "terrain builder 'flat'"),
+    ],
+)
+def test_parameter_errors_are_found_before_any_work(text, message):
+    with pytest.raises(SpecError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        sweep_run.make_plan(_parse(text), chunk_size=4)
+
+
+def test_static_choices_become_program_groups():
+    spec = _parse("""
+[[axes]]
+"robot.with_cage" = [false, true]
+"controller" = ["fixed", { name = "afc", label = "afc-0.6", params = { desired_speed = 0.6 } }]
+"gait.final_com_x" = [0.09, 0.10, 0.11]
+""")
+    plan = sweep_run.make_plan(spec, chunk_size=2)
+    assert plan.n_walks == 12 and plan.n_groups == 4
+    assert sorted(w for c in plan.chunks for w in c.walks) == list(range(12))
+    assert all(len({(spec.point(w)["robot.with_cage"], spec.point(w)["controller"]["label"]) for w in c.walks}) == 1
+               for c in plan.chunks)
+
+
+def test_registered_and_imported_builders(monkeypatch):
+    monkeypatch.setitem(registry.TERRAIN_BUILDERS, "soft", lambda damping: registry.flat(1e4, damping))
+    spec = _parse("[terrain]\nbuilder = 'soft'\nargs = { damping = 50.0 }\n")
+    _, params = sweep_spec.WalkBuilder(spec)({})
+    assert float(params.terrain.unit_stiffness[0]) == 1e4
+    spec = _parse("[terrain]\nbuilder = 'afcjax.terrain:flat'\nargs = { stiffness = 2e4, damping = 5.0 }\n")
+    _, params = sweep_spec.WalkBuilder(spec)({})
+    assert float(params.terrain.unit_damping[0]) == 5.0
+
+
+def test_cli_reports_spec_errors_with_exit_2(tmp_path, capsys):
+    path = _write(tmp_path, "[sweep]\nmax_cycles = 3\nspeed = 1\n")
+    assert cli.main(["sweep", path, "--out", str(tmp_path / "out")]) == 2
+    assert "unknown key sweep.speed" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+    assert cli.main(["sweep", str(tmp_path / "missing.toml"), "--out", str(tmp_path / "out")]) == 2
+
+
+def test_wilson_interval_reference_values():
+    low, high = stats.wilson_interval([0, 5, 10, 0], [10, 10, 10, 0])
+    np.testing.assert_allclose(low[:3], [0.0, 0.236593, 0.722467], atol=1e-6)
+    np.testing.assert_allclose(high[:3], [0.277533, 0.763407, 1.0], atol=1e-6)
+    assert np.isnan(low[3]) and np.isnan(high[3])
+
+
+def test_monte_carlo_draws_are_binned_with_log_edges():
+    rng = np.random.default_rng(0)
+    df = pd.DataFrame({
+        "terrain.stiffness": np.exp(rng.uniform(np.log(3e4), np.log(48e4), 400)),
+        "terrain.damping": np.exp(rng.uniform(np.log(200), np.log(51200), 400)),
+        "success": rng.uniform(size=400) < 0.7,
+    })
+    manifest = {"axes": {c: {"kind": "loguniform", "scale": "log"} for c in ("terrain.stiffness", "terrain.damping")}}
+    summary = maps.aggregate(df, manifest, "k", "c", None, "success", bins=4)
+    assert summary.x.scale == "log" and len(summary.x.labels) == 4
+    np.testing.assert_allclose(summary.x.edges[[0, -1]], [df["terrain.stiffness"].min(), df["terrain.stiffness"].max()])
+    t = summary.table
+    assert t["n"].sum() == 400 and len(t) == 16
+    assert np.all((t["ci_low"] <= t["p"]) & (t["p"] <= t["ci_high"]))
+
+
+# --- runs ------------------------------------------------------------------------------------------
+
+
+def _sweep_process(spec_path, out_dir, cache_dir, *extra):
+    env = dict(os.environ)
+    env.update(
+        XLA_FLAGS="--xla_force_host_platform_device_count=2",
+        JAX_COMPILATION_CACHE_DIR=cache_dir,
+        JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0",
+    )
+    cmd = [sys.executable, "-m", "afcjax.cli", "sweep", spec_path, "--out", out_dir, "--chunk-size", "4", *extra]
+    return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    """The tiny spec and an uninterrupted run of it: chunk 4, 2 host devices, in a subprocess."""
+    root = tmp_path_factory.mktemp("sweep")
+    spec_path = _write(root, TINY)
+    cache = str(root / "jax-cache")
+    ref = str(root / "ref")
+    proc = _sweep_process(spec_path, ref, cache)
+    out, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+    assert "16 walks in 4 chunks of 4" in out and "on 2 cpu device(s)" in out
+    return {"root": root, "spec": spec_path, "cache": cache, "ref": ref}
+
+
+def test_reference_rows_and_manifest(tiny):
+    rows = _rows(tiny["ref"])
+    assert rows["walk_index"].tolist() == list(range(N_TINY))
+    flat = rows["terrain.args.potholes"] == "[]"
+    assert rows.loc[flat, "success"].all() and (rows.loc[flat, "cycles"] == 3).all()
+    fell = rows.loc[~flat]
+    assert (~fell["success"]).all() and fell["fall_cause"].notna().all()
+    assert (fell["fall_cycle"] == fell["cycles"] + 1).all() and rows.loc[flat, "fall_cycle"].isna().all()
+    assert np.all(rows.loc[flat, "mean_speed"].between(0.4, 0.9))
+    if "actuator_work" in WalkResult._fields:
+        assert np.all(rows.loc[flat, "cost_of_transport"].between(0.01, 10.0))
+    else:
+        assert rows["cost_of_transport"].isna().all()
+    manifest = sweep_store.read_manifest(tiny["ref"])
+    assert manifest["complete"] and manifest["completed"] == [0, 1, 2, 3]
+    meta = json.loads(pq.read_schema(sweep_store.chunk_path(tiny["ref"], 0)).metadata[sweep_store.METADATA_KEY])
+    assert meta["spec_hash"] == manifest["spec_hash"] == sweep_spec.load(tiny["spec"]).hash
+    assert meta["chunk_size"] == 4 and meta["precision"] == "float32" and "jax" in meta["versions"]
+
+
+def test_results_do_not_depend_on_chunk_size_or_device_count(tiny, tmp_path):
+    spec = sweep_spec.load(tiny["spec"])
+    rows = {}
+    for chunk in (4, 8):
+        out = str(tmp_path / f"chunk{chunk}")
+        manifest = sweep_run.run_sweep(spec, out, chunk_size=chunk)
+        assert len(manifest["completed"]) == N_TINY // chunk
+        rows[chunk] = _rows(out)
+    pd.testing.assert_frame_equal(rows[4], rows[8])  # bit for bit on one device
+    # 1 device here, 2 in the reference: same statuses, floats to float32 rounding.
+    pd.testing.assert_frame_equal(rows[4], _rows(tiny["ref"]), check_exact=False, rtol=1e-2, atol=1e-5)
+    assert rows[4]["status"].tolist() == _rows(tiny["ref"])["status"].tolist()
+
+
+def test_resume_after_sigkill_mid_run_matches_uninterrupted(tiny):
+    run = str(tiny["root"] / "killed")
+    proc = _sweep_process(tiny["spec"], run, tiny["cache"])
+    deadline = time.monotonic() + 240
+    while time.monotonic() < deadline and proc.poll() is None:
+        manifest = sweep_store.read_manifest(run) if os.path.exists(os.path.join(run, "manifest.json")) else None
+        if manifest and manifest["completed"]:
+            break
+        time.sleep(0.02)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.communicate()
+    killed = sweep_store.read_manifest(run)
+    assert 1 <= len(killed["completed"]) < 4 and not killed["complete"], killed["completed"]
+
+    again = _sweep_process(tiny["spec"], run, tiny["cache"])
+    _, err = again.communicate(timeout=300)
+    assert again.returncode == 2 and "pass --resume" in err  # no silent overwrite
+
+    resumed = _sweep_process(tiny["spec"], run, tiny["cache"], "--resume")
+    out, err = resumed.communicate(timeout=300)
+    assert resumed.returncode == 0, err
+    rows = _rows(run)
+    assert rows["walk_index"].is_unique
+    pd.testing.assert_frame_equal(rows, _rows(tiny["ref"]))
+    assert not [f for f in os.listdir(os.path.join(run, "results")) if f.startswith(".")]
+
+
+def test_resume_refuses_a_changed_spec(tiny, capsys):
+    changed = _write(tiny["root"], TINY.replace("max_time = 4.0", "max_time = 4.5"), "changed.toml")
+    assert cli.main(["sweep", changed, "--out", tiny["ref"], "--resume"]) == 2
+    assert "the spec changed" in capsys.readouterr().err
+    assert cli.main(["sweep", tiny["spec"], "--out", tiny["ref"], "--resume", "--chunk-size", "8"]) == 2
+
+
+def test_map_writes_png_and_summary(tiny, tmp_path, capsys):
+    png = str(tmp_path / "map.png")
+    assert cli.main(["map", tiny["ref"], "--x", "k", "--y", "c", "--facet", "potholes", "--ci", "--out", png]) == 0
+    with open(png, "rb") as f:
+        assert f.read(8) == b"\x89PNG\r\n\x1a\n"
+    table = pd.read_csv(str(tmp_path / "map.csv"))
+    assert len(table) == 8 and (table["n"] == 2).all()
+    assert set(table["p"]) == {0.0, 1.0}
+    out = capsys.readouterr().out
+    assert "| terrain.args.potholes | terrain.damping | terrain.stiffness | n | successes | p | ci_low | ci_high |" in out
+    assert cli.main(["map", tiny["ref"], "--x", "nope", "--y", "c", "--out", png]) == 2
