@@ -37,9 +37,24 @@ from afcjax.terrain import Terrain
 
 
 def foot_jacobian(robot: RobotParams, q):
-    """Contact Jacobian (4, 6): rows [normal A, tangential A, normal B, tangential B] = [y_A, x_A, y_B, x_B]."""
-    jac = jax.jacfwd(lambda qq: kin.foot_positions(robot, qq))(q)  # (2 feet, 2 xy, 6)
-    return jnp.stack([jac[0, 1], jac[0, 0], jac[1, 1], jac[1, 0]])
+    """Contact Jacobian (4, 6): rows [normal A, tangential A, normal B, tangential B] = [y_A, x_A, y_B, x_B].
+
+    Closed form of d(foot)/dq for foot = hip + l1 u(theta) + l2 u(theta + psi),
+    u(phi) = (sin phi, -cos phi): d/dtheta = l1 u'(theta) + l2 u'(phi), d/dpsi = l2 u'(phi).
+    """
+    zero = jnp.zeros_like(q[0])
+    one = jnp.ones_like(q[0])
+    rows = []
+    for leg in (kin.LEG_A, kin.LEG_B):
+        theta, psi = q[2 + 2 * leg], q[3 + 2 * leg]
+        phi = theta + psi
+        for trig, base in ((jnp.sin, [zero, one]), (jnp.cos, [one, zero])):  # y row (normal), then x row
+            shank = robot.shank_length * trig(phi)
+            thigh = robot.thigh_length * trig(theta) + shank
+            legs = [zero] * 4
+            legs[2 * leg], legs[2 * leg + 1] = thigh, shank
+            rows.append(jnp.stack(base + legs))
+    return jnp.stack(rows)
 
 
 def ground_state(robot: RobotParams, terrain: Terrain, cfg: SimConfig, q, foot_coord):
@@ -85,6 +100,17 @@ def _solve(W, w_free, a, G, slide=None, mu=None):
     return lu_solve_nopivot(system, rhs)
 
 
+def _normal_solve(W, w_free, a, G):
+    """Normal impulses (2,) of the frictionless solve: ``_solve`` with G_t = a_t = 0 reduces to the
+    normal rows, (I + G_n W_nn) P_n = a_n - G_n w_n, solved in closed form (determinant >= 1)."""
+    g0, g1 = G[0], G[2]
+    a00, a01 = 1.0 + g0 * W[0, 0], g0 * W[0, 2]
+    a10, a11 = g1 * W[2, 0], 1.0 + g1 * W[2, 2]
+    r0, r1 = a[0] - g0 * w_free[0], a[2] - g1 * w_free[2]
+    inv_det = 1.0 / (a00 * a11 - a01 * a10)
+    return jnp.stack([(r0 * a11 - a01 * r1) * inv_det, (a00 * r1 - a10 * r0) * inv_det])
+
+
 def _interleave(normal, tangential):
     return jnp.stack([normal[0], tangential[0], normal[1], tangential[1]])
 
@@ -105,7 +131,7 @@ def contact_impulses(cfg: SimConfig, terrain: Terrain, W, w_free, d, gate, k, c)
     mu = terrain.friction
     zero = jnp.zeros_like(d)
     a = _interleave(dt * gate * k * d, zero)
-    G_normal = _interleave(dt * gate * c, zero)
+    G_normal = _interleave(dt * gate * c, zero)  # frictionless pass: tangential rows idle
     G_stick = _interleave(dt * gate * c, dt * gate * terrain.tangential_damping)
     if cfg.smooth:
         P = _solve(W, w_free, a, G_stick)
@@ -116,8 +142,7 @@ def contact_impulses(cfg: SimConfig, terrain: Terrain, W, w_free, d, gate, k, c)
         return _interleave(pn, pt)
     active = gate > 0
     if cfg.contact_passes >= 2:
-        P = _solve(W, w_free, a, G_normal)
-        active = active & (P[0::2] > 0)
+        active = active & (_normal_solve(W, w_free, a, G_normal) > 0)
         on = active.astype(d.dtype)
         a = a * _interleave(on, on)
         G_stick = G_stick * _interleave(on, on)

@@ -13,8 +13,9 @@ symplectic Euler and energy shows a bounded O(dt) error instead of a drift.
 
 A step is split in ``prepare`` (everything that depends on the state only:
 mass matrix factor, Jacobians, bias forces, ground state) and ``finish``
-(torques -> next state), so the walking loop can re-finish a step with other
-torques at an event without redoing the factorisation.
+(torques -> next state). M has the floating base's arrow pattern (the legs
+couple only through the base), so it is factored by 2x2 blocks
+(``linalg.arrow_factor``) instead of a dense Cholesky.
 """
 from __future__ import annotations
 
@@ -25,7 +26,7 @@ import jax.numpy as jnp
 from afcjax import contact
 from afcjax import dynamics as dyn
 from afcjax.config import SimConfig
-from afcjax.linalg import cholesky, cholesky_solve, matmul, matvec
+from afcjax.linalg import arrow_factor, arrow_solve, matmul, matvec
 from afcjax.params import RobotParams
 from afcjax.terrain import Terrain
 
@@ -44,7 +45,7 @@ class Prepared(NamedTuple):
 
     q: Any
     qd: Any
-    chol: Any  # (6, 6) Cholesky factor of M(q)
+    factor: Any  # block factor of M(q) (``linalg.arrow_factor``)
     free_accel: Any  # (6,) -M^-1 h(q, qd)
     minv_jt: Any  # (6, 4) M^-1 J^T
     jac: Any  # (4, 6) contact Jacobian
@@ -57,13 +58,13 @@ def prepare(robot: RobotParams, terrain: Terrain, cfg: SimConfig, q, qd, foot_co
 
     ``foot_coord`` (2,): ground-unit coordinate of each foot (x or step index).
     """
-    chol = cholesky(dyn.mass_matrix(robot, q))
+    factor = arrow_factor(dyn.mass_matrix(robot, q))
     jac = contact.foot_jacobian(robot, q)
     rhs = jnp.concatenate([-dyn.bias_forces(robot, q, qd)[:, None], jac.T], axis=1)
-    sol = cholesky_solve(chol, rhs)  # (6, 5): M^-1 [-h | J^T]
+    sol = arrow_solve(factor, rhs)  # (6, 5): M^-1 [-h | J^T]
     minv_jt = sol[:, 1:]
     ground = contact.ground_state(robot, terrain, cfg, q, foot_coord)
-    return Prepared(q, qd, chol, sol[:, 0], minv_jt, jac, matmul(jac, minv_jt), ground)
+    return Prepared(q, qd, factor, sol[:, 0], minv_jt, jac, matmul(jac, minv_jt), ground)
 
 
 def finish(terrain: Terrain, cfg: SimConfig, pre: Prepared, tau):
@@ -72,7 +73,7 @@ def finish(terrain: Terrain, cfg: SimConfig, pre: Prepared, tau):
     Returns (q+, qd+, StepInfo).
     """
     dt = cfg.dt
-    accel = pre.free_accel + cholesky_solve(pre.chol, dyn.generalized_actuation(tau))
+    accel = pre.free_accel + arrow_solve(pre.factor, dyn.generalized_actuation(tau))
     v_free = pre.qd + dt * accel
     d, gate, k, c = pre.ground
     impulse = contact.contact_impulses(cfg, terrain, pre.delassus, matvec(pre.jac, v_free), d, gate, k, c)

@@ -83,9 +83,14 @@ def link_masses(robot: RobotParams):
 
 
 def com_position(robot: RobotParams, q):
-    """Whole-robot CoM (2,) in m (the cage is not part of the CoM)."""
+    """Whole-robot CoM (2,) in m (the cage is not part of the CoM).
+
+    Sums unrolled over the 5 links: under vmap this fuses, a ``reduce`` would not.
+    """
     m = link_masses(robot)
-    return jnp.sum(m[:, None] * link_com_positions(robot, q), axis=0) / jnp.sum(m)
+    pos = link_com_positions(robot, q)
+    weighted = sum((m[k] * pos[k] for k in range(1, 5)), m[0] * pos[0])
+    return weighted / robot.total_mass
 
 
 def leg_inverse_kinematics(robot: RobotParams, offset):

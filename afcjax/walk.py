@@ -7,10 +7,13 @@ One function simulates ONE walk (``walk``); batches are a ``vmap`` outside
   ground) after mid-swing (phase > 0.5). The crossing time is interpolated
   linearly inside the step (fraction theta in [0, 1]), the cycle record is
   taken from the interpolated state, the legs swap, and the event step is
-  re-finished with the torque theta tau_old + (1 - theta) tau_new, so the
+  redone with the torque theta tau_old + (1 - theta) tau_new, so the
   controller switches at the event time. This makes the outcome continuous
   when an event moves across a step boundary, so event times, and whole
-  walks, are differentiable.
+  walks, are differentiable. The redo is the next scan iteration (the
+  detecting iteration does not advance the state), so every iteration costs
+  one controller evaluation and one physics step, and the rare event costs
+  one extra iteration instead of a second solve at every step under ``vmap``.
 - falls: status codes (``afcjax.status``); the state freezes at the first
   non-RUNNING code.
 """
@@ -97,6 +100,11 @@ class WalkCarry(NamedTuple):
     policy_state: Any
     records: CycleRecord
     max_penetration: Any
+    actuator_work: Any  # J, accumulated over accepted steps
+    redo: Any  # bool: this iteration redoes the step in which a touchdown was detected
+    theta: Any  # event fraction of that step
+    tau_event: Any  # (3,) torques before the event in that step (N*m)
+    pending: CycleRecord  # scalars: record of the cycle that ended there (status set at the redo)
 
 
 class WalkResult(NamedTuple):
@@ -106,7 +114,13 @@ class WalkResult(NamedTuple):
     simulated time at the end or at the fall (s); records: ``CycleRecord`` of
     (max_cycles,) arrays; q, qd: final state; max_penetration: deepest foot
     penetration over supported ground (m); trajectory: (t, q, qd) sampled every
-    ``trajectory_every`` steps, or None.
+    ``trajectory_every`` steps, or None; actuator_work: positive mechanical
+    work of the three motors up to the end or the fall (J),
+    sum over steps and joints of |tau_j omega_j| dt with omega_j the joint
+    velocity at the end of the step (the one that moves the joint in the
+    semi-implicit update), so braking counts as positive work too: the usual
+    cost-of-transport numerator, COT = actuator_work / (m g distance);
+    distance: CoM x travelled from the start to the end or the fall (m).
     """
 
     status: Any
@@ -117,6 +131,8 @@ class WalkResult(NamedTuple):
     qd: Any
     max_penetration: Any
     trajectory: Any
+    actuator_work: Any
+    distance: Any
 
 
 def _com_and_velocity(robot, q, qd):
@@ -153,9 +169,14 @@ def initial_state(params: WalkParams, command: Command):
     return q, qd
 
 
-def _empty_records(max_cycles: int, dtype) -> CycleRecord:
-    zeros = jnp.zeros((max_cycles,), dtype)
-    return CycleRecord(*([zeros] * 13 + [jnp.zeros((max_cycles,), jnp.int32)]))
+def _empty_records(shape, dtype) -> CycleRecord:
+    zeros = jnp.zeros(shape, dtype)
+    return CycleRecord(*([zeros] * 13 + [jnp.zeros(shape, jnp.int32)]))
+
+
+def _joint_velocities(qd):
+    """Joint velocities (3,) [hip = theta_B - theta_A, knee A, knee B] (rad/s): ``ACTUATION.T @ qd``."""
+    return jnp.stack([qd[4] - qd[2], qd[3], qd[5]])
 
 
 def init_carry(params: WalkParams, policy, max_cycles: int) -> WalkCarry:
@@ -186,8 +207,13 @@ def init_carry(params: WalkParams, policy, max_cycles: int) -> WalkCarry:
         status=jnp.int32(st.RUNNING),
         command=command,
         policy_state=policy_state,
-        records=_empty_records(max_cycles, q.dtype),
+        records=_empty_records((max_cycles,), q.dtype),
         max_penetration=zero,
+        actuator_work=zero,
+        redo=jnp.bool_(False),
+        theta=zero,
+        tau_event=jnp.zeros(3, q.dtype),
+        pending=_empty_records((), q.dtype),
     )
 
 
@@ -198,18 +224,25 @@ def _foot_coordinates(terrain: Terrain, feet, foot_step):
 
 
 def _advance(params: WalkParams, policy, cfg: SimConfig, max_cycles: int, c: WalkCarry) -> WalkCarry:
-    """One integration step with event handling (only meaningful while RUNNING)."""
+    """One scan iteration (only meaningful while RUNNING): one controller evaluation, one physics step.
+
+    Normally the step is accepted. If it detects a touchdown, the state stays
+    put, the event is booked (record, policy update, leg swap) and the next
+    iteration (``c.redo``) redoes the same step with the blended torque.
+    """
     robot, terrain, gait = params.robot, params.terrain, params.gait
     dt = cfg.dt
-    tau_old = gaitlib.joint_torques(robot, gait, c.phase, c.q, c.qd)
+    tau_now = gaitlib.joint_torques(robot, gait, c.phase, c.q, c.qd)
+    tau = jnp.where(c.redo, c.theta * c.tau_event + (1.0 - c.theta) * tau_now, tau_now)
     feet0 = kin.foot_positions(robot, c.q)
-    prepared = integrator.prepare(robot, terrain, cfg, c.q, c.qd, _foot_coordinates(terrain, feet0, c.foot_step))
-    q1, qd1, info = integrator.finish(terrain, cfg, prepared, tau_old)
+    q1, qd1, info = integrator.step(robot, terrain, cfg, c.q, c.qd, tau, _foot_coordinates(terrain, feet0, c.foot_step))
     feet1 = kin.foot_positions(robot, q1)
     stance, swing = c.phase.stance, 1 - c.phase.stance
     y0, y1 = feet0[swing, 1], feet1[swing, 1]
     supported = ~terr.in_pothole(terrain, feet1[swing, 0])
-    touchdown = (y0 > 0) & (y1 <= 0) & supported & (gaitlib.phase(robot, c.phase, q1) > TOUCHDOWN_MIN_PHASE)
+    touchdown = (
+        ~c.redo & (y0 > 0) & (y1 <= 0) & supported & (gaitlib.phase(robot, c.phase, q1) > TOUCHDOWN_MIN_PHASE)
+    )
 
     # Event state by linear interpolation inside the step.
     theta = jnp.clip(y0 / jnp.where(y0 - y1 > 0, y0 - y1, 1.0), 0.0, 1.0)
@@ -247,61 +280,54 @@ def _advance(params: WalkParams, policy, cfg: SimConfig, max_cycles: int, c: Wal
         step_length=command.step_length,
         final_com_x=command.final_com_x,
     )
-    phase = jax.tree.map(lambda a, b: jnp.where(touchdown, a, b), new_phase, c.phase)
-    cycle = c.cycle + touchdown.astype(jnp.int32)
 
-    # Redo the event step with the new gait's torques for the part after the event.
-    tau_new = gaitlib.joint_torques(robot, gait, new_phase, c.q, c.qd)
-    q1e, qd1e, info_e = integrator.finish(terrain, cfg, prepared, theta * tau_old + (1.0 - theta) * tau_new)
-    q1 = jnp.where(touchdown, q1e, q1)
-    qd1 = jnp.where(touchdown, qd1e, qd1)
-    info = jax.tree.map(lambda a, b: jnp.where(touchdown, a, b), info_e, info)
-    feet1 = kin.foot_positions(robot, q1)
-
-    # Falls and completion, in priority order.
+    # Falls and completion of an accepted step, in priority order (the event
+    # was booked by the detecting iteration: a redo is the touchdown step).
     _, vcom1 = _com_and_velocity(robot, q1, qd1)
     t1 = (c.step + 1) * dt
     finite = jnp.all(jnp.isfinite(q1)) & jnp.all(jnp.isfinite(qd1))
-    cycle_t0 = jnp.where(touchdown, t_e, c.cycle_t0)
     conditions = [
         (~finite, st.NONFINITE),
-        (jnp.any(feet1[:, 1] < -terrain.pothole_depth), st.FOOT_IN_POTHOLE),
+        (jnp.minimum(feet1[0, 1], feet1[1, 1]) < -terrain.pothole_depth, st.FOOT_IN_POTHOLE),
         (q1[1] < gait.min_hip_height, st.HIP_COLLAPSE),
-        ((vcom1[0] < 0) & ~touchdown, st.STALL),
-        (t1 - cycle_t0 > gait.max_cycle_time, st.TIMEOUT),
-        (touchdown & (command.status != 0), st.POLICY_FAILURE),
-        (cycle >= max_cycles, st.COMPLETED),
+        ((vcom1[0] < 0) & ~c.redo, st.STALL),
+        (t1 - c.cycle_t0 > gait.max_cycle_time, st.TIMEOUT),
+        (c.redo & (c.command.status != 0), st.POLICY_FAILURE),
+        (c.cycle >= max_cycles, st.COMPLETED),
     ]
     status = jnp.int32(st.RUNNING)
     for cond, code in reversed(conditions):
         status = jnp.where(cond, jnp.int32(code), status)
+    status = jnp.where(touchdown, jnp.int32(st.RUNNING), status)
     fell = (status != st.RUNNING) & (status != st.COMPLETED)
+    accept = ~touchdown & ~fell  # a fall freezes the last good state (a NaN never leaks into the carry)
 
-    write = touchdown & ~fell & (c.status == st.RUNNING)
-    row = jnp.minimum(c.cycle, max_cycles - 1)
-    record = record._replace(status=status)
-    records = jax.tree.map(lambda buf, v: buf.at[row].set(jnp.where(write, v, buf[row])), c.records, record)
-
-    advanced = WalkCarry(
-        q=q1,
-        qd=qd1,
-        step=c.step + 1,
-        phase=phase,
-        start=jnp.where(touchdown, jnp.stack([vcom_e[0], vcom_e[1], new_phase.x_i, com_e[1]]), c.start),
-        cycle_t0=cycle_t0,
-        cycle=cycle,
-        foot_step=jnp.where(touchdown, c.foot_step.at[swing].set(c.cycle + 1), c.foot_step),
+    write = c.redo & ~fell & (c.status == st.RUNNING)
+    row = jnp.minimum(c.cycle - 1, max_cycles - 1)
+    done = c.pending._replace(status=status)
+    records = jax.tree.map(lambda buf, v: buf.at[row].set(jnp.where(write, v, buf[row])), c.records, done)
+    power = jnp.abs(tau * _joint_velocities(qd1))
+    work = dt * (power[0] + power[1] + power[2])
+    keep = lambda new, old: jax.tree.map(lambda a, b: jnp.where(touchdown, a, b), new, old)
+    return WalkCarry(
+        q=jnp.where(accept, q1, c.q),
+        qd=jnp.where(accept, qd1, c.qd),
+        step=c.step + (~touchdown).astype(jnp.int32),
+        phase=keep(new_phase, c.phase),
+        start=keep(jnp.stack([vcom_e[0], vcom_e[1], new_phase.x_i, com_e[1]]), c.start),
+        cycle_t0=keep(t_e, c.cycle_t0),
+        cycle=c.cycle + touchdown.astype(jnp.int32),
+        foot_step=jnp.where(c.redo, c.foot_step.at[stance].set(c.cycle), c.foot_step),
         status=status,
         command=command,
         policy_state=policy_state,
         records=records,
-        max_penetration=jnp.maximum(c.max_penetration, jnp.max(info.penetration)),
-    )
-    # A fall freezes the last good state (a NaN never leaks into the carry).
-    return advanced._replace(
-        q=jnp.where(fell, c.q, q1),
-        qd=jnp.where(fell, c.qd, qd1),
-        max_penetration=jnp.where(fell, c.max_penetration, advanced.max_penetration),
+        max_penetration=jnp.where(accept, jnp.maximum(c.max_penetration, jnp.maximum(info.penetration[0], info.penetration[1])), c.max_penetration),
+        actuator_work=jnp.where(accept, c.actuator_work + work, c.actuator_work),
+        redo=touchdown,
+        theta=theta,
+        tau_event=tau,
+        pending=record,
     )
 
 
@@ -320,27 +346,34 @@ def walk(
     ``trajectory_every`` are static). With ``trajectory_every = n > 0`` the
     result holds (t, q, qd) every n steps. A walk that reaches ``max_time``
     before ``max_cycles`` ends with status TIMEOUT.
+
+    The scan runs in chunks of n (or 250) steps, each chunk n + 1 iterations
+    (one spare for a touchdown's redo iteration); a chunk with two touchdowns
+    hands its last step to the next chunk.
     """
     chunk = trajectory_every if trajectory_every > 0 else 250
     n_chunks = max(1, math.ceil(max_time / cfg.dt / chunk))
 
-    def run_chunk(carry: WalkCarry) -> WalkCarry:
+    def run_chunk(carry: WalkCarry, target) -> WalkCarry:
         def body(c, _):
-            running = c.status == st.RUNNING
+            active = (c.status == st.RUNNING) & (c.step < target)
             new = _advance(params, policy, cfg, max_cycles, c)
             # Records are written only while running (inside _advance): no per-step select of the buffers.
-            held = jax.tree.map(lambda a, b: jnp.where(running, a, b), new._replace(records=()), c._replace(records=()))
+            held = jax.tree.map(lambda a, b: jnp.where(active, a, b), new._replace(records=()), c._replace(records=()))
             return held._replace(records=new.records), None
 
-        return jax.lax.scan(body, carry, None, length=chunk)[0]
+        return jax.lax.scan(body, carry, None, length=chunk + 1)[0]
 
-    def frame(carry: WalkCarry, _):
-        carry = jax.lax.cond(carry.status == st.RUNNING, jax.checkpoint(run_chunk), lambda c: c, carry)
+    def frame(carry: WalkCarry, index):
+        target = (index + 1) * chunk
+        carry = jax.lax.cond(carry.status == st.RUNNING, jax.checkpoint(run_chunk), lambda c, _: c, carry, target)
         sample = (carry.step * cfg.dt, carry.q, carry.qd) if trajectory_every > 0 else None
         return carry, sample
 
-    carry, samples = jax.lax.scan(frame, init_carry(params, policy, max_cycles), None, length=n_chunks)
+    init = init_carry(params, policy, max_cycles)
+    carry, samples = jax.lax.scan(frame, init, jnp.arange(n_chunks, dtype=jnp.int32))
     final_status = jnp.where(carry.status == st.RUNNING, jnp.int32(st.TIMEOUT), carry.status)
+    com_x = lambda q: kin.com_position(params.robot, q)[0]
     return WalkResult(
         status=final_status,
         cycles=carry.cycle,
@@ -350,4 +383,6 @@ def walk(
         qd=carry.qd,
         max_penetration=carry.max_penetration,
         trajectory=samples,
+        actuator_work=carry.actuator_work,
+        distance=com_x(carry.q) - com_x(init.q),
     )

@@ -102,3 +102,16 @@ def test_step_basis_units_change_the_ground_at_a_footstep(nominal_params):
     b = afcjax.simulate(nominal_params.replace(terrain=soft_later), max_cycles=6, max_time=3.0)
     np.testing.assert_allclose(np.asarray(a.records.u_f)[:2], np.asarray(b.records.u_f)[:2], rtol=1e-6)
     assert float(b.max_penetration) > 3 * float(a.max_penetration)
+
+
+def test_actuator_work_and_cost_of_transport_on_the_nominal_walk(nominal_params):
+    """Work of the motors is positive and finite; distance matches the footholds;
+    cost of transport work / (m g distance) is 0.73 on the nominal 30-cycle walk."""
+    r = afcjax.simulate(nominal_params, max_cycles=30, max_time=12.0)
+    work, distance = float(r.actuator_work), float(r.distance)
+    assert np.isfinite(work) and work > 0
+    # CoM start to end vs the sum of step lengths: equal up to the CoM's offset from the footholds.
+    assert abs(distance - float(np.sum(r.records.step_length))) < 0.05
+    robot = nominal_params.robot
+    cot = work / (float(robot.total_mass) * float(robot.gravity) * distance)
+    assert 0.3 < cot < 1.5, cot
