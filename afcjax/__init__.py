@@ -10,13 +10,14 @@ Public API (implementation lives in the plain modules behind it):
 - simulation: ``SimConfig``, ``step``, ``walk`` (one walk, pure),
   ``simulate`` / ``simulate_batch`` (validated, jitted), ``stack``,
   ``broadcast``;
-- policies: ``FixedGait``; results: ``WalkResult``, ``CycleRecord``,
+- policies: ``FixedGait``, ``AFC`` (parameters ``AFCParams``); results: ``WalkResult``, ``CycleRecord``,
   ``status``.
 
 float32 by default; ``afcjax.float64()`` (context manager) or
 ``JAX_ENABLE_X64=1`` switch to float64. Importing never changes JAX's config.
 """
 from afcjax import status
+from afcjax.afc import AFC, AFCParams
 from afcjax.batch import broadcast, simulate, simulate_batch, stack, unstack
 from afcjax.config import SimConfig, float64
 from afcjax.dynamics import bias_forces, kinetic_energy, mass_matrix, potential_energy, total_energy
@@ -46,6 +47,8 @@ __all__ = [
     "broadcast",
     "com_position",
     "flat_ground",
+    "AFC",
+    "AFCParams",
     "float64",
     "foot_positions",
     "ground",

@@ -4,32 +4,32 @@ At every touchdown, from the cycle that just ended (``CycleRecord``):
 
 1. identify the dissipation ratio lambda of that cycle, eq. (2)
    (``rod.identify_lambda`` on u_f, v_i, u_i, x_i, x_f, y_i);
-2. choose the next cycle's final CoM position x_fc so that the rod model
+2. choose the next cycle's final CoM position x* so that the rod model
    predicts u_fd, eq. (3) (``rod.touchdown_position`` with the new cycle's
    start state: u = u_f, v = v_f, y = y_f, x_i = L_S - x_f by eq. A.1);
-3. command the low-level gait with (L_S, x_fc).
+3. relax towards it: x_fc(n+1) = x_fc(n) + clip(alpha (x* - x_fc(n)), +-max_change)
+   (alpha = ``relaxation``; alpha = 1 is the paper's law);
+4. add last cycle's low-level tracking offset x_fc - x_f (``track_offset``), so
+   the *measured* x_f, the rod model's input, meets the computed one, and
+   command the low-level gait with (L_S, x_fc + offset).
 
-The low-level gait lands the swing foot a little before the commanded x_fc
-(tracking error). The paper counts such errors into the plant; ``AFC``
-optionally (``track_offset=True``, default) adds last cycle's offset x_fc -
-x_f to the command, so the *measured* x_f, the rod model's input, meets the
-computed one.
+Two departures from the paper, both measured (docs/model.md section 9):
+lambda is identified on [-3, 1] instead of |lambda| <= 1, because on this plant
+(whose stance leg holds the CoM height, unlike the rod) the identified ratio
+sits near -1.1 ... -1.5 and a clip at -1 leaves a 2-6 % speed bias; and the
+update is relaxed (alpha = 0.7), because the deadbeat law (alpha = 1) meets a
+plant whose sensitivity du_f/dx_f differs from the rod model's and oscillates
+into a fall within 10 cycles. ``mode="exact"`` (root solves) is the default;
+``mode="paper"``'s first-order lambda is biased by C lambda^2 at lambda ~ -1.2.
 
-EXPERIMENTAL (issue #3 is open): on the full-order plant this law does not yet
-hold u_f within 5 % of u_fd. First measurements (u_fd = 0.6 m/s, 30 cycles,
-the 25 Table 3 x 4 grounds + the 2 Table 2 materials, paper mode, offset
-tracking): 20 of 27 grounds walk 30 cycles with u_f settling 10-18 % above
-u_fd (identified lambda pinned near its bound -1: the rod model loses more
-speed at lambda = 0 than this plant does); the 5 lowest-damping grounds
-(c = 200 N*s/m) and both Table 2 materials stall or end in POLICY_FAILURE
-(no real x_fc). ``mode="exact"`` (deadbeat) and eq. (3) read as a Newton step
-from the measured x_f both diverge within 10 cycles. Not exported from
-``afcjax``; see the issue notes.
+A desired speed the rod model cannot produce from the current state (no real
+x_fc) is clipped to the nearest end of [final_x_min, final_x_max]; after
+``max_unreachable`` such cycles in a row the walk ends with POLICY_FAILURE.
 """
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+from typing import Any, NamedTuple
 
 import jax.numpy as jnp
 
@@ -41,14 +41,22 @@ from afcjax.validation import check_choice, check_range
 
 @pytree_dataclass
 class AFCParams:
-    """AFC parameters (leaves: sweepable). desired_speed u_fd (m/s); final_x_min/max: admissible
-    x_fc (m); lam_min/max: admissible lambda."""
+    """AFC parameters (leaves: sweepable).
+
+    desired_speed: u_fd (m/s); final_x_min/max: admissible x_fc (m); lam_min/max:
+    admissible lambda (dimensionless); relaxation: alpha in (0, 1] of the x_fc update
+    (1 = the paper's deadbeat law); max_change: largest x_fc change per cycle (m);
+    max_unreachable: cycles in a row without a real x_fc before POLICY_FAILURE.
+    """
 
     desired_speed: Any = 0.6
     final_x_min: Any = 0.03
     final_x_max: Any = 0.16
-    lam_min: Any = -1.0
+    lam_min: Any = -3.0
     lam_max: Any = 1.0
+    relaxation: Any = 0.7
+    max_change: Any = 0.5
+    max_unreachable: Any = 3
 
     def validate(self) -> "AFCParams":
         check_range("afc.desired_speed", self.desired_speed, 0.0, 3.0, unit="m/s", lo_open=True)
@@ -56,51 +64,80 @@ class AFCParams:
         check_range("afc.final_x_max", self.final_x_max, 0.0, 0.5, unit="m", lo_open=True)
         check_range("afc.lam_min", self.lam_min, -10.0, 1.0)
         check_range("afc.lam_max", self.lam_max, -1.0, 10.0)
+        check_range("afc.relaxation", self.relaxation, 0.0, 1.0, lo_open=True)
+        check_range("afc.max_change", self.max_change, 0.0, 0.5, unit="m", lo_open=True)
+        check_range("afc.max_unreachable", self.max_unreachable, 1, 1000)
         return self
+
+
+class AFCState(NamedTuple):
+    """AFC memory between touchdowns: last cycle's tracking offset x_fc - x_f (m), the last
+    model-level x_fc before the offset (m, the relaxation's start), and how many cycles in a row
+    had no real x_fc (int32)."""
+
+    offset: Any
+    final_x: Any
+    unreachable: Any
 
 
 @dataclasses.dataclass(frozen=True)
 class AFC:
-    """AFC policy. mode: ``paper`` (first-order steps of eqs. 2-3) or ``exact`` (root solves)."""
+    """AFC policy. mode: ``exact`` (root solves, default) or ``paper`` (first-order steps of eqs. 2-3);
+    track_offset: add last cycle's x_fc - x_f to the command. Parameters: ``params.policy`` is an
+    ``AFCParams``."""
 
-    mode: str = "paper"
+    mode: str = "exact"
     track_offset: bool = True
 
     def __post_init__(self):
         check_choice("afc.mode", self.mode, rod.MODES)
 
     def init(self, params):
-        g, a = params.gait, params.policy
-        zero = jnp.zeros_like(jnp.asarray(g.step_length))
+        return self.start(params.gait, params.policy)
+
+    def update(self, params, state, record):
+        return self.control(params.policy, state, record, jnp.asarray(params.gait.step_length),
+                            jnp.asarray(params.policy.desired_speed))
+
+    def start(self, gait, afc: AFCParams):
+        """Command for cycle 0 (the nominal gait) and the initial ``AFCState``."""
+        zero = jnp.zeros_like(jnp.asarray(gait.step_length))
         command = Command(
-            step_length=jnp.asarray(g.step_length),
-            final_com_x=jnp.asarray(g.final_com_x),
-            desired_speed=jnp.asarray(a.desired_speed) + zero,
+            step_length=jnp.asarray(gait.step_length),
+            final_com_x=jnp.asarray(gait.final_com_x),
+            desired_speed=jnp.asarray(afc.desired_speed) + zero,
             dissipation_ratio=zero,
             status=jnp.int32(0),
         )
-        return command, zero  # state: tracking offset x_fc - x_f of the last cycle (m)
+        return command, AFCState(zero, jnp.asarray(gait.final_com_x) + zero, jnp.int32(0))
 
-    def update(self, params, offset, record):
-        a = params.policy
-        L_S = jnp.asarray(params.gait.step_length)
+    def control(self, afc: AFCParams, state: AFCState, record, step_length, desired_speed, final_x_floor=None):
+        """One AFC update at a touchdown: (Command for the next cycle, new AFCState).
+
+        record: the finished cycle's ``CycleRecord``; step_length: the next cycle's L_S (m);
+        desired_speed: its u_fd (m/s); final_x_floor: optional lower bound on the model-level
+        x_fc (m) for this cycle only (the relaxation goes on from the unbounded value), used by the
+        pothole strategies in a span cycle. All () arrays.
+        """
         lam, lam_status = rod.identify_lambda(
             record.u_f, record.v_i, record.u_i, record.x_i, record.x_f, record.y_i,
-            mode=self.mode, lam_min=a.lam_min, lam_max=a.lam_max,
+            mode=self.mode, lam_min=afc.lam_min, lam_max=afc.lam_max,
         )
         x_i_next = record.step_length - record.x_f
-        x_fc, x_status = rod.touchdown_position(
-            lam, record.v_f, record.u_f, x_i_next, record.y_f, L_S, a.desired_speed,
-            mode=self.mode, x_min=a.final_x_min, x_max=a.final_x_max,
+        x_star, x_status = rod.touchdown_position(
+            lam, record.v_f, record.u_f, x_i_next, record.y_f, step_length, desired_speed,
+            mode=self.mode, x_min=afc.final_x_min, x_max=afc.final_x_max,
         )
-        new_offset = record.x_fc - record.x_f if self.track_offset else offset
-        command_x = jnp.clip(x_fc + new_offset, a.final_x_min, a.final_x_max)
-        failed = (lam_status == rod.STATUS_NO_REAL_SOLUTION) | (x_status == rod.STATUS_NO_REAL_SOLUTION)
+        x_fc = state.final_x + jnp.clip(afc.relaxation * (x_star - state.final_x), -afc.max_change, afc.max_change)
+        commanded = x_fc if final_x_floor is None else jnp.maximum(x_fc, final_x_floor)
+        offset = record.x_fc - record.x_f if self.track_offset else state.offset
+        no_solution = (lam_status == rod.STATUS_NO_REAL_SOLUTION) | (x_status == rod.STATUS_NO_REAL_SOLUTION)
+        unreachable = jnp.where(no_solution, state.unreachable + 1, 0)
         command = Command(
-            step_length=L_S,
-            final_com_x=command_x,
-            desired_speed=jnp.asarray(a.desired_speed) + jnp.zeros_like(L_S),
+            step_length=step_length,
+            final_com_x=jnp.clip(commanded + offset, afc.final_x_min, afc.final_x_max),
+            desired_speed=desired_speed,
             dissipation_ratio=lam,
-            status=jnp.where(failed, jnp.int32(1), jnp.int32(0)),
+            status=jnp.where(unreachable >= afc.max_unreachable, jnp.int32(1), jnp.int32(0)),
         )
-        return command, new_offset
+        return command, AFCState(offset, x_fc, unreachable)

@@ -48,7 +48,14 @@ def _add_walk(sub) -> None:
         "--pothole", type=_pothole, action="append", default=[], metavar="START:WIDTH",
         help="pothole from x = START m of WIDTH m (repeatable)",
     )
-    a = p.add_argument_group("gait (fixed nominal policy)")
+    c = p.add_argument_group("controller")
+    c.add_argument("--controller", choices=("fixed", "afc"), default="fixed",
+                   help="fixed: the nominal gait every cycle; afc: the adaptive feedforward controller (eqs. 2-3)")
+    c.add_argument("--u-fd", type=float, default=0.6, help="AFC desired end-of-cycle CoM velocity u_fd (m/s), default 0.6")
+    c.add_argument("--afc-mode", choices=("exact", "paper"), default="exact",
+                   help="AFC identification/touchdown solves: exact roots (default) or the paper's first-order steps")
+    c.add_argument("--relaxation", type=float, default=0.7, help="AFC x_fc update relaxation alpha in (0, 1], default 0.7")
+    a = p.add_argument_group("gait (nominal; the AFC starts from it)")
     a.add_argument("--step-length", type=float, default=0.18, help="step length L_S (m), default 0.18")
     a.add_argument("--final-com-x", type=float, default=0.10, help="CoM x_f ahead of the stance foot at touchdown (m), default 0.10")
     a.add_argument("--com-height", type=float, default=0.40, help="CoM height (m), default 0.40")
@@ -70,7 +77,9 @@ def _cmd_walk(args) -> int:
     import contextlib
 
     from afcjax import status as st
+    from afcjax.afc import AFC, AFCParams
     from afcjax.config import SimConfig, float64
+    from afcjax.policy import FixedGait
     from afcjax.batch import simulate
     from afcjax.params import GaitParams, RobotParams
     from afcjax.terrain import ground
@@ -91,9 +100,13 @@ def _cmd_walk(args) -> int:
             step_length=args.step_length, final_com_x=args.final_com_x, com_height=args.com_height,
             clearance=args.clearance, initial_speed=args.initial_speed,
         )
-        params = WalkParams(RobotParams(), terrain, gait).validate()
+        if args.controller == "afc":
+            policy, policy_params = AFC(mode=args.afc_mode), AFCParams(desired_speed=args.u_fd, relaxation=args.relaxation)
+        else:
+            policy, policy_params = FixedGait(), ()
+        params = WalkParams(RobotParams(), terrain, gait, policy_params).validate()
         every = max(1, int(round(0.01 / args.dt))) if args.plot else 0
-        result = simulate(params, cfg=cfg, max_cycles=args.cycles, max_time=max_time, trajectory_every=every)
+        result = simulate(params, policy, cfg=cfg, max_cycles=args.cycles, max_time=max_time, trajectory_every=every)
         rows = _cycle_rows(result)
         summary = {
             "status": st.name(int(result.status)),
@@ -132,8 +145,9 @@ def _cycle_rows(result) -> list[dict]:
 
 
 def _table(rows: list[dict]) -> str:
-    head = ["cycle", "t[s]", "u_i[m/s]", "x_i[m]", "y_i[m]", "u_f[m/s]", "v_f[m/s]", "x_f[m]", "L_S[m]", "x_fc[m]"]
-    keys = ["cycle", "t", "u_i", "x_i", "y_i", "u_f", "v_f", "x_f", "step_length", "x_fc"]
+    head = ["cycle", "t[s]", "u_i[m/s]", "x_i[m]", "y_i[m]", "u_f[m/s]", "v_f[m/s]", "x_f[m]", "L_S[m]", "x_fc[m]",
+            "lambda"]
+    keys = ["cycle", "t", "u_i", "x_i", "y_i", "u_f", "v_f", "x_f", "step_length", "x_fc", "lam"]
     lines = ["  ".join(f"{h:>9}" for h in head)]
     for r in rows:
         lines.append("  ".join(f"{r[k]:>9d}" if k == "cycle" else f"{r[k]:>9.4f}" for k in keys))
@@ -163,6 +177,41 @@ def _cmd_mjx_check(args) -> int:
     return 0 if all(r["passed"] for r in rows) else 1
 
 
+def _add_reproduce(sub) -> None:
+    p = sub.add_parser(
+        "reproduce",
+        help="reproduce a paper experiment (fig5, fig6, kappa): data, figures, summary",
+        description="Run one of the paper's pothole experiments in one batched call and write CSV data, PNG "
+        "figures and a markdown summary into --out (docs/potholes.md describes the set-ups).",
+    )
+    p.add_argument("target", choices=("fig5", "fig6", "kappa"),
+                   help="fig5: widths 0.19-0.27 m x four strategy variants; fig6: Tables 5+6+7 and 5+8+9 with and "
+                   "without the controller; kappa: the physical-experiment case (kappa = 0.32) on Table 2 materials")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder (created)")
+    p.add_argument("--u-fd", type=float, default=None, help="AFC nominal desired velocity (m/s), default AFCParams'")
+    p.add_argument("--damping-unit", choices=("printed", "slip"), default="printed",
+                   help="fig6: Tables 6 and 8 damping in 1e5 N*s/m as printed, or 1e3 (unit slip)")
+    p.set_defaults(func=_cmd_reproduce)
+
+
+def _cmd_reproduce(args) -> int:
+    from afcjax import reproduce
+    from afcjax.afc import AFCParams
+
+    afc = AFCParams() if args.u_fd is None else AFCParams(desired_speed=args.u_fd)
+    afc.validate()
+    if args.target == "fig5":
+        walks = reproduce.reproduce_fig5(args.out, afc=afc)
+    elif args.target == "fig6":
+        walks = reproduce.reproduce_fig6(args.out, afc=afc, damping_unit=args.damping_unit)
+    else:
+        walks = reproduce.reproduce_kappa(args.out, afc=afc)
+    with open(f"{args.out}/{args.target}.md") as fh:
+        print(fh.read())
+    print(f"{int(walks.completed.sum())}/{len(walks)} walks completed; files in {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="afcjax",
@@ -173,6 +222,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
     _add_walk(sub)
     _add_mjx_check(sub)
+    _add_reproduce(sub)
     sweep_cli.add_parsers(sub)  # sweep, map
     return parser
 

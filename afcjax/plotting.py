@@ -1,4 +1,5 @@
-"""Figures of single walks: CoM velocity per cycle and stick-figure snapshots.
+"""Figures: single walks (CoM velocity per cycle, stick figures) and the pothole reproductions
+(``afcjax.reproduce``: u_f per cycle per variant, success grids, Fig. 6 panels).
 
 Matplotlib is imported lazily (Agg backend), so the simulator never needs it.
 """
@@ -106,3 +107,102 @@ def save_atomic(fig, path: str) -> None:
     except BaseException:
         os.unlink(tmp)
         raise
+
+
+def plot_fig5(per_cycle, walks, path: str, span_cycle: int, color_by: str = "width") -> None:
+    """One panel per ``variant``: u_f per cycle, a line per ``color_by`` value (Fig. 5 layout).
+
+    per_cycle / walks: tables of ``afcjax.reproduce``. The span cycle (1-based: the cycle that
+    lands on footstep ``span_cycle``) is shaded; a walk that falls ends in a cross labelled with
+    its status. Dotted: the commanded u_fd.
+    """
+    plt = _pyplot()
+    variants = list(dict.fromkeys(walks.variant))
+    ncols = 2 if len(variants) > 1 else 1
+    nrows = (len(variants) + ncols - 1) // ncols
+    fig, axes = plt.subplots(nrows, ncols, figsize=(6.5 * ncols, 3.6 * nrows), sharex=True, sharey=True, squeeze=False)
+    values = list(dict.fromkeys(walks[color_by])) if color_by != "variant" else [None]
+    colors = plt.cm.viridis(np.linspace(0, 0.9, max(len(values), 1)))
+    for ax, variant in zip(axes.flat, variants):
+        ax.axvspan(span_cycle - 0.5, span_cycle + 0.5, color="0.85", label="span cycle")
+        sub = per_cycle[per_cycle.variant == variant]
+        for value, col in zip(values, colors):
+            line = sub if value is None else sub[sub[color_by] == value]
+            if line.empty:
+                continue
+            label = variant if value is None else (f"{value:.2f} m" if isinstance(value, float) else str(value))
+            ax.plot(line.cycle, line.u_f, "o-", ms=3, lw=1.2, color=col, label=label)
+            walk = walks[(walks.variant == variant) & ((walks[color_by] == value) if value is not None else True)].iloc[0]
+            if not walk.completed:
+                ax.plot(line.cycle.iloc[-1], line.u_f.iloc[-1], "x", color="red", ms=9, mew=2)
+        if len(sub):
+            ax.plot(sub.groupby("cycle").u_fd.max(), "k:", lw=1, label="u_fd (largest)")
+        ok = walks[walks.variant == variant].completed
+        ax.set_title(f"{variant}: {int(ok.sum())}/{len(ok)} walk to the end", fontsize=10)
+        ax.grid(alpha=0.3)
+        ax.set_xlabel("cycle")
+        ax.set_ylabel("u_f (m/s)")
+    for ax in list(axes.flat)[len(variants):]:
+        ax.axis("off")
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="center right", fontsize=8, title=color_by if color_by != "variant" else None)
+    fig.suptitle("CoM end-of-cycle velocity u_f per cycle (x: fall)", fontsize=11)
+    fig.tight_layout(rect=(0, 0, 0.86, 0.97))
+    save_atomic(fig, path)
+    plt.close(fig)
+
+
+def plot_success(walks, row: str, col: str, path: str, title: str = "") -> None:
+    """Grid of walks (rows: ``row`` values, columns: ``col`` values): green = completed, red = fell,
+    annotated with the status and the cycles completed."""
+    plt = _pyplot()
+    rows = list(dict.fromkeys(walks[row]))
+    cols = sorted(walks[col].unique())
+    grid = np.zeros((len(rows), len(cols)))
+    fig, ax = plt.subplots(figsize=(1.1 * len(cols) + 2.5, 0.7 * len(rows) + 1.5))
+    for i, r in enumerate(rows):
+        for j, c in enumerate(cols):
+            w = walks[(walks[row] == r) & (walks[col] == c)].iloc[0]
+            grid[i, j] = 1.0 if w.completed else 0.0
+            text = "walks" if w.completed else w.status.replace("_", "\n")
+            ax.text(j, i, f"{text}\n{w.cycles}", ha="center", va="center", fontsize=7)
+    ax.imshow(grid, cmap="RdYlGn", vmin=-0.3, vmax=1.3, aspect="auto")
+    ax.set_xticks(range(len(cols)), [f"{c:.2f}" if isinstance(c, float) else str(c) for c in cols])
+    ax.set_yticks(range(len(rows)), rows)
+    ax.set_xlabel(col + (" (m)" if col == "width" else ""))
+    ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    save_atomic(fig, path)
+    plt.close(fig)
+
+
+def plot_fig6(per_cycle, walks, pothole_steps, path: str) -> None:
+    """Fig. 6 layout: per table set, CoM relative position x_f and velocity u_f per cycle, with and
+    without the controller; pothole span cycles (``pothole_steps[tables]``, footstep indices) as
+    grey bands; a fall ends in a red cross."""
+    plt = _pyplot()
+    sets = list(dict.fromkeys(walks.tables))
+    fig, axes = plt.subplots(2, len(sets), figsize=(6.5 * len(sets), 6.5), sharex=True, squeeze=False)
+    styles = {"with": ("C0", "o-"), "without": ("C3", "s--")}
+    for j, tables in enumerate(sets):
+        for i, (field, label) in enumerate((("x_f", "x_f: CoM ahead of stance foot (m)"), ("u_f", "u_f (m/s)"))):
+            ax = axes[i, j]
+            for p in np.asarray(pothole_steps[tables]):
+                if p < 10**6:
+                    ax.axvspan(p - 0.5, p + 0.5, color="0.88")
+            for controller, (color, style) in styles.items():
+                line = per_cycle[(per_cycle.tables == tables) & (per_cycle.controller == controller)]
+                walk = walks[(walks.tables == tables) & (walks.controller == controller)].iloc[0]
+                name = f"{controller} controller: {walk.status}, {walk.cycles} cycles"
+                ax.plot(line.cycle, line[field], style, ms=3, lw=1.1, color=color, label=name)
+                if not walk.completed and len(line):
+                    ax.plot(line.cycle.iloc[-1], line[field].iloc[-1], "x", color="red", ms=9, mew=2)
+            ax.set_ylabel(label)
+            ax.grid(alpha=0.3)
+            if i == 0:
+                ax.set_title(f"{tables} (grey: pothole span cycles)", fontsize=10)
+                ax.legend(fontsize=8, loc="lower left")
+        axes[1, j].set_xlabel("cycle")
+    fig.tight_layout()
+    save_atomic(fig, path)
+    plt.close(fig)

@@ -35,12 +35,12 @@ import numpy as np
 from afcjax import tables
 from afcjax._struct import pytree_dataclass
 from afcjax.params import GaitParams, RobotParams, hip_above_com
-from afcjax.terrain import Terrain, ground
+from afcjax.terrain import NO_SPAN_STEP, Terrain, ground
 from afcjax.validation import ParameterError, check_choice, check_range
 
 N_UNITS = 16  # default padded number of ground units (the Table 5 + 6 union has 15)
 N_POTHOLES = 8  # default padded number of potholes (Tables 7 and 9 have 8)
-NO_POTHOLE = 10**9  # pothole_step of padding entries: a step no walk reaches
+NO_POTHOLE = NO_SPAN_STEP  # pothole_step of padding entries: a step no walk reaches
 FIRST_POTHOLE_STEP = 2  # step 1 leaves the initial double support; a span also needs the step before it
 ANCHORS = ("landing", "takeoff")
 REACH_FRACTION = 0.98  # of the straight leg: the bound afcjax.params.check_reach enforces
@@ -212,15 +212,14 @@ def build_scenario(
     series: span steps and widths (m), placed by ``placement`` (``pothole_intervals``)."""
     holes = pothole_intervals(pothole_steps, pothole_widths, placement)
     terrain = compliance_terrain(
-        start_steps, stiffness, damping, [tuple(h) for h in holes], n_units=n_units, n_potholes=n_potholes,
-        **terrain_kwargs,
+        start_steps, stiffness, damping, [tuple(h) for h in holes], pothole_steps=pothole_steps, n_units=n_units,
+        n_potholes=n_potholes, **terrain_kwargs,
     )
     pad = n_potholes - holes.shape[0]
-    steps = np.concatenate([np.asarray(pothole_steps, dtype=float).reshape(-1), np.full(pad, NO_POTHOLE)])
     widths = np.concatenate([holes[:, 1], np.zeros(pad)])
     return Scenario(
         terrain=terrain,
-        pothole_step=jnp.asarray(steps, dtype=jnp.int32),
+        pothole_step=terrain.pothole_step,
         pothole_width=jnp.asarray(widths),
         stop=jnp.int32(stop),
     )

@@ -27,6 +27,7 @@ from afcjax.validation import ParameterError, check_choice, check_range, is_conc
 
 BASES = ("x", "step")
 _PAD = 1e9  # "never reached" coordinate for padding (m or steps); finite so gradients stay finite
+NO_SPAN_STEP = 10**9  # pothole_step of padding entries and of potholes given without a span step
 
 
 @pytree_dataclass
@@ -34,7 +35,10 @@ class Terrain:
     """Ground description; all fields but ``basis`` are array leaves.
 
     Shapes: ``unit_start``, ``unit_stiffness``, ``unit_damping`` (U,);
-    ``pothole_start``, ``pothole_end`` (P,) in m; scalars otherwise.
+    ``pothole_start``, ``pothole_end`` (P,) in m; ``pothole_step`` (P,) int32,
+    the span step of each pothole in the foothold plan (the step that lands on
+    footstep P, Tables 7 and 9; ``NO_SPAN_STEP`` when not given), which the
+    pothole strategies (``afcjax.strategy``) act on; scalars otherwise.
     ``friction`` is the Coulomb coefficient, ``tangential_damping`` (N*s/m)
     the viscosity of the regularised (creeping) stick phase, ``pothole_depth``
     (m) how far a foot must sink below the surface to count as fallen in.
@@ -45,6 +49,7 @@ class Terrain:
     unit_damping: Any
     pothole_start: Any
     pothole_end: Any
+    pothole_step: Any
     friction: Any = 0.8
     tangential_damping: Any = 2.0e4
     pothole_depth: Any = 0.02
@@ -98,6 +103,7 @@ def ground(
     damping: Sequence[float],
     potholes: Sequence[tuple[float, float]] = (),
     *,
+    pothole_steps: Sequence[int] | None = None,
     basis: str = "x",
     n_units: int | None = None,
     n_potholes: int | None = None,
@@ -105,6 +111,8 @@ def ground(
 ) -> Terrain:
     """Validated terrain from unit starts and properties and (start, width) potholes in m.
 
+    ``pothole_steps``: the span step of each pothole (integers, one per pothole),
+    or None when the potholes are not tied to a foothold plan.
     ``n_units`` / ``n_potholes`` pad to a fixed size so that terrains of
     different lengths share one compiled simulation.
     """
@@ -130,6 +138,10 @@ def ground(
     if n_p < holes.shape[0]:
         raise ParameterError(f"terrain n_potholes = {n_p} is smaller than the {holes.shape[0]} potholes given")
     pad_p = n_p - holes.shape[0]
+    steps = np.full(holes.shape[0], NO_SPAN_STEP) if pothole_steps is None else np.asarray(pothole_steps, float).reshape(-1)
+    if steps.shape[0] != holes.shape[0] or not np.all(np.isfinite(steps) & (steps == np.round(steps))):
+        raise ParameterError(f"terrain pothole_steps must be one integer per pothole; got {list(np.ravel(pothole_steps))} "
+                             f"for {holes.shape[0]} potholes")
     lo = np.concatenate([holes[:, 0], np.full(pad_p, _PAD)])
     hi = np.concatenate([holes[:, 0] + holes[:, 1], np.full(pad_p, _PAD)])
     t = Terrain(
@@ -138,6 +150,7 @@ def ground(
         unit_damping=jnp.asarray(c),
         pothole_start=jnp.asarray(lo),
         pothole_end=jnp.asarray(hi),
+        pothole_step=jnp.asarray(np.concatenate([steps, np.full(pad_p, NO_SPAN_STEP)]).astype(np.int64), jnp.int32),
         basis=basis,
         **{name: jnp.asarray(v) for name, v in kwargs.items()},
     )

@@ -1,0 +1,233 @@
+"""Reproductions of the paper's pothole experiments: Fig. 5, Fig. 6 and the kappa = 0.32 case.
+
+Each ``reproduce_*`` function runs its walks in one batched, jitted call, writes
+into ``out_dir``
+
+- ``<name>_cycles.csv``: one row per walk and cycle (variant columns, then the
+  ``CycleRecord`` fields: t, u_i, v_i, x_i, y_i, u_f, v_f, x_f, y_f, step_length,
+  x_fc, u_fd, lam; units as in ``afcjax.walk.CycleRecord``),
+- ``<name>_walks.csv``: one row per walk (status, cycles completed, fall cycle),
+- PNG figures and ``<name>.md``, a short summary,
+
+and returns the per-walk table. ``afcjax reproduce fig5|fig6|kappa --out DIR``
+calls them. Set-ups (docs/potholes.md):
+
+- Fig. 5 (section 4.2.1): k = 48e4 N/m, c = 100 N*s/m, one pothole of width
+  W_g = 0.19 ... 0.27 m at span step 6; four variants: no substrategy, step
+  length only (eq. 5), desired velocity only (eq. 6), both; AFC base. Potholes
+  of variants with the step-length substrategy are placed with
+  ``Placement(anchor="landing")``, the others with ``anchor="takeoff"``
+  (afcjax.strategy explains why).
+- Fig. 6 (section 4.2.2): the presets "table5-6-7" and "table5-8-9" walked to
+  the end of the pothole series, with the controller (AFC + both
+  substrategies) and without it (the fixed gait, which only takes the span
+  steps that clear the potholes).
+- kappa (the physical experiment's kappa = 0.32, model-notes section 5):
+  span L_S(i) = (1 + kappa) L_Sd, adjustment L_S(i-1) = (1 - kappa) L_Sd, i.e.
+  a pothole of width (1 + kappa) L_Sd - 2 margin, on the two Table 2
+  materials, AFC without and with the whole strategy.
+"""
+from __future__ import annotations
+
+import os
+import time
+from typing import Sequence
+
+import numpy as np
+import pandas as pd
+
+from afcjax import scenario
+from afcjax import status as st
+from afcjax.afc import AFC, AFCParams
+from afcjax.batch import simulate_batch, stack
+from afcjax.params import GaitParams, RobotParams
+from afcjax.strategy import PotholeStrategy, StrategyParams
+from afcjax.walk import CycleRecord, WalkParams
+
+FIG5_WIDTHS = tuple(round(0.19 + 0.01 * i, 2) for i in range(9))  # m
+FIG5_VARIANTS = {"none": (0.0, 0.0), "step length": (1.0, 0.0), "velocity": (0.0, 1.0), "both": (1.0, 1.0)}
+FIG5_CYCLES = 20
+FIG6_PRESETS = ("table5-6-7", "table5-8-9")
+KAPPA = 0.32
+KAPPA_GROUNDS = {"PVC": (9.7e4, 115.0), "poplar board": (69e4, 35.0)}  # Table 2: (k in N/m, c in N*s/m)
+KAPPA_STEP = 6
+KAPPA_CYCLES = 16
+
+
+def _run(cases: list[tuple[dict, WalkParams]], policy, cycles: int):
+    """Simulate ``cases`` (label dict, params) in one batch; (walk table, cycle table, result)."""
+    labels = [label for label, _ in cases]
+    result = simulate_batch(stack([p for _, p in cases]), policy, max_cycles=cycles, max_time=0.6 * cycles + 2.0)
+    walks, rows = [], []
+    rec = {name: np.asarray(getattr(result.records, name)) for name in CycleRecord._fields}
+    for j, label in enumerate(labels):
+        n = int(result.cycles[j])
+        code = int(result.status[j])
+        walks.append(dict(label, status=st.name(code), cycles=n, completed=code == st.COMPLETED,
+                          fall_cycle=np.nan if code == st.COMPLETED else n + 1, time_s=float(result.time[j])))
+        for i in range(n):
+            row = dict(label, cycle=i + 1)
+            row.update({name: float(rec[name][j, i]) for name in CycleRecord._fields if name != "status"})
+            rows.append(row)
+    return pd.DataFrame(walks), pd.DataFrame(rows), result
+
+
+def _save(out_dir: str, name: str, walks: pd.DataFrame, cycles: pd.DataFrame) -> None:
+    os.makedirs(out_dir, exist_ok=True)
+    for table, suffix in ((walks, "walks"), (cycles, "cycles")):
+        path = os.path.join(out_dir, f"{name}_{suffix}.csv")
+        table.to_csv(path + ".tmp", index=False)
+        os.replace(path + ".tmp", path)
+
+
+def _write_text(path: str, text: str) -> None:
+    with open(path + ".tmp", "w") as fh:
+        fh.write(text)
+    os.replace(path + ".tmp", path)
+
+
+def _strategy_walk(terrain, step_on: float, velocity_on: float, afc: AFCParams) -> WalkParams:
+    policy = StrategyParams(afc, step_length_control=step_on, velocity_control=velocity_on)
+    return WalkParams(RobotParams(), terrain, GaitParams(), policy).validate()
+
+
+# ----------------------------------------------------------------------------------------------- Fig. 5
+
+
+def fig5_cases(widths: Sequence[float] = FIG5_WIDTHS, afc: AFCParams = AFCParams()):
+    """(label, WalkParams) for every variant x width of Fig. 5."""
+    cases = []
+    for variant, (step_on, velocity_on) in FIG5_VARIANTS.items():
+        anchor = "landing" if step_on else "takeoff"
+        for width in widths:
+            terrain = scenario.fig5(width, placement=scenario.Placement(anchor=anchor)).terrain
+            cases.append((dict(variant=variant, width=width), _strategy_walk(terrain, step_on, velocity_on, afc)))
+    return cases
+
+
+def _paper_claims(walks: pd.DataFrame) -> list[tuple[str, str, bool]]:
+    ok = {v: walks[walks.variant == v].set_index("width").completed for v in FIG5_VARIANTS}
+    widths = np.asarray(sorted(walks.width.unique()))
+    step = ok["step length"]
+    velocity = ok["velocity"]
+    claims = [
+        ("step length only falls for W_g > 0.22 m (and walks below)",
+         f"walks at {_listed(widths[step.loc[widths].values])}",
+         bool(step.loc[widths[widths <= 0.2201]].all() and not step.loc[widths[widths > 0.2201]].any())),
+        ("velocity only survives only for W_g < 0.27 m",
+         f"walks at {_listed(widths[velocity.loc[widths].values])}",
+         bool(velocity.loc[widths[widths < 0.2699]].all() and not velocity.loc[widths[widths >= 0.2699]].any())),
+        ("the whole strategy walks at every width",
+         f"walks at {_listed(widths[ok['both'].loc[widths].values])}", bool(ok["both"].all())),
+    ]
+    return claims
+
+
+def _listed(widths) -> str:
+    return ", ".join(f"{w:.2f}" for w in widths) + " m" if len(widths) else "no width"
+
+
+def reproduce_fig5(out_dir: str, widths: Sequence[float] = FIG5_WIDTHS, cycles: int = FIG5_CYCLES,
+                   afc: AFCParams = AFCParams()) -> pd.DataFrame:
+    """Fig. 5: variants x widths on k = 48e4, c = 100; writes data, figures, fig5.md; per-walk table."""
+    from afcjax import plotting
+
+    t0 = time.time()
+    walks, per_cycle, _ = _run(fig5_cases(widths, afc), PotholeStrategy(), cycles)
+    seconds = time.time() - t0
+    _save(out_dir, "fig5", walks, per_cycle)
+    plotting.plot_fig5(per_cycle, walks, os.path.join(out_dir, "fig5_velocity.png"), span_cycle=scenario.FIG5_STEP)
+    plotting.plot_success(walks, "variant", "width", os.path.join(out_dir, "fig5_success.png"),
+                          title="Fig. 5: walks completed (cell: status, cycles)")
+    lines = [f"# Fig. 5 reproduction ({cycles} cycles, {len(walks)} walks, {seconds:.0f} s)", "",
+             f"k = {scenario.FIG5_STIFFNESS:.3g} N/m, c = {scenario.FIG5_DAMPING:.3g} N*s/m, pothole at span step "
+             f"{scenario.FIG5_STEP}, AFC u_fd = {float(np.asarray(afc.desired_speed)):.2f} m/s. "
+             "Figures: fig5_velocity.png, fig5_success.png. Data: fig5_walks.csv, fig5_cycles.csv.", "",
+             "| variant | " + " | ".join(f"{w:.2f}" for w in sorted(walks.width.unique())) + " |",
+             "|---|" + "---|" * walks.width.nunique()]
+    for variant in FIG5_VARIANTS:
+        sub = walks[walks.variant == variant].sort_values("width")
+        lines.append(f"| {variant} | " + " | ".join(
+            "walks" if r.completed else f"{r.status} @{int(r.fall_cycle)}" for r in sub.itertuples()) + " |")
+    lines += ["", "| paper's claim | ours | holds |", "|---|---|---|"]
+    lines += [f"| {c} | {o} | {'yes' if h else 'no'} |" for c, o, h in _paper_claims(walks)]
+    _write_text(os.path.join(out_dir, "fig5.md"), "\n".join(lines) + "\n")
+    return walks
+
+
+# ----------------------------------------------------------------------------------------------- Fig. 6
+
+
+def fig6_cases(afc: AFCParams = AFCParams(), damping_unit: str = "printed"):
+    """(label, WalkParams, policy) for both presets, with (AFC + both substrategies) and without the controller."""
+    cases = {"with": [], "without": []}
+    for name in FIG6_PRESETS:
+        for controller, anchor, on in (("with", "landing", 1.0), ("without", "takeoff", 0.0)):
+            sc = scenario.preset(name, damping_unit=damping_unit, placement=scenario.Placement(anchor=anchor))
+            cases[controller].append((dict(tables=name, controller=controller, stop=int(sc.stop)),
+                                      _strategy_walk(sc.terrain, on, on, afc)))
+    return cases
+
+
+def reproduce_fig6(out_dir: str, afc: AFCParams = AFCParams(), damping_unit: str = "printed") -> pd.DataFrame:
+    """Fig. 6: both table sets with and without the controller, walked to the Stop step; per-walk table."""
+    from afcjax import plotting
+
+    t0 = time.time()
+    cases = fig6_cases(afc, damping_unit)
+    cycles = max(label["stop"] for label, _ in cases["with"])
+    with_w, with_c, _ = _run(cases["with"], PotholeStrategy("afc"), cycles)
+    without_w, without_c, _ = _run(cases["without"], PotholeStrategy("fixed"), cycles)
+    seconds = time.time() - t0
+    walks, per_cycle = pd.concat([with_w, without_w]), pd.concat([with_c, without_c])
+    _save(out_dir, "fig6", walks, per_cycle)
+    holes = {name: scenario.preset(name).pothole_step for name in FIG6_PRESETS}
+    plotting.plot_fig6(per_cycle, walks, holes, os.path.join(out_dir, "fig6.png"))
+    lines = [f"# Fig. 6 reproduction ({len(walks)} walks to step {cycles}, {seconds:.0f} s)", "",
+             f"Damping of Tables 6 and 8 read as {damping_unit!r} (docs/tables.md). With the controller: AFC "
+             "(u_fd = {:.2f} m/s) and both substrategies; without: the fixed gait, which only takes the span steps "
+             "that clear the potholes. Figure: fig6.png. Data: fig6_walks.csv, fig6_cycles.csv.".format(
+                 float(np.asarray(afc.desired_speed))), "",
+             "| tables | controller | status | cycles | min u_f (m/s) |", "|---|---|---|---|---|"]
+    for r in walks.itertuples():
+        sub = per_cycle[(per_cycle.tables == r.tables) & (per_cycle.controller == r.controller)]
+        lines.append(f"| {r.tables} | {r.controller} | {r.status} | {r.cycles} | "
+                     f"{sub.u_f.min() if len(sub) else float('nan'):.3f} |")
+    _write_text(os.path.join(out_dir, "fig6.md"), "\n".join(lines) + "\n")
+    return walks
+
+
+# ----------------------------------------------------------------------------------------------- kappa
+
+
+def kappa_cases(kappa: float = KAPPA, afc: AFCParams = AFCParams(), margin: float = 0.01):
+    """(label, WalkParams) on both Table 2 materials: span (1 + kappa) L_Sd, adjustment (1 - kappa) L_Sd."""
+    nominal = float(GaitParams().step_length)
+    width = (1.0 + kappa) * nominal - 2.0 * margin
+    cases = []
+    for material, (k, c) in KAPPA_GROUNDS.items():
+        for variant, on in (("AFC only", 0.0), ("whole strategy", 1.0)):
+            placement = scenario.Placement(margin=margin, anchor="landing" if on else "takeoff")
+            sc = scenario.flat_with_potholes([KAPPA_STEP], [width], stiffness=k, damping=c, placement=placement)
+            cases.append((dict(material=material, variant=variant, width=round(width, 4)),
+                          _strategy_walk(sc.terrain, on, on, afc)))
+    return cases
+
+
+def reproduce_kappa(out_dir: str, kappa: float = KAPPA, cycles: int = KAPPA_CYCLES,
+                    afc: AFCParams = AFCParams()) -> pd.DataFrame:
+    """The physical-experiment-like case on Table 2 materials; per-walk table; writes kappa.png, kappa.md."""
+    from afcjax import plotting
+
+    cases = kappa_cases(kappa, afc)
+    walks, per_cycle, _ = _run(cases, PotholeStrategy(), cycles)
+    _save(out_dir, "kappa", walks, per_cycle)
+    plotting.plot_fig5(per_cycle.assign(variant=per_cycle.material + ", " + per_cycle.variant),
+                       walks.assign(variant=walks.material + ", " + walks.variant),
+                       os.path.join(out_dir, "kappa.png"), span_cycle=KAPPA_STEP, color_by="variant")
+    lines = [f"# kappa = {kappa} on the Table 2 materials ({cycles} cycles)", "",
+             f"Pothole of width {walks.width.iloc[0]:.3f} m at span step {KAPPA_STEP} (span (1 + kappa) L_Sd with "
+             "1 cm margins). Figure: kappa.png.", "", "| material | variant | status | cycles |", "|---|---|---|---|"]
+    lines += [f"| {r.material} | {r.variant} | {r.status} | {r.cycles} |" for r in walks.itertuples()]
+    _write_text(os.path.join(out_dir, "kappa.md"), "\n".join(lines) + "\n")
+    return walks
