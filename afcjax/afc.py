@@ -72,12 +72,13 @@ class AFCParams:
 
 class AFCState(NamedTuple):
     """AFC memory between touchdowns: last cycle's tracking offset x_fc - x_f (m), the last
-    model-level x_fc before the offset (m, the relaxation's start), and how many cycles in a row
-    had no real x_fc (int32)."""
+    model-level x_fc before the offset (m, the relaxation's start), how many cycles in a row
+    had no real x_fc (int32), and the last identified lambda."""
 
     offset: Any
     final_x: Any
     unreachable: Any
+    lam: Any
 
 
 @dataclasses.dataclass(frozen=True)
@@ -109,20 +110,26 @@ class AFC:
             dissipation_ratio=zero,
             status=jnp.int32(0),
         )
-        return command, AFCState(zero, jnp.asarray(gait.final_com_x) + zero, jnp.int32(0))
+        return command, AFCState(zero, jnp.asarray(gait.final_com_x) + zero, jnp.int32(0), zero)
 
-    def control(self, afc: AFCParams, state: AFCState, record, step_length, desired_speed, final_x_floor=None):
+    def control(self, afc: AFCParams, state: AFCState, record, step_length, desired_speed, final_x_floor=None,
+                hold_lambda=None):
         """One AFC update at a touchdown: (Command for the next cycle, new AFCState).
 
         record: the finished cycle's ``CycleRecord``; step_length: the next cycle's L_S (m);
         desired_speed: its u_fd (m/s); final_x_floor: optional lower bound on the model-level
         x_fc (m) for this cycle only (the relaxation goes on from the unbounded value), used by the
-        pothole strategies in a span cycle. All () arrays.
+        pothole strategies in a span cycle; hold_lambda: optional bool, keep the last lambda
+        instead of identifying it on this record (a cycle of another gait: the strategies'
+        adjustment and span cycles). All () arrays.
         """
         lam, lam_status = rod.identify_lambda(
             record.u_f, record.v_i, record.u_i, record.x_i, record.x_f, record.y_i,
             mode=self.mode, lam_min=afc.lam_min, lam_max=afc.lam_max,
         )
+        if hold_lambda is not None:
+            lam = jnp.where(hold_lambda, state.lam, lam)
+            lam_status = jnp.where(hold_lambda, rod.STATUS_OK, lam_status)
         x_i_next = record.step_length - record.x_f
         x_star, x_status = rod.touchdown_position(
             lam, record.v_f, record.u_f, x_i_next, record.y_f, step_length, desired_speed,
@@ -140,4 +147,4 @@ class AFC:
             dissipation_ratio=lam,
             status=jnp.where(unreachable >= afc.max_unreachable, jnp.int32(1), jnp.int32(0)),
         )
-        return command, AFCState(offset, x_fc, unreachable)
+        return command, AFCState(offset, x_fc, unreachable, lam)

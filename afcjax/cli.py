@@ -188,7 +188,7 @@ def _add_reproduce(sub) -> None:
                    help="fig5: widths 0.19-0.27 m x four strategy variants; fig6: Tables 5+6+7 and 5+8+9 with and "
                    "without the controller; kappa: the physical-experiment case (kappa = 0.32) on Table 2 materials")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (created)")
-    p.add_argument("--u-fd", type=float, default=None, help="AFC nominal desired velocity (m/s), default AFCParams'")
+    p.add_argument("--u-fd", type=float, default=None, help="AFC nominal desired velocity (m/s), default 0.45")
     p.add_argument("--damping-unit", choices=("printed", "slip"), default="printed",
                    help="fig6: Tables 6 and 8 damping in 1e5 N*s/m as printed, or 1e3 (unit slip)")
     p.set_defaults(func=_cmd_reproduce)
@@ -198,7 +198,7 @@ def _cmd_reproduce(args) -> int:
     from afcjax import reproduce
     from afcjax.afc import AFCParams
 
-    afc = AFCParams() if args.u_fd is None else AFCParams(desired_speed=args.u_fd)
+    afc = reproduce.POTHOLE_AFC if args.u_fd is None else AFCParams(desired_speed=args.u_fd)
     afc.validate()
     if args.target == "fig5":
         walks = reproduce.reproduce_fig5(args.out, afc=afc)

@@ -52,6 +52,10 @@ KAPPA = 0.32
 KAPPA_GROUNDS = {"PVC": (9.7e4, 115.0), "poplar board": (69e4, 35.0)}  # Table 2: (k in N/m, c in N*s/m)
 KAPPA_STEP = 6
 KAPPA_CYCLES = 16
+POTHOLE_SPEED = 0.45  # m/s, the AFC's u_fd in the pothole experiments (docs/potholes.md: the middle of the
+# speed range [0.45, 0.60] m/s where the AFC holds 5 % on every continuous ground, low enough for the
+# boost after a span to stay inside it)
+POTHOLE_AFC = AFCParams(desired_speed=POTHOLE_SPEED)
 
 
 def _run(cases: list[tuple[dict, WalkParams]], policy, cycles: int):
@@ -94,7 +98,7 @@ def _strategy_walk(terrain, step_on: float, velocity_on: float, afc: AFCParams) 
 # ----------------------------------------------------------------------------------------------- Fig. 5
 
 
-def fig5_cases(widths: Sequence[float] = FIG5_WIDTHS, afc: AFCParams = AFCParams()):
+def fig5_cases(widths: Sequence[float] = FIG5_WIDTHS, afc: AFCParams = POTHOLE_AFC):
     """(label, WalkParams) for every variant x width of Fig. 5."""
     cases = []
     for variant, (step_on, velocity_on) in FIG5_VARIANTS.items():
@@ -128,7 +132,7 @@ def _listed(widths) -> str:
 
 
 def reproduce_fig5(out_dir: str, widths: Sequence[float] = FIG5_WIDTHS, cycles: int = FIG5_CYCLES,
-                   afc: AFCParams = AFCParams()) -> pd.DataFrame:
+                   afc: AFCParams = POTHOLE_AFC) -> pd.DataFrame:
     """Fig. 5: variants x widths on k = 48e4, c = 100; writes data, figures, fig5.md; per-walk table."""
     from afcjax import plotting
 
@@ -158,7 +162,7 @@ def reproduce_fig5(out_dir: str, widths: Sequence[float] = FIG5_WIDTHS, cycles: 
 # ----------------------------------------------------------------------------------------------- Fig. 6
 
 
-def fig6_cases(afc: AFCParams = AFCParams(), damping_unit: str = "printed"):
+def fig6_cases(afc: AFCParams = POTHOLE_AFC, damping_unit: str = "printed"):
     """(label, WalkParams, policy) for both presets, with (AFC + both substrategies) and without the controller."""
     cases = {"with": [], "without": []}
     for name in FIG6_PRESETS:
@@ -169,7 +173,7 @@ def fig6_cases(afc: AFCParams = AFCParams(), damping_unit: str = "printed"):
     return cases
 
 
-def reproduce_fig6(out_dir: str, afc: AFCParams = AFCParams(), damping_unit: str = "printed") -> pd.DataFrame:
+def reproduce_fig6(out_dir: str, afc: AFCParams = POTHOLE_AFC, damping_unit: str = "printed") -> pd.DataFrame:
     """Fig. 6: both table sets with and without the controller, walked to the Stop step; per-walk table."""
     from afcjax import plotting
 
@@ -200,7 +204,7 @@ def reproduce_fig6(out_dir: str, afc: AFCParams = AFCParams(), damping_unit: str
 # ----------------------------------------------------------------------------------------------- kappa
 
 
-def kappa_cases(kappa: float = KAPPA, afc: AFCParams = AFCParams(), margin: float = 0.01):
+def kappa_cases(kappa: float = KAPPA, afc: AFCParams = POTHOLE_AFC, margin: float = 0.01):
     """(label, WalkParams) on both Table 2 materials: span (1 + kappa) L_Sd, adjustment (1 - kappa) L_Sd."""
     nominal = float(GaitParams().step_length)
     width = (1.0 + kappa) * nominal - 2.0 * margin
@@ -215,7 +219,7 @@ def kappa_cases(kappa: float = KAPPA, afc: AFCParams = AFCParams(), margin: floa
 
 
 def reproduce_kappa(out_dir: str, kappa: float = KAPPA, cycles: int = KAPPA_CYCLES,
-                    afc: AFCParams = AFCParams()) -> pd.DataFrame:
+                    afc: AFCParams = POTHOLE_AFC) -> pd.DataFrame:
     """The physical-experiment-like case on Table 2 materials; per-walk table; writes kappa.png, kappa.md."""
     from afcjax import plotting
 

@@ -31,7 +31,11 @@ Per cycle n, with X the stance foot's x at the start of the cycle (m):
 - desired-velocity substrategy on (eq. 6, AFC base only): u_fd(i+1) =
   u_fd(i+2) = u_f(i), the measured end velocity of the span cycle, and
   u_fd(i+3) = (u_f(i+2) + u_fd) / 2; the nominal u_fd otherwise;
-- every other cycle: nominal L_Sd, and the base policy's x_fc and u_fd.
+- every other cycle: nominal L_Sd, and the base policy's x_fc and u_fd;
+- with ``hold_lambda`` = 1, lambda is not identified on an adjustment or span
+  cycle (a different gait, not the ground's dissipation): the AFC keeps the
+  last lambda and eq. (2) resumes on the recovery cycle. Default 0: eq. (2)
+  on every cycle, as the paper writes it.
 
 A pothole at span step 2 has its adjustment cycle at cycle 0, whose command
 is the nominal start; the step-length substrategy cannot act on it.
@@ -63,6 +67,8 @@ class StrategyParams:
     span_landing: how far past the far edge the span step aims (m); more than ``margin`` because
     the swing foot lags its target and must not come down inside the pothole.
     span_com_fraction: least x_fc in the span cycle, as a fraction of the span (dimensionless).
+    hold_lambda: 1.0 = keep the last lambda through adjustment and span cycles, 0.0 = identify it on
+    every cycle (the paper).
     """
 
     afc: AFCParams = AFCParams()
@@ -71,10 +77,11 @@ class StrategyParams:
     margin: Any = 0.01
     span_landing: Any = 0.03
     span_com_fraction: Any = 0.5
+    hold_lambda: Any = 0.0
 
     def validate(self) -> "StrategyParams":
         self.afc.validate()
-        for name in ("step_length_control", "velocity_control"):
+        for name in ("step_length_control", "velocity_control", "hold_lambda"):
             value = getattr(self, name)
             if is_concrete(value) and not jnp.all((jnp.asarray(value) == 0) | (jnp.asarray(value) == 1)):
                 raise ParameterError(f"strategy.{name} must be 0 (off) or 1 (on); got {value}")
@@ -133,6 +140,7 @@ class PotholeStrategy:
 
         # eq. (6): schedule of the desired velocity after the span cycle i.
         finished_was_span = jnp.any(steps - 1 == finished)
+        finished_was_special = finished_was_span | jnp.any(steps - 2 == finished)
         last_span = jnp.where(finished_was_span, finished, state.last_span)
         span_speed = jnp.where(finished_was_span, record.u_f, state.span_speed)
         after = n - last_span
@@ -142,7 +150,8 @@ class PotholeStrategy:
                             jnp.where(on & (after == 3), 0.5 * (record.u_f + u_nominal), u_nominal))
 
         if self.base == "afc":
-            command, afc_state = self.afc.control(p.afc, state.afc, record, step_length, desired, floor)
+            command, afc_state = self.afc.control(p.afc, state.afc, record, step_length, desired, floor,
+                                                  hold_lambda=finished_was_special & (p.hold_lambda > 0.5))
         else:
             command = Command(
                 step_length=step_length,
