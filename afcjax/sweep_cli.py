@@ -23,8 +23,11 @@ def add_parsers(sub) -> None:
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (manifest.json, results/)")
     p.add_argument("--resume", action="store_true", help="continue an interrupted sweep in DIR (same spec)")
     p.add_argument("--chunk-size", type=int, default=None, metavar="N",
-                   help="walks per compiled call (default: all walks up to 256, a multiple of the devices)")
+                   help="walks per compiled call (default: the walks in equal chunks of at most 256)")
     p.add_argument("--max-walks", type=int, default=None, metavar="N", help="run only the first N walks")
+    p.add_argument("--jobs", type=int, default=1, metavar="N",
+                   help="processes that build the walks before the run (default 1; e.g. the CPU count for "
+                   "1e5 random terrains, ~3 ms each to build)")
     p.set_defaults(func=_cmd_sweep)
 
     m = sub.add_parser(
@@ -54,9 +57,11 @@ def _cmd_sweep(args) -> int:
         raise ParameterError(f"--chunk-size must be >= 1; got {args.chunk_size}")
     if args.max_walks is not None and args.max_walks < 1:
         raise ParameterError(f"--max-walks must be >= 1; got {args.max_walks}")
+    if args.jobs < 1:
+        raise ParameterError(f"--jobs must be >= 1; got {args.jobs}")
     spec = sweep_spec.load(args.spec)
     manifest = sweep_run.run_sweep(
-        spec, args.out, chunk_size=args.chunk_size, max_walks=args.max_walks, resume=args.resume
+        spec, args.out, chunk_size=args.chunk_size, max_walks=args.max_walks, resume=args.resume, jobs=args.jobs
     )
     meta, session = manifest["metadata"], manifest["sessions"][-1]
     print(

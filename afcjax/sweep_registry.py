@@ -10,9 +10,26 @@ high-level policy by ``[controller] name = NAME``; both are looked up here.
 - A controller is a ``Controller``: ``policy(**options)`` builds the static
   policy object (``init`` / ``update``, see ``afcjax.policy``), ``params(**values)``
   its parameter PyTree placed in ``WalkParams.policy`` (its leaves are
-  sweepable as ``policy.NAME``). ``has_target_speed`` says whether the
-  policy commands a desired end velocity u_fd (the sweep's velocity error is
-  then measured against it).
+  sweepable as ``policy.NAME``). ``has_target_speed`` (a bool, or a function
+  of the policy object) says whether the policy commands a desired end
+  velocity u_fd (the sweep's velocity error is then measured against it).
+
+Registered here:
+
+- builders ``flat``, ``ground`` (``afcjax.terrain``), ``fig5`` (one pothole on
+  flat ground, ``scenario.fig5``), ``preset`` (the Fig. 6 table sets,
+  ``scenario.preset``) and ``random`` (``terrain_gen.random_scenario``); the
+  scenario builders take the pothole placement ``anchor`` and ``margin`` (m);
+- controllers ``fixed`` (``FixedGait``), ``afc`` (``AFC``) and ``strategy``
+  (``PotholeStrategy``: options ``base`` = "afc" | "fixed" and ``mode`` of its
+  AFC; params ``afc`` = a table of ``AFCParams`` fields and the
+  ``StrategyParams`` leaves ``step_length_control``, ``velocity_control``,
+  ``margin``, ``span_landing``, ``span_com_fraction``, sweepable as
+  ``policy.afc.desired_speed``, ``policy.step_length_control`` ...).
+
+``STRATEGIES`` names the four substrategy variants of Fig. 5; a spec's
+``strategy`` key (``afcjax.sweep_spec``) sets the two 0/1 leaves and the
+placement anchor that goes with the step-length substrategy.
 
 Register more with ``register_terrain(name, fn)`` / ``register_controller(name,
 Controller(...))`` in the module that defines them, and list that module in
@@ -26,8 +43,13 @@ import dataclasses
 import importlib
 from typing import Any, Callable
 
+import numpy as np
+
+from afcjax import scenario, terrain_gen
 from afcjax.afc import AFC, AFCParams
 from afcjax.policy import FixedGait
+from afcjax.reproduce import FIG5_VARIANTS
+from afcjax.strategy import PotholeStrategy, StrategyParams
 from afcjax.terrain import Terrain, flat, ground
 from afcjax.validation import ParameterError
 
@@ -41,14 +63,96 @@ class Controller:
 
     policy: Callable[..., Any]
     params: Callable[..., Any]
-    has_target_speed: bool
+    has_target_speed: bool | Callable[[Any], bool]
+
+    def commands_speed(self, policy: Any) -> bool:
+        """Whether ``policy`` (built by ``self.policy``) commands a desired end velocity u_fd."""
+        if callable(self.has_target_speed):
+            return bool(self.has_target_speed(policy))
+        return self.has_target_speed
 
 
-TERRAIN_BUILDERS: dict[str, Callable[..., Terrain]] = {"flat": flat, "ground": ground}
+# Substrategy variants of Fig. 5: name -> (step_length_control, velocity_control), 1 = on.
+STRATEGIES: dict[str, tuple[float, float]] = dict(FIG5_VARIANTS)
+# The leaves and the terrain argument a ``strategy`` key sets (afcjax.sweep_spec).
+STRATEGY_PATHS = ("policy.step_length_control", "policy.velocity_control", "terrain.args.anchor")
+
+
+def strategy_setting(name: str) -> dict[str, Any]:
+    """{path: value} for the variant ``name``: both 0/1 leaves and the pothole placement anchor,
+    "landing" with the step-length substrategy on (eq. 5's plan), "takeoff" with it off."""
+    if name not in STRATEGIES:
+        raise ParameterError(f"strategy {name!r} is not a variant; known: {', '.join(map(repr, STRATEGIES))}")
+    step_on, velocity_on = STRATEGIES[name]
+    return dict(zip(STRATEGY_PATHS, (step_on, velocity_on, "landing" if step_on else "takeoff")))
+
+
+def strategy_names(policy_params: Any, n: int) -> list[str | None]:
+    """The variant (e.g. "both") of each of ``n`` walks whose parameter trees are stacked in
+    ``policy_params``; None for every walk when they are not ``StrategyParams``."""
+    if not isinstance(policy_params, StrategyParams):
+        return [None] * n
+    step = np.broadcast_to(np.asarray(policy_params.step_length_control, dtype=np.float64), (n,))
+    velocity = np.broadcast_to(np.asarray(policy_params.velocity_control, dtype=np.float64), (n,))
+    names = {value: name for name, value in STRATEGIES.items()}
+    return [names[(float(a), float(b))] for a, b in zip(step, velocity)]
+
+
+def _placement(anchor: str, margin: float) -> scenario.Placement:
+    return scenario.Placement(margin=margin, anchor=anchor).validate()
+
+
+def fig5_terrain(
+    width: float, anchor: str = "landing", stiffness: float = scenario.FIG5_STIFFNESS,
+    damping: float = scenario.FIG5_DAMPING, step: int = scenario.FIG5_STEP, margin: float = 0.01,
+) -> Terrain:
+    """Fig. 5 ground: one unit of ``stiffness`` (N/m) and ``damping`` (N*s/m), one pothole of ``width``
+    (m) at span ``step``, placed by ``anchor`` ("landing" / "takeoff") with ``margin`` (m)."""
+    return scenario.flat_with_potholes(
+        [step], [width], stiffness=stiffness, damping=damping, placement=_placement(anchor, margin)
+    ).terrain
+
+
+def preset_terrain(
+    name: str, damping_unit: str = "printed", anchor: str = "landing", order: str = "sort", margin: float = 0.01
+) -> Terrain:
+    """A Fig. 6 ground (``scenario.preset``: "table5-6-7" or "table5-8-9"), potholes placed by ``anchor``."""
+    return scenario.preset(name, damping_unit=damping_unit, order=order, placement=_placement(anchor, margin)).terrain
+
+
+def random_terrain(seed: int, anchor: str = "landing", margin: float = 0.01, **dist: Any) -> Terrain:
+    """A seeded random ground (``terrain_gen.random_scenario``); ``dist`` overrides fields of
+    ``TerrainDistribution`` (ranges as [lo, hi] lists: ``stiffness`` in N/m, ``width`` in m ...)."""
+    fields = {f.name for f in dataclasses.fields(terrain_gen.TerrainDistribution)}
+    unknown = sorted(set(dist) - fields)
+    if unknown:
+        raise ParameterError(f"unknown TerrainDistribution field(s) {unknown}; known: {', '.join(sorted(fields))}")
+    values = {k: tuple(v) if isinstance(v, list) else v for k, v in dist.items()}
+    return terrain_gen.random_scenario(
+        seed, terrain_gen.TerrainDistribution(**values), placement=_placement(anchor, margin)
+    ).terrain
+
+
+def strategy_policy(base: str = "afc", mode: str = "exact") -> PotholeStrategy:
+    """``PotholeStrategy`` over ``base`` ("afc" or "fixed"), its AFC in ``mode`` ("exact" / "paper")."""
+    return PotholeStrategy(base=base, afc=AFC(mode=mode))
+
+
+def strategy_params(afc: dict | None = None, **leaves: Any) -> StrategyParams:
+    """``StrategyParams(AFCParams(**afc), **leaves)``; ``afc`` holds AFCParams fields (u_fd in m/s ...)."""
+    return StrategyParams(AFCParams(**(afc or {})), **leaves)
+
+
+TERRAIN_BUILDERS: dict[str, Callable[..., Terrain]] = {
+    "flat": flat, "ground": ground, "fig5": fig5_terrain, "preset": preset_terrain, "random": random_terrain,
+}
 
 CONTROLLERS: dict[str, Controller] = {
     "fixed": Controller(policy=FixedGait, params=lambda: (), has_target_speed=False),
     "afc": Controller(policy=AFC, params=AFCParams, has_target_speed=True),
+    "strategy": Controller(
+        policy=strategy_policy, params=strategy_params, has_target_speed=lambda policy: policy.base == "afc"
+    ),
 }
 
 

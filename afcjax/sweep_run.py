@@ -13,9 +13,11 @@ over the local devices along a 1-D mesh when there are several.
 """
 from __future__ import annotations
 
+import concurrent.futures
 import contextlib
 import dataclasses
 import json
+import multiprocessing
 import os
 import platform
 import subprocess
@@ -39,6 +41,7 @@ from afcjax.validation import ParameterError
 from afcjax.walk import WalkResult
 
 DEFAULT_MAX_CHUNK = 256
+PLAN_SPAN = 2048  # walks built per planning task (make_plan)
 LANES = 8  # walks per SIMD vector we pad to (float32 on AVX2), see compiled_size
 # Fixed parameters written as columns of every row (besides the swept ones and [params]).
 MAIN_PATHS = ("gait.step_length", "gait.final_com_x", "gait.initial_speed", "robot.with_cage")
@@ -68,6 +71,17 @@ OUTCOMES = {
 }
 
 
+# Summaries of each walk's whole ground (derived, not settable): name -> (Arrow type, unit, meaning).
+# They make Monte Carlo maps over random terrains possible (e.g. --x ground.max_pothole_width).
+GROUND_COLUMNS = {
+    "ground.pothole_count": (pa.int32(), "", "number of potholes of the ground"),
+    "ground.max_pothole_width": (pa.float64(), "m", "widest pothole of the ground (0 without potholes)"),
+    "ground.min_stiffness": (pa.float64(), "N/m", "smallest ground-unit stiffness k"),
+    "ground.min_damping": (pa.float64(), "N*s/m", "smallest ground-unit damping c"),
+}
+REAL = 1e8  # unit starts and pothole starts below this are real entries; padding sits at 1e9 (afcjax.terrain)
+
+
 @dataclasses.dataclass(frozen=True)
 class Chunk:
     """Walk indices computed together (all of one static group); ``index`` names its file."""
@@ -79,7 +93,11 @@ class Chunk:
 
 @dataclasses.dataclass(frozen=True)
 class Plan:
-    """Validated sweep layout: ``n_walks`` walks in ``chunks`` of ``chunk_size`` (one program per group)."""
+    """Validated sweep layout: ``n_walks`` walks in ``chunks`` of ``chunk_size`` (one program per group).
+
+    ``policies[g]`` is group g's static policy and ``batches[chunk.index]`` the chunk's ``WalkParams``
+    stacked on a leading walk axis (NumPy, unpadded): built once while planning, run as they are.
+    """
 
     spec: Spec
     n_walks: int
@@ -87,6 +105,8 @@ class Plan:
     chunks: tuple[Chunk, ...]
     n_groups: int
     column_types: dict
+    policies: tuple
+    batches: dict
 
 
 def _stack_np(trees: list) -> Any:
@@ -97,50 +117,93 @@ def _describe(point: dict) -> str:
     return ", ".join(f"{k} = {_cell(v)}" for k, v in point.items())
 
 
-def make_plan(spec: Spec, chunk_size: int, max_walks: int | None = None) -> Plan:
-    """Build and validate every walk (``SpecError`` naming the walk and field), group and chunk them."""
-    if chunk_size < 1:
-        raise SpecError(f"--chunk-size must be >= 1; got {chunk_size}")
-    n = spec.n_walks if max_walks is None else min(spec.n_walks, max_walks)
-    if n < 1:
-        raise SpecError(f"--max-walks must be >= 1; got {max_walks}")
-    builder = WalkBuilder(spec)
-    groups: dict[Any, int] = {}
-    members: list[list[int]] = []
-    pending: list[list[tuple[int, Any]]] = []
+def _build_span(spec: Spec, lo: int, hi: int) -> dict[Any, tuple[list[int], Any]]:
+    """Build and validate walks lo..hi-1; {group key: (walk indices, their stacked WalkParams)}.
 
-    def check(block: list[tuple[int, Any]]) -> None:
+    The key is (policy, tree structure, leaf shapes): walks of one key share a compiled program.
+    """
+    builder = WalkBuilder(spec)
+    found: dict[Any, tuple[list[int], list[Any]]] = {}
+    for i in range(lo, hi):
+        policy, params = builder(spec.point(i))
+        leaves, treedef = jax.tree.flatten(params)
+        indices, trees = found.setdefault((policy, treedef, tuple(np.shape(x) for x in leaves)), ([], []))
+        indices.append(i)
+        trees.append(params)
+    out = {}
+    for key, (indices, trees) in found.items():
+        batch = _stack_np(trees)
         try:
-            _stack_np([p for _, p in block]).validate()
+            batch.validate()
         except ParameterError:
-            for i, p in block:  # locate the offending walk; a batch-only failure is a false alarm
+            for i, p in zip(indices, trees):  # locate the offending walk; a batch-only failure is a false alarm
                 try:
                     p.validate()
                 except ParameterError as exc:
                     raise SpecError(f"walk {i} ({_describe(spec.point(i))}): {exc}") from None
+        out[key] = (indices, batch)
+    return out
 
-    for i in range(n):
-        policy, params = builder(spec.point(i))
-        leaves, treedef = jax.tree.flatten(params)
-        key = (policy, treedef, tuple(np.shape(x) for x in leaves))
-        if key not in groups:
-            groups[key] = len(groups)
-            members.append([])
-            pending.append([])
-        g = groups[key]
-        members[g].append(i)
-        pending[g].append((i, params))
-        if len(pending[g]) == chunk_size:
-            check(pending[g])
-            pending[g] = []
-    for block in pending:
-        if block:
-            check(block)
-    chunks = []
-    for g, walks in enumerate(members):
+
+def _worker_init(precision: str) -> None:
+    """Planning worker: build at the sweep's precision (JAX_PLATFORMS=cpu keeps it off the accelerator)."""
+    jax.config.update("jax_enable_x64", precision == "float64")
+
+
+@contextlib.contextmanager
+def _cpu_children():
+    """Processes spawned inside see JAX_PLATFORMS=cpu, so that none initialises (and allocates) a GPU."""
+    old = os.environ.get("JAX_PLATFORMS")
+    os.environ["JAX_PLATFORMS"] = "cpu"
+    try:
+        yield
+    finally:
+        if old is None:
+            del os.environ["JAX_PLATFORMS"]
+        else:
+            os.environ["JAX_PLATFORMS"] = old
+
+
+def _spans(spec: Spec, n: int, jobs: int):
+    """The built spans of PLAN_SPAN walks in order, in this process (jobs = 1) or ``jobs`` spawned ones."""
+    bounds = [(lo, min(lo + PLAN_SPAN, n)) for lo in range(0, n, PLAN_SPAN)]
+    if jobs == 1 or len(bounds) == 1:
+        return (_build_span(spec, lo, hi) for lo, hi in bounds)
+    pool = concurrent.futures.ProcessPoolExecutor(
+        min(jobs, len(bounds)), mp_context=multiprocessing.get_context("spawn"),
+        initializer=_worker_init, initargs=(spec.precision,),
+    )
+    with _cpu_children(), pool:  # workers spawn on submission, inside the context
+        return list(pool.map(_build_span, *zip(*[(spec, lo, hi) for lo, hi in bounds])))
+
+
+def make_plan(spec: Spec, chunk_size: int, max_walks: int | None = None, jobs: int = 1) -> Plan:
+    """Build and validate every walk (``SpecError`` naming the walk and field), group and chunk them.
+
+    ``jobs`` > 1 builds spans of ``PLAN_SPAN`` walks in that many processes (the same plan; for
+    builders that cost milliseconds a walk, such as the random terrains).
+    """
+    if chunk_size < 1:
+        raise SpecError(f"--chunk-size must be >= 1; got {chunk_size}")
+    if jobs < 1:
+        raise SpecError(f"--jobs must be >= 1; got {jobs}")
+    n = spec.n_walks if max_walks is None else min(spec.n_walks, max_walks)
+    if n < 1:
+        raise SpecError(f"--max-walks must be >= 1; got {max_walks}")
+    members: dict[Any, list[int]] = {}
+    parts: dict[Any, list[Any]] = {}
+    for span in _spans(spec, n, jobs):
+        for key, (indices, batch) in span.items():
+            members.setdefault(key, []).extend(indices)
+            parts.setdefault(key, []).append(batch)
+    chunks, batches = [], {}
+    for g, (key, walks) in enumerate(members.items()):
+        stacked = jax.tree.map(lambda *xs: np.concatenate(xs), *parts[key])
         for start in range(0, len(walks), chunk_size):
+            batches[len(chunks)] = jax.tree.map(lambda x: x[start : start + chunk_size], stacked)
             chunks.append(Chunk(len(chunks), g, tuple(walks[start : start + chunk_size])))
-    return Plan(spec, n, chunk_size, tuple(chunks), len(groups), _column_types(spec))
+    policies = tuple(key[0] for key in members)
+    return Plan(spec, n, chunk_size, tuple(chunks), len(members), _column_types(spec), policies, batches)
 
 
 def _arrow_type(values) -> pa.DataType:
@@ -156,11 +219,14 @@ def _arrow_type(values) -> pa.DataType:
 
 def _column_types(spec: Spec) -> dict[str, pa.DataType]:
     """Arrow type of every parameter column (from the spec, so every chunk has one schema)."""
-    types = {a.path: _arrow_type(a.values) for a in spec.axes}
+    types = {a.path: pa.int64() if a.kind == "range" else _arrow_type(a.values) for a in spec.axes}
     for path, value in spec.params.items():
         types[path] = _arrow_type([value])
     types.setdefault("controller", pa.string())
     types.setdefault("terrain.builder", pa.string())
+    controllers = [spec.controller] + [e for a in spec.axes if a.path == "controller" for e in a.values]
+    if any(e["name"] == "strategy" for e in controllers):
+        types.setdefault("strategy", pa.string())  # the variant of the strategy controller's leaves
     for path in MAIN_PATHS:
         types.setdefault(path, pa.bool_() if path == "robot.with_cage" else pa.float64())
     return types
@@ -175,33 +241,40 @@ def _cell(value: Any) -> Any:
     return value
 
 
-def _param_value(spec: Spec, point: dict, params: Any, path: str) -> Any:
-    if path in point:
-        return _cell(point[path])
+def _param_column(spec: Spec, points: list[dict], batch: Any, path: str) -> list:
+    """One parameter column of a chunk: swept values, fixed values, or read from the stacked ``batch``."""
+    n = len(points)
+    if path in points[0]:
+        return [_cell(p[path]) for p in points]
     if path in spec.params:
-        return spec.params[path]
+        return [spec.params[path]] * n
     if path == "controller":
-        return spec.controller["label"]
+        return [spec.controller["label"]] * n
     if path == "terrain.builder":
-        return spec.terrain["builder"]
-    value = get_path(params, path)
-    return value if isinstance(value, bool) else float(np.asarray(value))
+        return [spec.terrain["builder"]] * n
+    if path == "strategy":
+        return registry.strategy_names(batch.policy, n)
+    value = get_path(batch, path)
+    return [value] * n if isinstance(value, bool) else np.asarray(value, dtype=np.float64).tolist()
 
 
 def outcomes(result: WalkResult, params: Any, has_target_speed: bool) -> dict[str, np.ndarray]:
     """Per-walk outcome arrays (see ``OUTCOMES``) from a batched, host-side ``WalkResult``.
 
     ``params`` is the batched ``WalkParams`` (for the robot's mass and g in
-    the cost of transport). Statistics run over completed cycles only.
+    the cost of transport). Statistics run over completed cycles with a record only.
     """
     status = np.asarray(result.status).astype(np.int32)
     cycles = np.asarray(result.cycles).astype(np.int32)
     rec = result.records
     u_f = np.asarray(rec.u_f, dtype=np.float64)
-    mask = np.arange(u_f.shape[1])[None, :] < cycles[:, None]
+    # Recorded cycles: the first `cycles` rows, less an unwritten last one (a walk that ends in
+    # policy_failure counts its failing cycle but writes no record for it; written rows have t > 0 s).
+    recorded = np.minimum(cycles, (np.asarray(rec.t) > 0).sum(axis=1))
+    mask = np.arange(u_f.shape[1])[None, :] < recorded[:, None]
     count = mask.sum(axis=1)
     any_cycle = count > 0
-    last = np.maximum(cycles - 1, 0)[:, None]
+    last = np.maximum(recorded - 1, 0)[:, None]
 
     def mean(x):
         return np.where(any_cycle, np.where(mask, x, 0.0).sum(axis=1) / np.maximum(count, 1), np.nan)
@@ -242,32 +315,45 @@ def outcomes(result: WalkResult, params: Any, has_target_speed: bool) -> dict[st
         }
 
 
+def ground_summary(terrain: Any) -> dict[str, np.ndarray]:
+    """``GROUND_COLUMNS`` of a stacked (walks first) ``Terrain``, padding entries left out."""
+    units = np.asarray(terrain.unit_start) < REAL
+    start, end = np.asarray(terrain.pothole_start), np.asarray(terrain.pothole_end)
+    holes = start < REAL
+    return {
+        "ground.pothole_count": holes.sum(axis=1).astype(np.int32),
+        "ground.max_pothole_width": np.max(end - start, axis=1, where=holes, initial=0.0),
+        "ground.min_stiffness": np.where(units, np.asarray(terrain.unit_stiffness), np.inf).min(axis=1),
+        "ground.min_damping": np.where(units, np.asarray(terrain.unit_damping), np.inf).min(axis=1),
+    }
+
+
 def _arrow(values: Any, type_: pa.DataType) -> pa.Array:
     if isinstance(values, np.ma.MaskedArray):
         return pa.array(values.data, type=type_, mask=np.ma.getmaskarray(values))
     return pa.array(values, type=type_)
 
 
-def run_chunk(plan: Plan, chunk: Chunk, builder: WalkBuilder, cfg: SimConfig, sharding, metadata: dict) -> pa.Table:
+def run_chunk(plan: Plan, chunk: Chunk, cfg: SimConfig, sharding, metadata: dict) -> pa.Table:
     """Simulate one chunk (padded to ``compiled_size``) and return its rows as an Arrow table."""
     spec = plan.spec
     points = [spec.point(i) for i in chunk.walks]
-    built = [builder(p) for p in points]
-    policy = built[0][0]
-    trees = [params for _, params in built]
+    policy, host = plan.policies[chunk.group], plan.batches[chunk.index]
+    n = len(chunk.walks)
     n_dev = 1 if sharding is None else len(jax.local_devices())
-    padded = trees + [trees[-1]] * (compiled_size(plan.chunk_size, n_dev) - len(trees))
-    batch = jax.tree.map(lambda *xs: jnp.asarray(np.stack([np.asarray(x) for x in xs])), *padded)
+    pad = compiled_size(plan.chunk_size, n_dev) - n
+    batch = jax.tree.map(lambda x: jnp.asarray(np.concatenate([x, np.repeat(x[-1:], pad, axis=0)])), host)
     if sharding is not None:
         batch = jax.device_put(batch, sharding)
     result = simulate_batch(batch, policy, cfg, max_cycles=spec.max_cycles, max_time=spec.max_time, validate=False)
-    result = jax.tree.map(lambda x: np.asarray(x)[: len(trees)], jax.device_get(result))
-    host = jax.tree.map(lambda x: np.asarray(x)[: len(trees)], batch)
+    result = jax.tree.map(lambda x: np.asarray(x)[:n], jax.device_get(result))
     entry = points[0].get("controller", spec.controller)
-    outs = outcomes(result, host, registry.controller(entry["name"]).has_target_speed)
+    outs = outcomes(result, host, registry.controller(entry["name"]).commands_speed(policy))
     columns = {"walk_index": pa.array(chunk.walks, type=pa.int64())}
     for path, type_ in plan.column_types.items():
-        columns[path] = pa.array([_param_value(spec, p, t, path) for p, t in zip(points, trees)], type=type_)
+        columns[path] = pa.array(_param_column(spec, points, host, path), type=type_)
+    for name, values in ground_summary(host.terrain).items():
+        columns[name] = pa.array(values, type=GROUND_COLUMNS[name][0])
     for name, (type_, _, _) in OUTCOMES.items():
         if name != "walk_index":
             columns[name] = _arrow(outs[name], type_)
@@ -343,8 +429,10 @@ def compiled_size(chunk_size: int, n_devices: int) -> int:
 
 
 def default_chunk_size(n_walks: int) -> int:
-    """All walks in one chunk, at most ``DEFAULT_MAX_CHUNK``."""
-    return min(DEFAULT_MAX_CHUNK, n_walks)
+    """The walks in equal chunks of at most ``DEFAULT_MAX_CHUNK`` (900 walks: 4 of 225, not 256 + 256 + 256 + 132,
+    so padding to whole chunks costs less)."""
+    n_chunks = -(-n_walks // DEFAULT_MAX_CHUNK)
+    return -(-n_walks // n_chunks)
 
 
 def _settings(spec: Spec, out_dir: str, chunk_size, max_walks, resume: bool):
@@ -374,36 +462,42 @@ def run_sweep(
     chunk_size: int | None = None,
     max_walks: int | None = None,
     resume: bool = False,
+    jobs: int = 1,
     progress: TextIO = sys.stderr,
 ) -> dict[str, Any]:
     """Run (or resume) ``spec`` into ``out_dir``; returns the final manifest.
 
     Every check (spec, parameters, resume compatibility, chunk size vs
     devices) runs before the first simulation and raises ``SpecError``.
+    ``jobs``: processes that build the walks (``make_plan``); rows do not depend on it.
     """
     with _precision(spec):
         manifest, chunk_size, max_walks = _settings(spec, out_dir, chunk_size, max_walks, resume)
         sharding = _sharding()
-        plan = make_plan(spec, chunk_size, max_walks)
+        t0 = time.perf_counter()
+        plan = make_plan(spec, chunk_size, max_walks, jobs)
+        plan_s = time.perf_counter() - t0
+        progress.write(f"planned {plan.n_walks} walks ({len(plan.chunks)} chunks, {plan.n_groups} program(s)) "
+                       f"in {plan_s:.1f} s\n")
         metadata = sweep_metadata(plan, max_walks)
         if manifest is None:
             manifest = {
                 "format": store.FORMAT, "spec_hash": spec.hash, "spec": spec.raw, "metadata": metadata,
                 "axes": {a.path: {"kind": a.kind, "scale": a.scale} for a in spec.axes},
-                "columns": {name: {"unit": unit, "meaning": meaning} for name, (_, unit, meaning) in OUTCOMES.items()},
+                "columns": {name: {"unit": unit, "meaning": meaning}
+                            for name, (_, unit, meaning) in (GROUND_COLUMNS | OUTCOMES).items()},
                 "completed": [], "sessions": [], "complete": False,
             }
         os.makedirs(out_dir, exist_ok=True)
         store.remove_temporaries(out_dir)
         completed = set(manifest["completed"])
         todo = [c for c in plan.chunks if c.index not in completed]
-        manifest["sessions"].append({"device": metadata["device"], "chunks_todo": len(todo)})
+        manifest["sessions"].append({"device": metadata["device"], "chunks_todo": len(todo), "plan_s": plan_s})
         store.write_manifest(out_dir, manifest)
         cfg = SimConfig(dt=spec.dt, contact_model=spec.contact_model)
-        builder = WalkBuilder(spec)
         bar = Progress(plan.n_walks, done=plan.n_walks - sum(len(c.walks) for c in todo), stream=progress)
         for chunk in todo:
-            store.write_chunk(out_dir, chunk.index, run_chunk(plan, chunk, builder, cfg, sharding, metadata))
+            store.write_chunk(out_dir, chunk.index, run_chunk(plan, chunk, cfg, sharding, metadata))
             completed.add(chunk.index)
             manifest["completed"] = sorted(completed)
             store.write_manifest(out_dir, manifest)

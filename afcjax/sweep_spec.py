@@ -18,7 +18,11 @@ Paths: ``robot.*``, ``gait.*``, ``terrain.*`` and ``policy.*`` name fields of
 ``terrain.stiffness`` / ``terrain.damping`` are every ground unit's k and c);
 ``terrain.builder``, ``terrain.args.NAME``, ``controller`` (a name or a table
 ``{name, label, options, params}``) and ``controller.options.NAME`` choose
-the builder, its arguments and the controller. Static fields
+the builder, its arguments and the controller. ``strategy`` (an axis of
+variant names or a ``[params]`` value: "none", "step length", "velocity",
+"both", ``sweep_registry.STRATEGIES``) sets the ``strategy`` controller's two
+0/1 leaves and the matching pothole placement ``terrain.args.anchor``
+("landing" with the step-length substrategy, else "takeoff"). Static fields
 (``robot.with_cage``, ``terrain.basis``, controller and its options) are
 accepted as static choices: walks are grouped by their static configuration
 and array shapes, one compiled program per group.
@@ -37,6 +41,7 @@ import numpy as np
 
 from afcjax import sweep_registry as registry
 from afcjax.params import GaitParams, RobotParams
+from afcjax.strategy import StrategyParams
 from afcjax.validation import ParameterError
 from afcjax.walk import WalkParams
 
@@ -176,12 +181,31 @@ def parse(data: dict) -> Spec:
             if axis.path in seen:
                 raise SpecError(f"axes[{i}] key {axis.path!r}: already set in {seen[axis.path]}")
             seen[axis.path] = f"axes[{i}]"
+    if "strategy" in seen:
+        _check_strategy(seen, terrain, controller, groups, params)
     return Spec(
         name=str(sweep.get("name", "sweep")), description=str(sweep.get("description", "")),
         max_cycles=max_cycles, max_time=max_time, dt=dt, contact_model=contact_model, precision=precision,
         seed=seed, controller=controller, terrain=terrain, params=params, groups=groups, raw=data,
         hash=spec_hash(data),
     )
+
+
+def _check_strategy(seen: dict, terrain: dict, controller: dict, groups: tuple, params: dict) -> None:
+    """A ``strategy`` key owns the substrategy leaves and the placement anchor: nothing else may set them."""
+    where = seen["strategy"]
+    if where == "params":
+        _call(registry.strategy_setting, {"name": params["strategy"]}, "params key 'strategy'")
+    if "anchor" in terrain["args"]:
+        raise SpecError(f"terrain.args.anchor: set by the 'strategy' key in {where} (it follows the step-length substrategy)")
+    entries = [controller] + [e for g in groups for a in g.axes if a.path == "controller" for e in a.values]
+    for path in registry.STRATEGY_PATHS:
+        if path in seen:
+            raise SpecError(f"{seen[path]} key {path!r}: set by the 'strategy' key in {where}")
+        leaf = path.removeprefix("policy.")
+        for entry in entries:
+            if leaf in entry["params"]:
+                raise SpecError(f"controller {entry['label']!r} params.{leaf}: set by the 'strategy' key in {where}")
 
 
 def _table(data: dict, key: str, where: str | None = None) -> dict:
@@ -267,6 +291,12 @@ def _axis(path: str, value: Any, where: str, seed: int) -> Axis:
             raise SpecError(f"{where}: expected a non-empty list of controllers")
         entries = tuple(_controller_entry(f"{where}[{i}]", v) for i, v in enumerate(value))
         return Axis(path, entries, "list", "categorical")
+    if path == "strategy":
+        if not isinstance(value, list) or not value:
+            raise SpecError(f"{where}: expected a non-empty list of variants ({', '.join(map(repr, registry.STRATEGIES))})")
+        for name in value:
+            _call(registry.strategy_setting, {"name": name}, where)
+        return Axis(path, tuple(value), "list", "categorical")
     if isinstance(value, list):
         if not value:
             raise SpecError(f"{where}: empty value list")
@@ -342,6 +372,9 @@ class WalkBuilder:
         terrain_args = dict(spec.terrain["args"])
         builder = spec.terrain["builder"]
         leaves = dict(spec.params)
+        variant = point.get("strategy", leaves.pop("strategy", None))
+        if variant is not None:
+            point = {k: v for k, v in point.items() if k != "strategy"} | registry.strategy_setting(variant)
         for path, value in point.items():
             if path.startswith("controller.options."):
                 options[path.removeprefix("controller.options.")] = value
@@ -354,6 +387,8 @@ class WalkBuilder:
         ctrl = registry.controller(entry["name"])
         policy = _call(ctrl.policy, options, f"controller {entry['name']!r} options")
         policy_params = _call(ctrl.params, entry["params"], f"controller {entry['name']!r} params")
+        if variant is not None and not isinstance(policy_params, StrategyParams):
+            raise SpecError(f"strategy = {variant!r} needs the 'strategy' controller; got controller {entry['name']!r}")
         params = WalkParams(RobotParams(), self._terrain(builder, terrain_args), GaitParams(), policy_params)
         for path, value in leaves.items():
             params = set_path(params, path, value)

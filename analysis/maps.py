@@ -14,6 +14,7 @@ import os
 
 import numpy as np
 import pandas as pd
+from matplotlib.ticker import FixedFormatter, FixedLocator, NullFormatter, NullLocator
 
 from afcjax import sweep_store as store
 from afcjax.plotting import _pyplot, save_atomic
@@ -22,15 +23,16 @@ from afcjax.validation import ParameterError
 from analysis.stats import wilson_interval
 
 MAX_DISCRETE = 12
-# Short names accepted for --x / --y / --facet / --metric.
+# Short names accepted for --x / --y / --facet / --metric: the first of the columns that exists.
 ALIASES = {
-    "k": "terrain.stiffness",
-    "c": "terrain.damping",
-    "x_fc": "gait.final_com_x",
-    "L_S": "gait.step_length",
-    "u_fd": "policy.desired_speed",
-    "strategy": "controller",
-    "controller": "controller",
+    "k": ("terrain.stiffness", "terrain.args.stiffness"),
+    "c": ("terrain.damping", "terrain.args.damping"),
+    "x_fc": ("gait.final_com_x",),
+    "L_S": ("gait.step_length",),
+    "u_fd": ("policy.desired_speed", "policy.afc.desired_speed"),
+    "width": ("terrain.args.width",),
+    "strategy": ("strategy", "controller"),
+    "controller": ("controller",),
 }
 
 
@@ -71,8 +73,9 @@ def resolve(df: pd.DataFrame, name: str) -> str:
     """Column named ``name``: exact, an alias (``ALIASES``) or the unique column ending in ``.name``."""
     if name in df.columns:
         return name
-    if ALIASES.get(name) in df.columns:
-        return ALIASES[name]
+    for column in ALIASES.get(name, ()):
+        if column in df.columns:
+            return column
     matches = [c for c in df.columns if c.endswith("." + name)]
     if len(matches) == 1:
         return matches[0]
@@ -140,20 +143,54 @@ def aggregate(df: pd.DataFrame, manifest: dict, x: str, y: str, facet: str | Non
         table = table.drop(columns="facet")
     else:
         table = table.rename(columns={"facet": facet})
-    return Summary(table.sort_values([c for c in (facet, "y_cell", "x_cell") if c]).reset_index(drop=True),
-                   cx, cy, facet, metric, probability)
+    if facet:  # facets in order of appearance in the sweep (e.g. the spec's strategy list), not sorted
+        order = {v: i for i, v in enumerate(pd.unique(frame["facet"]))}
+        table = table.sort_values(["y_cell", "x_cell"]).sort_values(facet, key=lambda c: c.map(order), kind="stable")
+    else:
+        table = table.sort_values(["y_cell", "x_cell"])
+    return Summary(table.reset_index(drop=True), cx, cy, facet, metric, probability)
+
+
+CELL_INCHES = (0.55, 0.42)  # (width, height) of a cell with value and n; a Wilson interval widens it
+CI_CELL_WIDTH = 0.85  # in
+MAX_ROW_WIDTH = 16.0  # in; facets wrap into rows of panels beyond this
+
+
+def _label_axis(ax, cells_: Cells, which: str, show_labels: bool) -> None:
+    axis = ax.xaxis if which == "x" else ax.yaxis
+    if cells_.scale == "log":
+        (ax.set_xscale if which == "x" else ax.set_yscale)("log")
+        axis.set_minor_locator(NullLocator())  # the cells' own ticks only, no 2x10^5-style minor labels
+    if cells_.scale == "categorical" or len(cells_.labels) <= MAX_DISCRETE:
+        axis.set_major_locator(FixedLocator(cells_.centres))
+        labels = cells_.labels if cells_.scale == "categorical" else [f"{v:.3g}" for v in cells_.centres]
+        axis.set_major_formatter(FixedFormatter(labels if show_labels else [""] * len(labels)))
+    elif not show_labels:
+        axis.set_major_formatter(NullFormatter())
+    axis.set_tick_params(labelsize=7)
+    if show_labels:
+        (ax.set_xlabel if which == "x" else ax.set_ylabel)(cells_.column)
 
 
 def plot(summary: Summary, path: str, annotate_ci: bool = False) -> None:
-    """Heatmap per facet, cells annotated with the value (and Wilson interval), log axes where log-spaced."""
+    """Heatmap per facet (in order of appearance), cells annotated with the value, the 95 % Wilson
+    interval (``annotate_ci``) and n; log axes where log-spaced; panels share the y axis."""
     plt = _pyplot()
     t, cx, cy = summary.table, summary.x, summary.y
     facets = list(pd.unique(t[summary.facet])) if summary.facet else [None]
     value = "p" if summary.probability else "mean"
     vmin, vmax = (0.0, 1.0) if summary.probability else (np.nanmin(t[value]), np.nanmax(t[value]))
     show_n = int(t["n"].max()) > 1
-    fig, axes = plt.subplots(1, len(facets), figsize=(4.8 * len(facets) + 1.2, 4.4), squeeze=False)
-    for ax, facet in zip(axes[0], facets):
+    ci = annotate_ci and summary.probability
+    cell_w, cell_h = CI_CELL_WIDTH if ci else CELL_INCHES[0], CELL_INCHES[1] * (1 + ci + show_n) / 2
+    panel = (max(3.0, cell_w * len(cx.labels)), max(2.6, cell_h * len(cy.labels)))
+    nrows = -(-len(facets) // max(1, int(MAX_ROW_WIDTH // panel[0])))
+    ncols = -(-len(facets) // nrows)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(panel[0] * ncols + 2.0, (panel[1] + 1.0) * nrows + 0.2),
+                             squeeze=False, layout="constrained")
+    for ax in axes.flat[len(facets):]:
+        ax.set_visible(False)
+    for k, (ax, facet) in enumerate(zip(axes.flat, facets)):
         rows = t if facet is None else t[t[summary.facet] == facet]
         grid = np.full((len(cy.labels), len(cx.labels)), np.nan)
         grid[rows["y_cell"], rows["x_cell"]] = rows[value]
@@ -161,25 +198,17 @@ def plot(summary: Summary, path: str, annotate_ci: bool = False) -> None:
                              cmap="RdYlGn" if summary.probability else "viridis", shading="flat")
         for _, r in rows.iterrows():
             lines = [f"{r[value]:.2f}"]
-            if annotate_ci and summary.probability:
-                lines.append(f"[{r['ci_low']:.2f}, {r['ci_high']:.2f}]")
+            if ci:
+                lines.append(f"{r['ci_low']:.2f}-{r['ci_high']:.2f}")
             if show_n:
                 lines.append(f"n={int(r['n'])}")
-            ax.text(cx.centres[r["x_cell"]], cy.centres[r["y_cell"]], "\n".join(lines), ha="center", va="center", fontsize=7)
-        for cells_, set_scale, set_ticks, set_labels in (
-            (cx, ax.set_xscale, ax.set_xticks, ax.set_xticklabels),
-            (cy, ax.set_yscale, ax.set_yticks, ax.set_yticklabels),
-        ):
-            if cells_.scale == "log":
-                set_scale("log")
-            if cells_.scale == "categorical" or len(cells_.labels) <= MAX_DISCRETE:
-                set_ticks(cells_.centres, minor=False)
-                set_labels(cells_.labels if cells_.scale == "categorical" else [f"{v:.3g}" for v in cells_.centres],
-                           rotation=0, fontsize=7)
-        ax.set_xlabel(cx.column)
-        ax.set_ylabel(cy.column)
-        ax.set_title(f"{summary.facet} = {facet}" if facet is not None else summary.metric)
-    fig.colorbar(mesh, ax=axes[0].tolist(), label=f"P({summary.metric})" if summary.probability else summary.metric)
+            ax.text(cx.centres[r["x_cell"]], cy.centres[r["y_cell"]], "\n".join(lines), ha="center", va="center",
+                    fontsize=6.5, linespacing=1.1)
+        _label_axis(ax, cx, "x", True)
+        _label_axis(ax, cy, "y", k % ncols == 0)
+        ax.set_title(f"{summary.facet} = {facet}" if facet is not None else summary.metric, fontsize=9)
+    label = f"P({summary.metric})" + (", 95 % Wilson interval" if ci else "") if summary.probability else summary.metric
+    fig.colorbar(mesh, ax=axes.ravel().tolist(), label=label, shrink=0.9)
     save_atomic(fig, path)
     plt.close(fig)
 

@@ -11,8 +11,10 @@ import subprocess
 import sys
 import time
 
+import jax
 import numpy as np
 import pandas as pd
+import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
@@ -81,7 +83,80 @@ def test_table3x4_spec_expands_product_first_axis_slowest():
 def test_every_shipped_spec_parses_and_validates():
     for name in sorted(os.listdir(os.path.join(ROOT, "sweeps"))):
         spec = sweep_spec.load(os.path.join(ROOT, "sweeps", name))
-        sweep_run.make_plan(spec, chunk_size=64)
+        sweep_run.make_plan(spec, chunk_size=64, max_walks=1000)  # Monte Carlo specs hold up to 1e6 walks
+
+
+def _leaves_equal(a, b):
+    la, lb = jax.tree.leaves(a), jax.tree.leaves(b)
+    return jax.tree.structure(a) == jax.tree.structure(b) and all(
+        np.array_equal(np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)) for x, y in zip(la, lb))
+
+
+def test_fig5_spec_builds_the_walks_of_reproduce_with_the_anchor_following_the_strategy():
+    from afcjax import reproduce
+
+    spec = sweep_spec.load(os.path.join(ROOT, "sweeps", "fig5.toml"))
+    assert spec.n_walks == 36 and spec.max_cycles == 20
+    builder = sweep_spec.WalkBuilder(spec)
+    for i, (label, expected) in enumerate(reproduce.fig5_cases()):
+        point = spec.point(i)
+        assert (point["strategy"], point["terrain.args.width"]) == (label["variant"], label["width"])
+        policy, params = builder(point)
+        assert policy.base == "afc" and _leaves_equal(params, expected)
+    plan = sweep_run.make_plan(spec, chunk_size=16)
+    assert plan.n_groups == 1
+    names = [n for c in plan.chunks for n in sweep_run._param_column(spec, [spec.point(w) for w in c.walks],
+                                                                       plan.batches[c.index], "strategy")]
+    assert names == [spec.point(i)["strategy"] for i in range(36)]
+
+
+def test_fig6_table3x4_and_montecarlo_strategy_specs():
+    from afcjax import scenario
+
+    fig6 = sweep_spec.load(os.path.join(ROOT, "sweeps", "fig6.toml"))
+    plan = sweep_run.make_plan(fig6, chunk_size=8)
+    assert fig6.n_walks == 4 and plan.n_groups == 2 and [p.base for p in plan.policies] == ["fixed", "afc"]
+    _, without = sweep_spec.WalkBuilder(fig6)(fig6.point(0))
+    takeoff = scenario.preset("table5-6-7", placement=scenario.Placement(anchor="takeoff")).terrain
+    assert _leaves_equal(without.terrain, takeoff)
+    assert sweep_run._column_types(fig6)["strategy"] == pa.string()
+    assert [registry.strategy_names(plan.batches[c.index].policy, 2) for c in plan.chunks] == [["none"] * 2, ["both"] * 2]
+    grid = sweep_spec.load(os.path.join(ROOT, "sweeps", "table3x4-widths-strategies.toml"))
+    assert grid.n_walks == 900 and grid.point(899) == {
+        "strategy": "both", "terrain.args.stiffness": 48e4, "terrain.args.damping": 51200.0, "terrain.args.width": 0.27}
+    mc = sweep_spec.load(os.path.join(ROOT, "sweeps", "montecarlo-terrains.toml"))
+    plan = sweep_run.make_plan(mc, chunk_size=8, max_walks=16)
+    assert mc.n_walks == 10**6 and plan.n_walks == 16 and plan.n_groups == 1
+    batch = plan.batches[0]
+    assert np.all(batch.policy.step_length_control == 1.0) and np.all(batch.policy.velocity_control == 1.0)
+    assert len({tuple(k) for k in batch.terrain.unit_stiffness}) == 8  # one terrain per seed
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("[controller]\nname = 'afc'\n[[axes]]\nstrategy = ['both']\n", "strategy = 'both' needs the 'strategy' controller"),
+        ("[controller]\nname = 'strategy'\n[[axes]]\nstrategy = ['all']\n", "strategy 'all' is not a variant"),
+        ("[controller]\nname = 'strategy'\n[terrain]\nbuilder = 'fig5'\nargs = { width = 0.2 }\n[params]\n"
+         "strategy = 'both'\n[[axes]]\n'terrain.args.anchor' = ['landing']\n", "'terrain.args.anchor': set by the 'strategy' key"),
+        ("[controller]\nname = 'strategy'\nparams = { velocity_control = 1.0 }\n[params]\nstrategy = 'none'\n",
+         "params.velocity_control: set by the 'strategy' key"),
+        ("[terrain]\nbuilder = 'random'\nargs = { seed = 1, widths = [0.2, 0.3] }\n",
+         "unknown TerrainDistribution field.*'widths'"),
+    ],
+)
+def test_strategy_errors_name_the_key(text, message):
+    with pytest.raises(SpecError, match=message):
+        sweep_run.make_plan(_parse(text), chunk_size=4)
+
+
+def test_planning_in_processes_gives_the_same_plan(monkeypatch):
+    spec = sweep_spec.load(os.path.join(ROOT, "sweeps", "montecarlo-terrains.toml"))
+    serial = sweep_run.make_plan(spec, chunk_size=8, max_walks=24)
+    monkeypatch.setattr(sweep_run, "PLAN_SPAN", 8)
+    parallel = sweep_run.make_plan(spec, chunk_size=8, max_walks=24, jobs=2)
+    assert parallel.chunks == serial.chunks and parallel.policies == serial.policies
+    assert all(_leaves_equal(parallel.batches[i], serial.batches[i]) for i in serial.batches)
 
 
 def test_zip_and_product_groups_and_generators():
