@@ -19,8 +19,10 @@ lambda is identified on [-3, 1] instead of |lambda| <= 1, because on this plant
 sits near -1.1 ... -1.5 and a clip at -1 leaves a 2-6 % speed bias; and the
 update is relaxed (alpha = 0.7), because the deadbeat law (alpha = 1) meets a
 plant whose sensitivity du_f/dx_f differs from the rod model's and oscillates
-into a fall within 10 cycles. ``mode="exact"`` (root solves) is the default;
-``mode="paper"``'s first-order lambda is biased by C lambda^2 at lambda ~ -1.2.
+into a fall within 10 cycles. the exact roots are the default
+(``mode="closed"``: closed forms; ``"exact"``: the rod module's bounded Newton
+solves, same roots to 1e-9); ``mode="paper"``'s first-order lambda is biased
+by C lambda^2 at lambda ~ -1.2.
 
 A desired speed the rod model cannot produce from the current state (no real
 x_fc) is clipped to the nearest end of [final_x_min, final_x_max]; after
@@ -37,6 +39,9 @@ from afcjax import rod
 from afcjax._struct import pytree_dataclass
 from afcjax.policy import Command
 from afcjax.validation import check_choice, check_range
+
+
+MODES = ("closed",) + rod.MODES
 
 
 @pytree_dataclass
@@ -83,15 +88,16 @@ class AFCState(NamedTuple):
 
 @dataclasses.dataclass(frozen=True)
 class AFC:
-    """AFC policy. mode: ``exact`` (root solves, default) or ``paper`` (first-order steps of eqs. 2-3);
-    track_offset: add last cycle's x_fc - x_f to the command. Parameters: ``params.policy`` is an
-    ``AFCParams``."""
+    """AFC policy. mode: ``closed`` (default: the exact roots of eqs. 2-3 from their closed forms,
+    O(1) work), ``exact`` (the same roots by bounded Newton iterations, ``rod`` module) or ``paper``
+    (the first-order steps the paper prints); track_offset: add last cycle's x_fc - x_f to the
+    command. Parameters: ``params.policy`` is an ``AFCParams``."""
 
-    mode: str = "exact"
+    mode: str = "closed"
     track_offset: bool = True
 
     def __post_init__(self):
-        check_choice("afc.mode", self.mode, rod.MODES)
+        check_choice("afc.mode", self.mode, MODES)
 
     def init(self, params):
         return self.start(params.gait, params.policy)
@@ -123,18 +129,22 @@ class AFC:
         instead of identifying it on this record (a cycle of another gait: the strategies'
         adjustment and span cycles). All () arrays.
         """
-        lam, lam_status = rod.identify_lambda(
-            record.u_f, record.v_i, record.u_i, record.x_i, record.x_f, record.y_i,
-            mode=self.mode, lam_min=afc.lam_min, lam_max=afc.lam_max,
-        )
+        lam_args = (record.u_f, record.v_i, record.u_i, record.x_i, record.x_f, record.y_i)
+        if self.mode == "closed":
+            lam, lam_status = rod.identify_lambda_closed_form(*lam_args, lam_min=afc.lam_min, lam_max=afc.lam_max)
+        else:
+            lam, lam_status = rod.identify_lambda(*lam_args, mode=self.mode, lam_min=afc.lam_min, lam_max=afc.lam_max)
         if hold_lambda is not None:
             lam = jnp.where(hold_lambda, state.lam, lam)
             lam_status = jnp.where(hold_lambda, rod.STATUS_OK, lam_status)
         x_i_next = record.step_length - record.x_f
-        x_star, x_status = rod.touchdown_position(
-            lam, record.v_f, record.u_f, x_i_next, record.y_f, step_length, desired_speed,
-            mode=self.mode, x_min=afc.final_x_min, x_max=afc.final_x_max,
-        )
+        bounds = dict(x_min=afc.final_x_min, x_max=afc.final_x_max)
+        if self.mode == "closed":
+            x_star, x_status = rod.touchdown_position_closed_form(
+                lam, record.v_f, record.u_f, x_i_next, record.y_f, desired_speed, **bounds)
+        else:
+            x_star, x_status = rod.touchdown_position(
+                lam, record.v_f, record.u_f, x_i_next, record.y_f, step_length, desired_speed, mode=self.mode, **bounds)
         x_fc = state.final_x + jnp.clip(afc.relaxation * (x_star - state.final_x), -afc.max_change, afc.max_change)
         commanded = x_fc if final_x_floor is None else jnp.maximum(x_fc, final_x_floor)
         offset = record.x_fc - record.x_f if self.track_offset else state.offset

@@ -52,8 +52,9 @@ def _add_walk(sub) -> None:
     c.add_argument("--controller", choices=("fixed", "afc"), default="fixed",
                    help="fixed: the nominal gait every cycle; afc: the adaptive feedforward controller (eqs. 2-3)")
     c.add_argument("--u-fd", type=float, default=0.6, help="AFC desired end-of-cycle CoM velocity u_fd (m/s), default 0.6")
-    c.add_argument("--afc-mode", choices=("exact", "paper"), default="exact",
-                   help="AFC identification/touchdown solves: exact roots (default) or the paper's first-order steps")
+    c.add_argument("--afc-mode", choices=("closed", "exact", "paper"), default="closed",
+                   help="AFC eqs. 2-3: exact roots from closed forms (default), the same by Newton iterations, or "
+                   "the paper's first-order steps")
     c.add_argument("--relaxation", type=float, default=0.7, help="AFC x_fc update relaxation alpha in (0, 1], default 0.7")
     a = p.add_argument_group("gait (nominal; the AFC starts from it)")
     a.add_argument("--step-length", type=float, default=0.18, help="step length L_S (m), default 0.18")

@@ -130,7 +130,7 @@ def plot_fig5(per_cycle, walks, path: str, span_cycle: int, color_by: str = "wid
             line = sub if value is None else sub[sub[color_by] == value]
             if line.empty:
                 continue
-            label = variant if value is None else (f"{value:.2f} m" if isinstance(value, float) else str(value))
+            label = "u_f" if value is None else (f"{value:.2f} m" if isinstance(value, float) else str(value))
             ax.plot(line.cycle, line.u_f, "o-", ms=3, lw=1.2, color=col, label=label)
             walk = walks[(walks.variant == variant) & ((walks[color_by] == value) if value is not None else True)].iloc[0]
             if not walk.completed:

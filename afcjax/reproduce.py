@@ -58,8 +58,9 @@ POTHOLE_SPEED = 0.45  # m/s, the AFC's u_fd in the pothole experiments (docs/pot
 POTHOLE_AFC = AFCParams(desired_speed=POTHOLE_SPEED)
 
 
-def _run(cases: list[tuple[dict, WalkParams]], policy, cycles: int):
-    """Simulate ``cases`` (label dict, params) in one batch; (walk table, cycle table, result)."""
+def run_cases(cases: list[tuple[dict, WalkParams]], policy, cycles: int):
+    """Simulate ``cases`` (label dict, WalkParams) in one batch with ``policy``: (per-walk table, per-cycle
+    table, WalkResult). Label keys become the leading columns of both tables."""
     labels = [label for label, _ in cases]
     result = simulate_batch(stack([p for _, p in cases]), policy, max_cycles=cycles, max_time=0.6 * cycles + 2.0)
     walks, rows = [], []
@@ -70,6 +71,8 @@ def _run(cases: list[tuple[dict, WalkParams]], policy, cycles: int):
         walks.append(dict(label, status=st.name(code), cycles=n, completed=code == st.COMPLETED,
                           fall_cycle=np.nan if code == st.COMPLETED else n + 1, time_s=float(result.time[j])))
         for i in range(n):
+            if rec["t"][j, i] == 0.0:  # the cycle that ended in a policy failure is counted, not recorded
+                continue
             row = dict(label, cycle=i + 1)
             row.update({name: float(rec[name][j, i]) for name in CycleRecord._fields if name != "status"})
             rows.append(row)
@@ -137,7 +140,7 @@ def reproduce_fig5(out_dir: str, widths: Sequence[float] = FIG5_WIDTHS, cycles: 
     from afcjax import plotting
 
     t0 = time.time()
-    walks, per_cycle, _ = _run(fig5_cases(widths, afc), PotholeStrategy(), cycles)
+    walks, per_cycle, _ = run_cases(fig5_cases(widths, afc), PotholeStrategy(), cycles)
     seconds = time.time() - t0
     _save(out_dir, "fig5", walks, per_cycle)
     plotting.plot_fig5(per_cycle, walks, os.path.join(out_dir, "fig5_velocity.png"), span_cycle=scenario.FIG5_STEP)
@@ -180,8 +183,8 @@ def reproduce_fig6(out_dir: str, afc: AFCParams = POTHOLE_AFC, damping_unit: str
     t0 = time.time()
     cases = fig6_cases(afc, damping_unit)
     cycles = max(label["stop"] for label, _ in cases["with"])
-    with_w, with_c, _ = _run(cases["with"], PotholeStrategy("afc"), cycles)
-    without_w, without_c, _ = _run(cases["without"], PotholeStrategy("fixed"), cycles)
+    with_w, with_c, _ = run_cases(cases["with"], PotholeStrategy("afc"), cycles)
+    without_w, without_c, _ = run_cases(cases["without"], PotholeStrategy("fixed"), cycles)
     seconds = time.time() - t0
     walks, per_cycle = pd.concat([with_w, without_w]), pd.concat([with_c, without_c])
     _save(out_dir, "fig6", walks, per_cycle)
@@ -224,7 +227,7 @@ def reproduce_kappa(out_dir: str, kappa: float = KAPPA, cycles: int = KAPPA_CYCL
     from afcjax import plotting
 
     cases = kappa_cases(kappa, afc)
-    walks, per_cycle, _ = _run(cases, PotholeStrategy(), cycles)
+    walks, per_cycle, _ = run_cases(cases, PotholeStrategy(), cycles)
     _save(out_dir, "kappa", walks, per_cycle)
     plotting.plot_fig5(per_cycle.assign(variant=per_cycle.material + ", " + per_cycle.variant),
                        walks.assign(variant=walks.material + ", " + walks.variant),

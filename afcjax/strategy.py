@@ -128,8 +128,9 @@ class PotholeStrategy:
 
         is_span = jnp.any(steps - 1 == n)
         is_adjustment = jnp.any(steps - 2 == n)
-        far_edge = terrain.pothole_end[jnp.argmax(steps - 1 == n)]
-        near_edge = terrain.pothole_start[jnp.argmax(steps - 2 == n)]
+        # the edge of the (unique, potholes do not overlap) pothole whose span / adjustment cycle is n
+        far_edge = jnp.sum(jnp.where(steps - 1 == n, terrain.pothole_end, 0.0))
+        near_edge = jnp.sum(jnp.where(steps - 2 == n, terrain.pothole_start, 0.0))
         nominal = jnp.asarray(gait.step_length)
         step_length = jnp.where(
             is_span,

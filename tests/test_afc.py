@@ -38,3 +38,20 @@ def test_afc_failure_is_a_status_not_a_crash():
     r = afcjax.simulate(params, AFC(), max_cycles=12, max_time=8.0)
     assert int(r.status) == st.POLICY_FAILURE and int(r.cycles) == 3
     assert np.all(np.isfinite(np.asarray(r.q)))
+
+
+def test_afc_holds_the_desired_speed_and_fails_cleanly_on_too_soft_ground():
+    """One batch: u_fd = 0.5625 m/s on the stiffest, least damped Table 3 x 4 ground and on PVC (Table 2):
+    within 5 % from cycle 10 on (docs/afc-grounds.md: all 27 grounds, 55 cycles, largest error 2.9 %); a
+    ground 100 x softer than Table 3's softest (k = 300 N/m) is a fall with a status, no NaN."""
+    cases = [(48e4, 200.0, 0.5625), (9.7e4, 115.0, 0.5625), (300.0, 100.0, 0.5625)]
+    params = afcjax.stack([
+        afcjax.WalkParams(afcjax.RobotParams(), afcjax.flat_ground(k, c), afcjax.GaitParams(), AFCParams(desired_speed=u))
+        for k, c, u in cases])
+    r = afcjax.simulate_batch(params, AFC(), max_cycles=25, max_time=14.0)
+    for j, (_, _, u_fd) in enumerate(cases[:2]):
+        assert int(r.status[j]) == st.COMPLETED
+        u_f = np.asarray(r.records.u_f[j])[9:]
+        assert np.max(np.abs(u_f - u_fd)) < 0.05 * u_fd
+    assert int(r.status[2]) not in (st.COMPLETED, st.RUNNING, st.NONFINITE)
+    assert np.all(np.isfinite(np.asarray(r.q[2]))) and np.all(np.isfinite(np.asarray(r.records.u_f[2])))
