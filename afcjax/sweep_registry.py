@@ -22,7 +22,7 @@ Registered here:
   scenario builders take the pothole placement ``anchor`` and ``margin`` (m);
 - controllers ``fixed`` (``FixedGait``), ``afc`` (``AFC``) and ``strategy``
   (``PotholeStrategy``: options ``base`` = "afc" | "fixed" and ``mode`` of its
-  AFC; params ``afc`` = a table of ``AFCParams`` fields and the
+  AFC, default the AFC's; params ``afc`` = a table of ``AFCParams`` fields and the
   ``StrategyParams`` leaves ``step_length_control``, ``velocity_control``,
   ``margin``, ``span_landing``, ``span_com_fraction``, sweepable as
   ``policy.afc.desired_speed``, ``policy.step_length_control`` ...).
@@ -133,8 +133,8 @@ def random_terrain(seed: int, anchor: str = "landing", margin: float = 0.01, **d
     ).terrain
 
 
-def strategy_policy(base: str = "afc", mode: str = "exact") -> PotholeStrategy:
-    """``PotholeStrategy`` over ``base`` ("afc" or "fixed"), its AFC in ``mode`` ("exact" / "paper")."""
+def strategy_policy(base: str = "afc", mode: str = AFC.mode) -> PotholeStrategy:
+    """``PotholeStrategy`` over ``base`` ("afc" or "fixed"), its AFC in ``mode`` (``afc.MODES``; default AFC's)."""
     return PotholeStrategy(base=base, afc=AFC(mode=mode))
 
 

@@ -94,6 +94,7 @@ def _leaves_equal(a, b):
 
 def test_fig5_spec_builds_the_walks_of_reproduce_with_the_anchor_following_the_strategy():
     from afcjax import reproduce
+    from afcjax.strategy import PotholeStrategy
 
     spec = sweep_spec.load(os.path.join(ROOT, "sweeps", "fig5.toml"))
     assert spec.n_walks == 36 and spec.max_cycles == 20
@@ -102,7 +103,7 @@ def test_fig5_spec_builds_the_walks_of_reproduce_with_the_anchor_following_the_s
         point = spec.point(i)
         assert (point["strategy"], point["terrain.args.width"]) == (label["variant"], label["width"])
         policy, params = builder(point)
-        assert policy.base == "afc" and _leaves_equal(params, expected)
+        assert policy == PotholeStrategy() and _leaves_equal(params, expected)
     plan = sweep_run.make_plan(spec, chunk_size=16)
     assert plan.n_groups == 1
     names = [n for c in plan.chunks for n in sweep_run._param_column(spec, [spec.point(w) for w in c.walks],
