@@ -71,8 +71,6 @@ def run_cases(cases: list[tuple[dict, WalkParams]], policy, cycles: int):
         walks.append(dict(label, status=st.name(code), cycles=n, completed=code == st.COMPLETED,
                           fall_cycle=np.nan if code == st.COMPLETED else n + 1, time_s=float(result.time[j])))
         for i in range(n):
-            if rec["t"][j, i] == 0.0:  # the cycle that ended in a policy failure is counted, not recorded
-                continue
             row = dict(label, cycle=i + 1)
             row.update({name: float(rec[name][j, i]) for name in CycleRecord._fields if name != "status"})
             rows.append(row)

@@ -262,15 +262,13 @@ def outcomes(result: WalkResult, params: Any, has_target_speed: bool) -> dict[st
     """Per-walk outcome arrays (see ``OUTCOMES``) from a batched, host-side ``WalkResult``.
 
     ``params`` is the batched ``WalkParams`` (for the robot's mass and g in
-    the cost of transport). Statistics run over completed cycles with a record only.
+    the cost of transport). Statistics run over the completed cycles.
     """
     status = np.asarray(result.status).astype(np.int32)
     cycles = np.asarray(result.cycles).astype(np.int32)
     rec = result.records
     u_f = np.asarray(rec.u_f, dtype=np.float64)
-    # Recorded cycles: the first `cycles` rows, less an unwritten last one (a walk that ends in
-    # policy_failure counts its failing cycle but writes no record for it; written rows have t > 0 s).
-    recorded = np.minimum(cycles, (np.asarray(rec.t) > 0).sum(axis=1))
+    recorded = cycles  # the first `cycles` rows are written (afcjax.walk)
     mask = np.arange(u_f.shape[1])[None, :] < recorded[:, None]
     count = mask.sum(axis=1)
     any_cycle = count > 0

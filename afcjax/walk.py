@@ -302,7 +302,8 @@ def _advance(params: WalkParams, policy, cfg: SimConfig, max_cycles: int, c: Wal
     fell = (status != st.RUNNING) & (status != st.COMPLETED)
     accept = ~touchdown & ~fell  # a fall freezes the last good state (a NaN never leaks into the carry)
 
-    write = c.redo & ~fell & (c.status == st.RUNNING)
+    # the cycle that ended at this touchdown is complete even when the policy then fails
+    write = c.redo & (c.status == st.RUNNING) & (~fell | (status == st.POLICY_FAILURE))
     row = jnp.minimum(c.cycle - 1, max_cycles - 1)
     done = c.pending._replace(status=status)
     records = jax.tree.map(lambda buf, v: buf.at[row].set(jnp.where(write, v, buf[row])), c.records, done)

@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import json
 import platform
-import time
 
 import jax
 import jax.numpy as jnp
@@ -26,16 +25,7 @@ from afcjax import gait as gaitlib
 from afcjax import integrator
 from afcjax.strategy import PotholeStrategy, StrategyParams
 from afcjax.walk import init_carry
-
-
-def _best(fn, *args, repeats: int) -> float:
-    jax.block_until_ready(fn(*args))
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn(*args))
-        best = min(best, time.perf_counter() - t0)
-    return best
+from throughput import best_seconds  # same folder: run as python benchmarks/policy_cost.py
 
 
 def _walk_params(policy_params):
@@ -84,7 +74,7 @@ def per_call_seconds(batch: int, repeats: int, inner: int = 200) -> dict:
     for name, (fn, state, params) in cases.items():
         batched = jax.jit(jax.vmap(repeat(fn)))
         states, ps = afcjax.broadcast(state, batch), afcjax.broadcast(params, batch)
-        out[name] = _best(batched, states, ps, repeats=repeats) / (batch * inner)
+        out[name] = best_seconds(batched, states, ps, repeats=repeats) / (batch * inner)
     return out
 
 
@@ -101,7 +91,7 @@ def walk_seconds(batch: int, cycles: int, repeats: int) -> dict:
         batched = afcjax.broadcast(params, batch)
         fn = lambda p, policy=policy: afcjax.simulate_batch(p, policy, max_cycles=cycles, max_time=0.5 * cycles,
                                                            validate=False)
-        out[name] = _best(fn, batched, repeats=repeats) / batch
+        out[name] = best_seconds(fn, batched, repeats=repeats) / batch
     return out
 
 

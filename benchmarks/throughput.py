@@ -25,7 +25,7 @@ from afcjax import integrator
 from afcjax.walk import initial_state
 
 
-def _time(fn, *args, repeats: int) -> float:
+def best_seconds(fn, *args, repeats: int) -> float:
     jax.block_until_ready(fn(*args))  # compile and warm up
     best = float("inf")
     for _ in range(repeats):
@@ -58,14 +58,14 @@ def physics_rate(batch: int, n_steps: int, repeats: int, dt: float = 1e-4) -> fl
         return jax.lax.scan(body, (q0, jnp.zeros(6).at[0].set(0.1)), None, length=n_steps)[0]
 
     fn = jax.jit(jax.vmap(one))
-    return batch * n_steps / _time(fn, params, repeats=repeats)
+    return batch * n_steps / best_seconds(fn, params, repeats=repeats)
 
 
 def walk_rate(batch: int, n_steps: int, repeats: int, dt: float = 1e-4) -> float:
     _, params = _params(batch)
     cfg = afcjax.SimConfig(dt=dt)
     fn = lambda p: afcjax.simulate_batch(p, cfg=cfg, max_cycles=1000, max_time=n_steps * dt, validate=False)
-    return batch * n_steps / _time(fn, params, repeats=repeats)
+    return batch * n_steps / best_seconds(fn, params, repeats=repeats)
 
 
 def mjx_rate(batch: int, n_steps: int, repeats: int, dt: float = 1e-4) -> float:

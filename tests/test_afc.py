@@ -37,6 +37,8 @@ def test_afc_failure_is_a_status_not_a_crash():
                                AFCParams(desired_speed=2.9))
     r = afcjax.simulate(params, AFC(), max_cycles=12, max_time=8.0)
     assert int(r.status) == st.POLICY_FAILURE and int(r.cycles) == 3
+    # the three completed cycles are recorded, the failing one included
+    assert np.all(np.asarray(r.records.t)[:3] > 0) and np.all(np.asarray(r.records.t)[3:] == 0)
     assert np.all(np.isfinite(np.asarray(r.q)))
 
 
