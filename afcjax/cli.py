@@ -25,13 +25,21 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
 
 
-def _pothole(text: str) -> tuple[float, float]:
-    """Parse START:WIDTH (m)."""
+def _pothole(text: str) -> tuple[str, float, float]:
+    """Parse W@P (width in m at span step P) -> ("step", W, P), or START:WIDTH (m) -> ("x", START, WIDTH)."""
     try:
+        if "@" in text:
+            width, step = text.split("@")
+            return "step", float(width), float(step)
         start, width = (float(v) for v in text.split(":"))
+        return "x", start, width
     except ValueError:
-        raise argparse.ArgumentTypeError(f"--pothole expects START:WIDTH in m (e.g. 1.0:0.2); got {text!r}") from None
-    return start, width
+        raise argparse.ArgumentTypeError(
+            f"--pothole expects W@P (width in m at span step P, e.g. 0.2@6) or START:WIDTH in m (e.g. 1.0:0.2); "
+            f"got {text!r}") from None
+
+
+STRATEGIES = {"none": (0.0, 0.0), "step-length": (1.0, 0.0), "velocity": (0.0, 1.0), "both": (1.0, 1.0)}
 
 
 def _add_walk(sub) -> None:
@@ -45,9 +53,15 @@ def _add_walk(sub) -> None:
     g.add_argument("--damping", "-c", type=float, default=100.0, help="ground damping c (N*s/m), default 100")
     g.add_argument("--friction", type=float, default=0.8, help="Coulomb friction coefficient, default 0.8")
     g.add_argument(
-        "--pothole", type=_pothole, action="append", default=[], metavar="START:WIDTH",
-        help="pothole from x = START m of WIDTH m (repeatable)",
+        "--pothole", type=_pothole, action="append", default=[], metavar="W@P|START:WIDTH",
+        help="pothole of width W m at span step P (placed on the foothold plan, docs/potholes.md), or from "
+        "x = START m of WIDTH m (repeatable; one form per walk)",
     )
+    g.add_argument("--terrain", default="flat", choices=("flat",) + tuple(_presets()),
+                   help="flat (-k, -c, --pothole) or a paper preset: compliance Tables 5+6 or 5+8 with pothole "
+                   "Tables 7 or 9")
+    g.add_argument("--damping-unit", choices=("printed", "slip"), default="printed",
+                   help="presets: Tables 6 and 8 damping in 1e5 N*s/m as printed, or 1e3 (unit slip)")
     c = p.add_argument_group("controller")
     c.add_argument("--controller", choices=("fixed", "afc"), default="fixed",
                    help="fixed: the nominal gait every cycle; afc: the adaptive feedforward controller (eqs. 2-3)")
@@ -56,6 +70,9 @@ def _add_walk(sub) -> None:
                    help="AFC eqs. 2-3: exact roots from closed forms (default), the same by Newton iterations, or "
                    "the paper's first-order steps")
     c.add_argument("--relaxation", type=float, default=0.7, help="AFC x_fc update relaxation alpha in (0, 1], default 0.7")
+    c.add_argument("--strategy", choices=tuple(STRATEGIES), default=None,
+                   help="pothole strategy over the controller: eq. 5 step length, eq. 6 desired velocity (AFC "
+                   "only), both, or none (span steps only); needs potholes given as W@P or a --terrain preset")
     a = p.add_argument_group("gait (nominal; the AFC starts from it)")
     a.add_argument("--step-length", type=float, default=0.18, help="step length L_S (m), default 0.18")
     a.add_argument("--final-com-x", type=float, default=0.10, help="CoM x_f ahead of the stance foot at touchdown (m), default 0.10")
@@ -74,16 +91,57 @@ def _add_walk(sub) -> None:
     p.set_defaults(func=_cmd_walk)
 
 
+def _presets() -> tuple[str, ...]:
+    from afcjax import scenario
+
+    return scenario.list_presets()
+
+
+def _walk_terrain_and_policy(args):
+    """(Terrain, policy, policy parameters) from the walk options; ParameterError on bad combinations."""
+    from afcjax import scenario
+    from afcjax.afc import AFC, AFCParams
+    from afcjax.policy import FixedGait
+    from afcjax.strategy import PotholeStrategy, StrategyParams
+    from afcjax.terrain import ground
+
+    by_step = [(w, p) for kind, w, p in args.pothole if kind == "step"]
+    by_x = [(a, b) for kind, a, b in args.pothole if kind == "x"]
+    if by_step and by_x:
+        raise ParameterError("--pothole: give every pothole as W@P or every one as START:WIDTH, not both")
+    if args.terrain != "flat" and args.pothole:
+        raise ParameterError(f"--pothole cannot be added to --terrain {args.terrain} (its potholes are Table 7 or 9)")
+    if args.strategy is not None and not (by_step or args.terrain != "flat"):
+        raise ParameterError("--strategy needs potholes given as W@P (span steps) or a --terrain preset")
+    step_on, velocity_on = STRATEGIES.get(args.strategy, (0.0, 0.0))
+    if velocity_on and args.controller != "afc":
+        raise ParameterError("--strategy velocity/both needs --controller afc (eq. 6 sets the AFC's u_fd)")
+    placement = scenario.Placement(anchor="landing" if step_on else "takeoff")
+    if args.terrain != "flat":
+        terrain = scenario.preset(args.terrain, damping_unit=args.damping_unit, placement=placement,
+                                  friction=args.friction).terrain
+    elif by_step:
+        widths, steps = zip(*by_step)
+        terrain = scenario.flat_with_potholes(steps, widths, stiffness=args.stiffness, damping=args.damping,
+                                              placement=placement, friction=args.friction).terrain
+    else:
+        terrain = ground([-1e9], [args.stiffness], [args.damping], potholes=by_x, friction=args.friction)
+    afc = AFCParams(desired_speed=args.u_fd, relaxation=args.relaxation)
+    if args.strategy is not None:
+        base = "afc" if args.controller == "afc" else "fixed"
+        return terrain, PotholeStrategy(base, AFC(mode=args.afc_mode)), StrategyParams(afc, step_on, velocity_on)
+    if args.controller == "afc":
+        return terrain, AFC(mode=args.afc_mode), afc
+    return terrain, FixedGait(), ()
+
+
 def _cmd_walk(args) -> int:
     import contextlib
 
     from afcjax import status as st
-    from afcjax.afc import AFC, AFCParams
-    from afcjax.config import SimConfig, float64
-    from afcjax.policy import FixedGait
     from afcjax.batch import simulate
+    from afcjax.config import SimConfig, float64
     from afcjax.params import GaitParams, RobotParams
-    from afcjax.terrain import ground
     from afcjax.walk import WalkParams
 
     if args.cycles < 1 or args.cycles > 10000:
@@ -96,15 +154,11 @@ def _cmd_walk(args) -> int:
     ctx = float64() if args.float64 else contextlib.nullcontext()
     with ctx:
         cfg = SimConfig(dt=args.dt, contact_model=args.contact_model)
-        terrain = ground([-1e9], [args.stiffness], [args.damping], potholes=args.pothole, friction=args.friction)
+        terrain, policy, policy_params = _walk_terrain_and_policy(args)
         gait = GaitParams(
             step_length=args.step_length, final_com_x=args.final_com_x, com_height=args.com_height,
             clearance=args.clearance, initial_speed=args.initial_speed,
         )
-        if args.controller == "afc":
-            policy, policy_params = AFC(mode=args.afc_mode), AFCParams(desired_speed=args.u_fd, relaxation=args.relaxation)
-        else:
-            policy, policy_params = FixedGait(), ()
         params = WalkParams(RobotParams(), terrain, gait, policy_params).validate()
         every = max(1, int(round(0.01 / args.dt))) if args.plot else 0
         result = simulate(params, policy, cfg=cfg, max_cycles=args.cycles, max_time=max_time, trajectory_every=every)

@@ -62,6 +62,14 @@ def test_batched_validation_names_the_bad_element():
         ["walk", "--pothole", "1.0"],
         ["walk", "--no-such-option"],
         ["walk", "--cycles", "0"],
+        ["walk", "--pothole", "0.2@1"],  # the first two steps start the walk
+        ["walk", "--pothole", "0.2@6", "--pothole", "0.2@7"],  # overlapping
+        ["walk", "--pothole", "0.40@6"],  # wider than the legs reach
+        ["walk", "--pothole", "0.2@6", "--pothole", "2.0:0.2"],  # two forms mixed
+        ["walk", "--strategy", "both", "--controller", "afc"],  # no potholes by step
+        ["walk", "--strategy", "velocity", "--pothole", "0.2@6"],  # eq. 6 needs the AFC
+        ["walk", "--terrain", "table5-6-7", "--pothole", "0.2@6"],
+        ["walk", "--terrain", "table9"],
     ],
 )
 def test_cli_bad_input_exits_2_and_writes_nothing(argv, tmp_path, capsys):
