@@ -8,7 +8,7 @@ import pytest
 from afcjax import tables
 from afcjax.validation import ParameterError
 
-PAPER = Path(__file__).resolve().parents[2] / "shared" / "paper" / "seed-paper.md"
+PAPER = Path(__file__).resolve().parent / "data" / "paper_tables.md"  # the print's table lines, verbatim
 
 
 def _cell(n, row, column):
@@ -48,7 +48,6 @@ def test_printed_headers():
     assert tables.load_table(5).iat[10, 0] == ""  # the Stop row has no i
 
 
-@pytest.mark.skipif(not PAPER.exists(), reason="paper extraction not available")
 def test_every_cell_and_title_matches_the_paper_extraction():
     lines = PAPER.read_text(encoding="utf-8").split("\n")
     for n in tables.TABLE_NUMBERS:
