@@ -7,7 +7,7 @@ controller" baseline). Its parameters ``StrategyParams`` live in
 four variants of Fig. 5 (none, step length only, velocity only, both) run in
 one compiled batch.
 
-Cycle indexing (docs/model.md section 10): cycle n ends when the swing foot
+Cycle indexing (docs/potholes.md section 1): cycle n ends when the swing foot
 lands on footstep n + 1. A pothole with span step P (``Terrain.pothole_step``)
 is crossed by the *span cycle* i = P - 1; cycle i - 1 = P - 2 is the
 *adjustment cycle*, i + 1 the recovery cycle. The pothole is the interval
