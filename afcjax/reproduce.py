@@ -164,7 +164,8 @@ def reproduce_fig5(out_dir: str, widths: Sequence[float] = FIG5_WIDTHS, cycles: 
 
 
 def fig6_cases(afc: AFCParams = POTHOLE_AFC, damping_unit: str = "printed"):
-    """(label, WalkParams, policy) for both presets, with (AFC + both substrategies) and without the controller."""
+    """{"with": [(label, WalkParams)], "without": [...]}: both presets with the controller (AFC + both
+    substrategies, landing anchor) and without it (fixed gait, takeoff anchor)."""
     cases = {"with": [], "without": []}
     for name in FIG6_PRESETS:
         for controller, anchor, on in (("with", "landing", 1.0), ("without", "takeoff", 0.0)):
