@@ -19,7 +19,7 @@ lambda is identified on [-3, 1] instead of |lambda| <= 1, because on this plant
 sits near -1.1 ... -1.5 and a clip at -1 leaves a 2-6 % speed bias; and the
 update is relaxed (alpha = 0.7), because the deadbeat law (alpha = 1) meets a
 plant whose sensitivity du_f/dx_f differs from the rod model's and oscillates
-into a fall within 10 cycles. the exact roots are the default
+into a fall within 10 cycles. The exact roots are the default
 (``mode="closed"``: closed forms; ``"exact"``: the rod module's bounded Newton
 solves, same roots to 1e-9); ``mode="paper"``'s first-order lambda is biased
 by C lambda^2 at lambda ~ -1.2.

@@ -5,9 +5,6 @@ Matplotlib is imported lazily (Agg backend), so the simulator never needs it.
 """
 from __future__ import annotations
 
-import os
-import tempfile
-
 import numpy as np
 
 from afcjax import kinematics as kin
@@ -96,17 +93,10 @@ def plot_walk(result, params, path: str, title: str = "") -> None:
 
 
 def save_atomic(fig, path: str) -> None:
-    """Save a matplotlib figure to ``path`` via a temporary file in the same folder."""
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(suffix=".png", dir=folder)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=120)
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
+    """Save a matplotlib figure to ``path`` as PNG, atomically (``sweep_store.atomic_write``)."""
+    from afcjax.sweep_store import atomic_write
+
+    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
 
 
 def plot_fig5(per_cycle, walks, path: str, span_cycle: int, color_by: str = "width") -> None:

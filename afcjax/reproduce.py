@@ -25,7 +25,7 @@ calls them. Set-ups (docs/potholes.md):
 - kappa (the physical experiment's kappa = 0.32, model-notes section 5):
   span L_S(i) = (1 + kappa) L_Sd, adjustment L_S(i-1) = (1 - kappa) L_Sd, i.e.
   a pothole of width (1 + kappa) L_Sd - 2 margin, on the two Table 2
-  materials, AFC without and with the whole strategy.
+  materials, AFC with no substrategy (span steps only) and with the whole strategy.
 """
 from __future__ import annotations
 
@@ -42,6 +42,7 @@ from afcjax.afc import AFC, AFCParams
 from afcjax.batch import simulate_batch, stack
 from afcjax.params import GaitParams, RobotParams
 from afcjax.strategy import PotholeStrategy, StrategyParams
+from afcjax.sweep_store import atomic_write
 from afcjax.walk import CycleRecord, WalkParams
 
 FIG5_WIDTHS = tuple(round(0.19 + 0.01 * i, 2) for i in range(9))  # m
@@ -78,17 +79,16 @@ def run_cases(cases: list[tuple[dict, WalkParams]], policy, cycles: int):
 
 
 def _save(out_dir: str, name: str, walks: pd.DataFrame, cycles: pd.DataFrame) -> None:
-    os.makedirs(out_dir, exist_ok=True)
     for table, suffix in ((walks, "walks"), (cycles, "cycles")):
-        path = os.path.join(out_dir, f"{name}_{suffix}.csv")
-        table.to_csv(path + ".tmp", index=False)
-        os.replace(path + ".tmp", path)
+        atomic_write(os.path.join(out_dir, f"{name}_{suffix}.csv"), lambda tmp, t=table: t.to_csv(tmp, index=False))
 
 
 def _write_text(path: str, text: str) -> None:
-    with open(path + ".tmp", "w") as fh:
-        fh.write(text)
-    os.replace(path + ".tmp", path)
+    def write(tmp):
+        with open(tmp, "w") as fh:
+            fh.write(text)
+
+    atomic_write(path, write)
 
 
 def _strategy_walk(terrain, step_on: float, velocity_on: float, afc: AFCParams) -> WalkParams:
@@ -187,7 +187,7 @@ def reproduce_fig6(out_dir: str, afc: AFCParams = POTHOLE_AFC, damping_unit: str
     seconds = time.time() - t0
     walks, per_cycle = pd.concat([with_w, without_w]), pd.concat([with_c, without_c])
     _save(out_dir, "fig6", walks, per_cycle)
-    holes = {name: scenario.preset(name).pothole_step for name in FIG6_PRESETS}
+    holes = {label["tables"]: params.terrain.pothole_step for label, params in cases["with"]}
     plotting.plot_fig6(per_cycle, walks, holes, os.path.join(out_dir, "fig6.png"))
     lines = [f"# Fig. 6 reproduction ({len(walks)} walks to step {cycles}, {seconds:.0f} s)", "",
              f"Damping of Tables 6 and 8 read as {damping_unit!r} (docs/tables.md). With the controller: AFC "
@@ -212,7 +212,7 @@ def kappa_cases(kappa: float = KAPPA, afc: AFCParams = POTHOLE_AFC, margin: floa
     width = (1.0 + kappa) * nominal - 2.0 * margin
     cases = []
     for material, (k, c) in KAPPA_GROUNDS.items():
-        for variant, on in (("AFC only", 0.0), ("whole strategy", 1.0)):
+        for variant, on in (("no substrategy", 0.0), ("whole strategy", 1.0)):
             placement = scenario.Placement(margin=margin, anchor="landing" if on else "takeoff")
             sc = scenario.flat_with_potholes([KAPPA_STEP], [width], stiffness=k, damping=c, placement=placement)
             cases.append((dict(material=material, variant=variant, width=round(width, 4)),

@@ -268,11 +268,10 @@ def outcomes(result: WalkResult, params: Any, has_target_speed: bool) -> dict[st
     cycles = np.asarray(result.cycles).astype(np.int32)
     rec = result.records
     u_f = np.asarray(rec.u_f, dtype=np.float64)
-    recorded = cycles  # the first `cycles` rows are written (afcjax.walk)
-    mask = np.arange(u_f.shape[1])[None, :] < recorded[:, None]
+    mask = np.arange(u_f.shape[1])[None, :] < cycles[:, None]  # the first `cycles` rows are written
     count = mask.sum(axis=1)
     any_cycle = count > 0
-    last = np.maximum(recorded - 1, 0)[:, None]
+    last = np.maximum(cycles - 1, 0)[:, None]
 
     def mean(x):
         return np.where(any_cycle, np.where(mask, x, 0.0).sum(axis=1) / np.maximum(count, 1), np.nan)
