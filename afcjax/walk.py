@@ -98,7 +98,10 @@ class WalkCarry(NamedTuple):
     status: Any
     command: Command
     policy_state: Any
-    records: CycleRecord
+    records: Any  # (max_cycles, 14) packed CycleRecord rows (``_pack_record``); written once per chunk
+    unwritten: Any  # (UNWRITTEN_SLOTS, 14) finished rows not yet in ``records``
+    unwritten_rows: Any  # (UNWRITTEN_SLOTS,) int32 their row indices (max_cycles: empty slot)
+    n_unwritten: Any  # int32 filled slots
     max_penetration: Any
     actuator_work: Any  # J, accumulated over accepted steps
     redo: Any  # bool: this iteration redoes the step in which a touchdown was detected
@@ -174,6 +177,22 @@ def _empty_records(shape, dtype) -> CycleRecord:
     return CycleRecord(*([zeros] * 13 + [jnp.zeros(shape, jnp.int32)]))
 
 
+# Finished cycle records wait in a few slots of the carry and are written into the (max_cycles, 14)
+# buffer once per chunk: a scatter per step (under vmap the conditional write runs at every step)
+# cost more than the physics step at batch 1 on the CPU. Status codes are small integers, exact in
+# any float dtype. A chunk that fills every slot holds its remaining steps for the next chunk.
+UNWRITTEN_SLOTS = 2
+
+
+def _pack_record(record: CycleRecord, dtype):
+    return jnp.stack([jnp.asarray(v, dtype) for v in record])
+
+
+def _unpack_records(rows) -> CycleRecord:
+    fields = [rows[:, i] for i in range(rows.shape[1])]
+    return CycleRecord(*fields[:-1], fields[-1].astype(jnp.int32))
+
+
 def _joint_velocities(qd):
     """Joint velocities (3,) [hip = theta_B - theta_A, knee A, knee B] (rad/s): ``ACTUATION.T @ qd``."""
     return jnp.stack([qd[4] - qd[2], qd[3], qd[5]])
@@ -207,7 +226,10 @@ def init_carry(params: WalkParams, policy, max_cycles: int) -> WalkCarry:
         status=jnp.int32(st.RUNNING),
         command=command,
         policy_state=policy_state,
-        records=_empty_records((max_cycles,), q.dtype),
+        records=jnp.zeros((max_cycles, len(CycleRecord._fields)), q.dtype),
+        unwritten=jnp.zeros((UNWRITTEN_SLOTS, len(CycleRecord._fields)), q.dtype),
+        unwritten_rows=jnp.full(UNWRITTEN_SLOTS, max_cycles, jnp.int32),
+        n_unwritten=jnp.int32(0),
         max_penetration=zero,
         actuator_work=zero,
         redo=jnp.bool_(False),
@@ -304,9 +326,8 @@ def _advance(params: WalkParams, policy, cfg: SimConfig, max_cycles: int, c: Wal
 
     # the cycle that ended at this touchdown is complete even when the policy then fails
     write = c.redo & (c.status == st.RUNNING) & (~fell | (status == st.POLICY_FAILURE))
-    row = jnp.minimum(c.cycle - 1, max_cycles - 1)
-    done = c.pending._replace(status=status)
-    records = jax.tree.map(lambda buf, v: buf.at[row].set(jnp.where(write, v, buf[row])), c.records, done)
+    fill = write & (jnp.arange(UNWRITTEN_SLOTS) == c.n_unwritten)
+    done = _pack_record(c.pending._replace(status=status), c.unwritten.dtype)
     power = jnp.abs(tau * _joint_velocities(qd1))
     work = dt * (power[0] + power[1] + power[2])
     keep = lambda new, old: jax.tree.map(lambda a, b: jnp.where(touchdown, a, b), new, old)
@@ -322,7 +343,10 @@ def _advance(params: WalkParams, policy, cfg: SimConfig, max_cycles: int, c: Wal
         status=status,
         command=command,
         policy_state=policy_state,
-        records=records,
+        records=c.records,
+        unwritten=jnp.where(fill[:, None], done[None, :], c.unwritten),
+        unwritten_rows=jnp.where(fill, jnp.minimum(c.cycle - 1, max_cycles - 1), c.unwritten_rows),
+        n_unwritten=c.n_unwritten + write.astype(jnp.int32),
         max_penetration=jnp.where(accept, jnp.maximum(c.max_penetration, jnp.maximum(info.penetration[0], info.penetration[1])), c.max_penetration),
         actuator_work=jnp.where(accept, c.actuator_work + work, c.actuator_work),
         redo=touchdown,
@@ -350,20 +374,27 @@ def walk(
 
     The scan runs in chunks of n (or 250) steps, each chunk n + 1 iterations
     (one spare for a touchdown's redo iteration); a chunk with two touchdowns
-    hands its last step to the next chunk.
+    hands its last step to the next chunk, one with more than
+    ``UNWRITTEN_SLOTS`` its remaining steps (records are written per chunk).
     """
     chunk = trajectory_every if trajectory_every > 0 else 250
     n_chunks = max(1, math.ceil(max_time / cfg.dt / chunk))
 
     def run_chunk(carry: WalkCarry, target) -> WalkCarry:
         def body(c, _):
-            active = (c.status == st.RUNNING) & (c.step < target)
+            slots_full = c.redo & (c.n_unwritten >= UNWRITTEN_SLOTS)
+            active = (c.status == st.RUNNING) & (c.step < target) & ~slots_full
             new = _advance(params, policy, cfg, max_cycles, c)
-            # Records are written only while running (inside _advance): no per-step select of the buffers.
+            # _advance leaves the record buffer alone: no per-step select of it.
             held = jax.tree.map(lambda a, b: jnp.where(active, a, b), new._replace(records=()), c._replace(records=()))
-            return held._replace(records=new.records), None
+            return held._replace(records=c.records), None
 
-        return jax.lax.scan(body, carry, None, length=chunk + 1)[0]
+        c = jax.lax.scan(body, carry, None, length=chunk + 1)[0]
+        return c._replace(
+            records=c.records.at[c.unwritten_rows].set(c.unwritten, mode="drop"),
+            unwritten_rows=jnp.full(UNWRITTEN_SLOTS, max_cycles, jnp.int32),
+            n_unwritten=jnp.int32(0),
+        )
 
     def frame(carry: WalkCarry, index):
         target = (index + 1) * chunk
@@ -379,7 +410,7 @@ def walk(
         status=final_status,
         cycles=carry.cycle,
         time=carry.step * cfg.dt,
-        records=carry.records,
+        records=_unpack_records(carry.records),
         q=carry.q,
         qd=carry.qd,
         max_penetration=carry.max_penetration,
