@@ -11,12 +11,17 @@ At every touchdown, from the cycle that just ended (``CycleRecord``):
    (alpha = ``relaxation``; alpha = 1 is the paper's law);
 4. add last cycle's low-level tracking offset x_fc - x_f (``track_offset``), so
    the *measured* x_f, the rod model's input, meets the computed one, and
-   command the low-level gait with (L_S, x_fc + offset).
+   command the low-level gait with (L_S, x_fc + offset), where the policy's
+   L_S is the step length of the desired speed (``step_length``: by default
+   proportional to u_fd, a constant 0.3 s step period; the paper's fixed L_S
+   with ``step_exponent`` = 0).
 
-Two departures from the paper, both measured (docs/model.md section 9):
+Departures from the paper, all measured (docs/model.md section 9): the
+speed-scaled L_S above (at fixed L_S = 0.18 m the CoM cannot vault over the foot
+at 0.34 m/s, and 0.75 m/s holds on 2 of the 27 grounds of docs/afc-grounds.md), and two more:
 lambda is identified on [-3, 1] instead of |lambda| <= 1, because on this plant
 (whose stance leg holds the CoM height, unlike the rod) the identified ratio
-sits near -1.1 ... -1.5 and a clip at -1 leaves a 2-6 % speed bias; and the
+sits near -1.1 ... -1.6 and a clip at -1 leaves a 2-6 % speed bias; and the
 update is relaxed (alpha = 0.7), because the deadbeat law (alpha = 1) meets a
 plant whose sensitivity du_f/dx_f differs from the rod model's and oscillates
 into a fall within 10 cycles. The exact roots are the default
@@ -51,7 +56,10 @@ class AFCParams:
     desired_speed: u_fd (m/s); final_x_min/max: admissible x_fc (m); lam_min/max:
     admissible lambda (dimensionless); relaxation: alpha in (0, 1] of the x_fc update
     (1 = the paper's deadbeat law); max_change: largest x_fc change per cycle (m);
-    max_unreachable: cycles in a row without a real x_fc before POLICY_FAILURE.
+    max_unreachable: cycles in a row without a real x_fc before POLICY_FAILURE;
+    step_speed, step_exponent, step_length_min/max: the policy's step length
+    L_S = clip(gait.step_length (u_fd / step_speed)^step_exponent, min, max) (m/s, -, m, m;
+    exponent 0 = the paper's fixed L_S).
     """
 
     desired_speed: Any = 0.6
@@ -62,6 +70,10 @@ class AFCParams:
     relaxation: Any = 0.7
     max_change: Any = 0.5
     max_unreachable: Any = 3
+    step_speed: Any = 0.6
+    step_exponent: Any = 1.0
+    step_length_min: Any = 0.06
+    step_length_max: Any = 0.30
 
     def validate(self) -> "AFCParams":
         check_range("afc.desired_speed", self.desired_speed, 0.0, 3.0, unit="m/s", lo_open=True)
@@ -72,7 +84,23 @@ class AFCParams:
         check_range("afc.relaxation", self.relaxation, 0.0, 1.0, lo_open=True)
         check_range("afc.max_change", self.max_change, 0.0, 0.5, unit="m", lo_open=True)
         check_range("afc.max_unreachable", self.max_unreachable, 1, 1000)
+        check_range("afc.step_speed", self.step_speed, 0.0, 3.0, unit="m/s", lo_open=True)
+        check_range("afc.step_exponent", self.step_exponent, 0.0, 2.0)
+        check_range("afc.step_length_min", self.step_length_min, 0.0, 1.0, unit="m", lo_open=True)
+        check_range("afc.step_length_max", self.step_length_max, 0.0, 1.0, unit="m", lo_open=True)
         return self
+
+
+def step_length(gait, afc: AFCParams):
+    """The AFC's step length for its desired speed (m).
+
+    L_S = clip(gait.step_length (u_fd / step_speed)^step_exponent, step_length_min, step_length_max):
+    with the default exponent 1, a constant step period gait.step_length / step_speed (0.3 s), and
+    exactly gait.step_length at u_fd = step_speed. Exponent 0 is the paper's fixed L_S.
+    """
+    ratio = jnp.asarray(afc.desired_speed) / jnp.asarray(afc.step_speed)
+    scaled = jnp.asarray(gait.step_length) * ratio ** jnp.asarray(afc.step_exponent)
+    return jnp.clip(scaled, afc.step_length_min, afc.step_length_max)
 
 
 class AFCState(NamedTuple):
@@ -100,14 +128,21 @@ class AFC:
         check_choice("afc.mode", self.mode, MODES)
 
     def init(self, params):
-        return self.start(params.gait, params.policy)
+        """Cycle 0 of the AFC policy: the nominal gait scaled to the desired speed, L_S =
+        ``step_length(gait, afc)`` and x_fc = gait.final_com_x L_S / gait.step_length (the nominal
+        gait itself at u_fd = step_speed)."""
+        command, state = self.start(params.gait, params.policy)
+        L_S = step_length(params.gait, params.policy)
+        x_fc = command.final_com_x * (L_S / command.step_length)
+        return command._replace(step_length=L_S, final_com_x=x_fc), state._replace(final_x=x_fc)
 
     def update(self, params, state, record):
-        return self.control(params.policy, state, record, jnp.asarray(params.gait.step_length),
+        return self.control(params.policy, state, record, step_length(params.gait, params.policy),
                             jnp.asarray(params.policy.desired_speed))
 
     def start(self, gait, afc: AFCParams):
-        """Command for cycle 0 (the nominal gait) and the initial ``AFCState``."""
+        """Command for cycle 0 (the nominal gait, gait.step_length and gait.final_com_x) and the initial
+        ``AFCState``; the pothole strategies start from it, the AFC policy's ``init`` scales it."""
         zero = jnp.zeros_like(jnp.asarray(gait.step_length))
         command = Command(
             step_length=jnp.asarray(gait.step_length),

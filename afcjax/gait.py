@@ -11,15 +11,22 @@ Outputs and their targets:
 - stance leg: virtual telescopic leg from the stance foot to the hip, length
   target r_d so the hip sits at y_com_d + (y_hip - y_com) (the CoM height is
   held at ``com_height``); force = weight feed-forward + spring-damper,
-  realised by the stance knee torque tau = F dr/dpsi.
+  realised by the stance knee torque tau = F dr/dpsi. With
+  ``ground_reference`` = 1 the target is measured from the ground surface
+  (y = 0) under the foot instead of from the foot, so a foot that lifts off or
+  bounces on a stiff, undamped ground is pressed back and damped by the leg.
 - swing foot: world target x_d = x_sw0 + (x_stance + L_S - x_sw0) b(s),
   b the smoothstep 3s^2 - 2s^3 on [0, 1]; y_d = clearance sin^2(pi s) on
   [0, 1] (zero height and velocity at s = 1, so the foot arrives gently),
   continued downwards as -clearance (s - 1) for s > 1 so the foot always lands.
-  Inverse kinematics gives swing thigh and knee targets, tracked by PD
-  (the hip motor drives the swing thigh against the stance thigh).
-Target velocities are the exact time derivatives of the targets along the
-current motion (forward-mode autodiff), so the PD acts on tracking errors only.
+  Inverse kinematics gives swing thigh and knee targets, tracked by PD plus
+  (scaled by ``swing_feedforward``) the inverse dynamics of the swing leg as a
+  two-link pendulum on a fixed hip, M_leg(psi) q_d'' + G(q) (the hip motor
+  drives the swing thigh against the stance thigh).
+Target velocities and accelerations are the exact first and second time
+derivatives of the targets along the current motion (nested forward-mode
+autodiff, generalised accelerations taken as zero), so the PD acts on tracking
+errors only. docs/model.md section 5 has the equations and measurements.
 """
 from __future__ import annotations
 
@@ -79,7 +86,8 @@ def _targets(robot: RobotParams, gait: GaitParams, cyc: GaitPhase, q):
     hip = q[:2]
     com = kin.com_position(robot, q)
     hip_y_target = gait.com_height + (hip[1] - com[1])
-    r_target = jnp.sqrt((hip[0] - stance_foot[0]) ** 2 + (hip_y_target - stance_foot[1]) ** 2)
+    foot_y_ref = (1.0 - gait.ground_reference) * stance_foot[1]
+    r_target = jnp.sqrt((hip[0] - stance_foot[0]) ** 2 + (hip_y_target - foot_y_ref) ** 2)
     r = jnp.sqrt(jnp.sum((hip - stance_foot) ** 2))
     foot_target = swing_foot_target(gait, cyc, phase(robot, cyc, q))
     theta_d, psi_d = kin.leg_inverse_kinematics(robot, foot_target - hip)
@@ -91,9 +99,29 @@ def _targets(robot: RobotParams, gait: GaitParams, cyc: GaitPhase, q):
     return jnp.stack([r_target, r, theta_d, psi_d])
 
 
+def _swing_feedforward(robot: RobotParams, theta, psi, theta_dd, psi_dd):
+    """Swing-leg torques (thigh, knee) in N*m that give the target accelerations on a fixed hip.
+
+    The swing leg as a two-link pendulum hanging from an unaccelerated hip: tau = M(psi) [theta_dd,
+    psi_dd] + C(psi, rates) + G(theta, psi) with the leg blocks of docs/model.md section 2; the
+    velocity terms are left out (the PD acts on the rates).
+    """
+    mt, ms, a1, a2, l1 = robot.thigh_mass, robot.shank_mass, robot.thigh_com, robot.shank_com, robot.thigh_length
+    It, Is, g = robot.thigh_inertia, robot.shank_inertia, robot.gravity
+    c = jnp.cos(psi)
+    m_tt = mt * a1**2 + ms * (l1**2 + a2**2 + 2.0 * l1 * a2 * c) + It + Is
+    m_tp = ms * (a2**2 + l1 * a2 * c) + Is
+    m_pp = ms * a2**2 + Is
+    g_t = g * ((mt * a1 + ms * l1) * jnp.sin(theta) + ms * a2 * jnp.sin(theta + psi))
+    g_p = g * ms * a2 * jnp.sin(theta + psi)
+    return m_tt * theta_dd + m_tp * psi_dd + g_t, m_tp * theta_dd + m_pp * psi_dd + g_p
+
+
 def joint_torques(robot: RobotParams, gait: GaitParams, cyc: GaitPhase, q, qd):
     """Joint torques (3,) [hip, knee A, knee B] in N*m, saturated at the robot's limits."""
-    values, rates = jax.jvp(lambda qq: _targets(robot, gait, cyc, qq), (q,), (qd,))
+    targets = lambda qq: _targets(robot, gait, cyc, qq)
+    rates_of = lambda qq: jax.jvp(targets, (qq,), (qd,))
+    (values, rates), (_, accels) = jax.jvp(rates_of, (q,), (qd,))
     r_target, r, theta_d, psi_d = values
     r_target_dot, r_dot, theta_d_dot, psi_d_dot = rates
     swing = 1 - cyc.stance
@@ -110,9 +138,11 @@ def joint_torques(robot: RobotParams, gait: GaitParams, cyc: GaitPhase, q, qd):
     dr_dpsi = -l1 * l2 * jnp.sin(psi_st) / jnp.maximum(r, 1e-3)
     tau_stance_knee = leg_force * dr_dpsi
 
-    thigh_pd = gait.hip_kp * (theta_d - theta_sw) + gait.hip_kd * (theta_d_dot - theta_sw_dot)
+    ff_thigh, ff_knee = _swing_feedforward(robot, theta_sw, psi_sw, accels[2], accels[3])
+    thigh_pd = gait.hip_kp * (theta_d - theta_sw) + gait.hip_kd * (theta_d_dot - theta_sw_dot) + gait.swing_feedforward * ff_thigh
     tau_hip = jnp.where(swing == kin.LEG_B, thigh_pd, -thigh_pd)
-    tau_swing_knee = gait.knee_kp * (psi_d - psi_sw) + gait.knee_kd * (psi_d_dot - psi_sw_dot)
+    tau_swing_knee = (gait.knee_kp * (psi_d - psi_sw) + gait.knee_kd * (psi_d_dot - psi_sw_dot)
+                      + gait.swing_feedforward * ff_knee)
 
     knee_a = jnp.where(cyc.stance == kin.LEG_A, tau_stance_knee, tau_swing_knee)
     knee_b = jnp.where(cyc.stance == kin.LEG_B, tau_stance_knee, tau_swing_knee)

@@ -97,7 +97,10 @@ class GaitParams:
     feed-forward, realised by the stance knee; the swing thigh (through the
     hip joint) and swing knee track inverse-kinematics targets with joint PD
     (``*_kp`` N*m/rad, ``*_kd`` N*m*s/rad). Torques saturate at the robot's
-    limits.
+    limits. ``swing_feedforward`` (0-1) scales the swing leg's inverse-dynamics
+    feed-forward (two-link pendulum on a fixed hip: target accelerations and
+    gravity); ``ground_reference`` (0-1) measures the stance leg's length target
+    from the ground surface (1) or from the foot (0): docs/model.md section 5.
 
     Walk set-up and fall limits: ``initial_speed`` (m/s) of the CoM at the
     first touchdown; the walk counts as fallen when the hip drops below
@@ -117,6 +120,8 @@ class GaitParams:
     initial_speed: Any = 0.7
     min_hip_height: Any = 0.3
     max_cycle_time: Any = 2.0
+    swing_feedforward: Any = 1.0
+    ground_reference: Any = 1.0
 
     def validate(self, robot: RobotParams | None = None) -> "GaitParams":
         """Check ranges; with ``robot``, also that the legs can reach the step."""
@@ -124,6 +129,8 @@ class GaitParams:
         check_range("gait.final_com_x", self.final_com_x, 0.0, _num(self.step_length), unit="m", lo_open=True, hi_open=True)
         check_range("gait.com_height", self.com_height, 0.05, 2.0, unit="m")
         check_range("gait.clearance", self.clearance, 0.0, 0.3, unit="m")
+        check_range("gait.ground_reference", self.ground_reference, 0.0, 1.0)
+        check_range("gait.swing_feedforward", self.swing_feedforward, 0.0, 1.0)
         for name in ("hip_kp", "hip_kd", "knee_kp", "knee_kd", "leg_stiffness", "leg_damping"):
             check_range(f"gait.{name}", getattr(self, name), 0.0, 1e6)
         check_range("gait.initial_speed", self.initial_speed, 0.0, 5.0, unit="m/s")

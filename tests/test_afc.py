@@ -33,8 +33,10 @@ def test_afc_parameters_are_validated():
 def test_afc_failure_is_a_status_not_a_crash():
     """A desired speed the rod model cannot produce ends the walk with POLICY_FAILURE after
     ``max_unreachable`` (3) cycles in a row without a real x_fc; the state stays finite."""
+    # fixed L_S (step_exponent 0): with the speed-scaled step the 2.9 m/s walk would stall in cycle 0,
+    # a fall rather than the policy's own failure, which is what this test is about
     params = afcjax.WalkParams(afcjax.RobotParams(), afcjax.flat_ground(48e4, 3200.0), afcjax.GaitParams(),
-                               AFCParams(desired_speed=2.9))
+                               AFCParams(desired_speed=2.9, step_exponent=0.0))
     r = afcjax.simulate(params, AFC(), max_cycles=12, max_time=8.0)
     assert int(r.status) == st.POLICY_FAILURE and int(r.cycles) == 3
     # the three completed cycles are recorded, the failing one included

@@ -3,8 +3,10 @@
 Objective: mean end-of-cycle CoM velocity u_f over four cycles, so the
 gradient runs through four touchdown events (interpolated event times, legs
 swapped at the event). Smooth contact model (``SimConfig(contact_model="smooth")``).
-The discretised walk has strong curvature in x_f on the 1e-5 m scale, so the
-difference step is 1e-6 of the parameter (float64 resolves it).
+The discretised walk has strong curvature in x_f on the 1e-6 m scale (with the
+swing feed-forward of afcjax.gait, a central difference of step 1e-6 m gives -6.9
+where the derivative is 22.5, one of 1e-7 m differs by 0.5 %), so the x_f step is
+1e-7 of the parameter (1e-8 m) and the log k step 1e-6 (float64 resolves both).
 """
 import jax
 import jax.numpy as jnp
@@ -32,7 +34,7 @@ def test_gradient_matches_central_differences_across_touchdowns(x64):
     _, cycles = jax.jit(_objective)(x0, logk0)
     assert int(cycles) == 4  # four touchdowns inside the differentiated walk
     grad = jax.jit(jax.grad(lambda a, b: _objective(a, b)[0], argnums=(0, 1)))(x0, logk0)
-    eps_x, eps_k = 1e-6 * x0, 1e-6 * logk0
+    eps_x, eps_k = 1e-7 * x0, 1e-6 * logk0
     fd_x = (value(x0 + eps_x, logk0) - value(x0 - eps_x, logk0)) / (2 * eps_x)
     fd_k = (value(x0, logk0 + eps_k) - value(x0, logk0 - eps_k)) / (2 * eps_k)
     assert abs(float(grad[0]) - float(fd_x)) < 2e-3 * abs(float(fd_x)), (grad, fd_x)

@@ -28,10 +28,11 @@ def test_nominal_gait_walks_30_cycles(nominal_params):
     assert int(r.cycles) == 30
     uf = np.asarray(r.records.u_f)
     # The fixed gait has no speed feedback (that is the AFC's job): it accelerates
-    # from 0.56 m/s and then creeps around 0.75 m/s. It must stay in a walking band
-    # and change little from cycle to cycle once it has settled.
-    assert np.all((uf > 0.5) & (uf < 0.9)), uf
-    assert np.max(np.abs(np.diff(uf[10:]))) < 0.05, uf
+    # from 0.58 m/s and settles by cycle 12 into a period-3 pattern between about
+    # 1.11 and 1.27 m/s (docs/model.md section 7). It must stay in a walking band
+    # and its speed must have settled (no drift between cycles 13-21 and 22-30).
+    assert np.all((uf > 0.5) & (uf < 1.4)), uf
+    assert abs(np.mean(uf[21:30]) - np.mean(uf[12:21])) < 0.03 * np.mean(uf[12:21]), uf
     steps = np.asarray(r.records.step_length)
     assert np.all(np.abs(steps - 0.18) < 0.01)
 
@@ -106,7 +107,7 @@ def test_step_basis_units_change_the_ground_at_a_footstep(nominal_params):
 
 def test_actuator_work_and_cost_of_transport_on_the_nominal_walk(nominal_params):
     """Work of the motors is positive and finite; distance matches the footholds;
-    cost of transport work / (m g distance) is 0.73 on the nominal 30-cycle walk."""
+    cost of transport work / (m g distance) is 1.02 on the nominal 30-cycle walk (docs/model.md section 6)."""
     r = afcjax.simulate(nominal_params, max_cycles=30, max_time=12.0)
     work, distance = float(r.actuator_work), float(r.distance)
     assert np.isfinite(work) and work > 0
