@@ -59,3 +59,26 @@ def test_afc_holds_the_desired_speed_and_fails_cleanly_on_too_soft_ground():
         assert np.max(np.abs(u_f - u_fd)) < 0.05 * u_fd
     assert int(r.status[2]) not in (st.COMPLETED, st.RUNNING, st.NONFINITE)
     assert np.all(np.isfinite(np.asarray(r.q[2]))) and np.all(np.isfinite(np.asarray(r.records.u_f[2])))
+
+
+def test_afc_holds_the_speed_band_on_the_hardest_grounds():
+    """Issue #3's band, u_fd = 0.6 m/s -25 % and +25 %, on the grounds with the largest errors in
+    docs/afc-grounds.md (k = 3e4, c = 200) and the one that used to collapse (poplar board), starting with
+    the CoM at u_fd as the table does: within 5 % of u_fd from cycle 10 to 25."""
+    from analysis.afc_grounds import matched_initial_speed
+
+    cases = [(3e4, 200.0, 0.45), (3e4, 200.0, 0.75), (69e4, 35.0, 0.45), (69e4, 35.0, 0.75)]
+    walks = []
+    for k, c, u in cases:
+        afc = AFCParams(desired_speed=u)
+        gait = afcjax.GaitParams(initial_speed=matched_initial_speed(afc))
+        walks.append(afcjax.WalkParams(afcjax.RobotParams(), afcjax.flat_ground(k, c), gait, afc))
+    r = afcjax.simulate_batch(afcjax.stack(walks), AFC(), max_cycles=25, max_time=14.0)
+    for j, (_, _, u_fd) in enumerate(cases):
+        assert int(r.status[j]) == st.COMPLETED, cases[j]
+        u_f = np.asarray(r.records.u_f[j])[9:]
+        assert np.max(np.abs(u_f - u_fd)) < 0.05 * u_fd, (cases[j], u_f)
+    # the step length follows the desired speed: 0.135 m at 0.45 m/s, 0.225 m at 0.75 m/s (measured
+    # footholds fall short of the command by the swing's tracking error, a few mm)
+    steps = np.asarray(r.records.step_length)[:, 5:25]
+    assert np.all(np.abs(steps[[0, 2]] - 0.135) < 0.005) and np.all(np.abs(steps[[1, 3]] - 0.225) < 0.008)
