@@ -74,7 +74,8 @@ def _add_walk(sub) -> None:
                    help="pothole strategy over the controller: eq. 5 step length, eq. 6 desired velocity (AFC "
                    "only), both, or none (span steps only); needs potholes given as W@P or a --terrain preset")
     a = p.add_argument_group("gait (nominal; the AFC starts from it)")
-    a.add_argument("--step-length", type=float, default=0.18, help="step length L_S (m), default 0.18")
+    a.add_argument("--step-length", type=float, default=0.18, help="step length L_S (m), default 0.18; with --controller afc the step at u_fd = 0.6 m/s, "
+                   "scaled by u_fd / 0.6 (afcjax.afc.step_length)")
     a.add_argument("--final-com-x", type=float, default=0.10, help="CoM x_f ahead of the stance foot at touchdown (m), default 0.10")
     a.add_argument("--com-height", type=float, default=0.40, help="CoM height (m), default 0.40")
     a.add_argument("--clearance", type=float, default=0.04, help="swing-foot clearance (m), default 0.04")

@@ -49,6 +49,21 @@ def com_jacobians(robot: RobotParams, q):
     return jax.jacfwd(lambda qq: kin.link_com_positions(robot, qq))(q)
 
 
+def leg_inertia(robot: RobotParams, cos_psi):
+    """(m_tt, m_tp, m_pp): one leg's own 2x2 block of M in (theta, psi), kg*m^2, at knee angle cos(psi).
+
+    m_tt = m_t a1^2 + m_s (l1^2 + a2^2 + 2 l1 a2 cos psi) + I_t + I_s, m_tp = m_s (a2^2 + l1 a2 cos psi) + I_s,
+    m_pp = m_s a2^2 + I_s. Also the swing leg's inertia in the gait's feed-forward (``afcjax.gait``).
+    """
+    m_t, m_s = robot.thigh_mass, robot.shank_mass
+    l1, a1, a2 = robot.thigh_length, robot.thigh_com, robot.shank_com
+    i_t, i_s = robot.thigh_inertia, robot.shank_inertia
+    m_tt = m_t * a1**2 + m_s * (l1**2 + a2**2 + 2.0 * l1 * a2 * cos_psi) + i_t + i_s
+    m_tp = m_s * (a2**2 + l1 * a2 * cos_psi) + i_s
+    m_pp = m_s * a2**2 + i_s
+    return m_tt, m_tp, m_pp
+
+
 def _leg_terms(robot: RobotParams, theta, psi, theta_dot, psi_dot):
     """Closed-form per-leg pieces of M and h (one leg; thigh angle theta, knee psi).
 
@@ -60,7 +75,6 @@ def _leg_terms(robot: RobotParams, theta, psi, theta_dot, psi_dot):
     """
     m_t, m_s = robot.thigh_mass, robot.shank_mass
     l1, a1, a2 = robot.thigh_length, robot.thigh_com, robot.shank_com
-    i_t, i_s = robot.thigh_inertia, robot.shank_inertia
     phi1, phi1_dot = theta + psi, theta_dot + psi_dot
     u0 = jnp.stack([jnp.sin(theta), -jnp.cos(theta)])
     u1 = jnp.stack([jnp.sin(phi1), -jnp.cos(phi1)])
@@ -69,10 +83,7 @@ def _leg_terms(robot: RobotParams, theta, psi, theta_dot, psi_dot):
     dshank_dtheta = l1 * e0 + a2 * e1
     g_theta = m_t * a1 * e0 + m_s * dshank_dtheta
     g_psi = m_s * a2 * e1
-    cos_psi = jnp.cos(psi)
-    m_tt = m_t * a1**2 + m_s * (l1**2 + a2**2 + 2.0 * l1 * a2 * cos_psi) + i_t + i_s
-    m_tp = m_s * (a2**2 + l1 * a2 * cos_psi) + i_s
-    m_pp = m_s * a2**2 + i_s
+    m_tt, m_tp, m_pp = leg_inertia(robot, jnp.cos(psi))
     gravity = jnp.stack([jnp.zeros_like(robot.gravity), -jnp.asarray(robot.gravity)])
     # CoM accelerations at zero qdd, minus gravity (centripetal terms only: angles enter linearly).
     b_thigh = -a1 * theta_dot**2 * u0 - gravity

@@ -35,6 +35,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from afcjax import dynamics as dyn
 from afcjax import kinematics as kin
 from afcjax.params import GaitParams, RobotParams
 
@@ -107,11 +108,8 @@ def _swing_feedforward(robot: RobotParams, theta, psi, theta_dd, psi_dd):
     velocity terms are left out (the PD acts on the rates).
     """
     mt, ms, a1, a2, l1 = robot.thigh_mass, robot.shank_mass, robot.thigh_com, robot.shank_com, robot.thigh_length
-    It, Is, g = robot.thigh_inertia, robot.shank_inertia, robot.gravity
-    c = jnp.cos(psi)
-    m_tt = mt * a1**2 + ms * (l1**2 + a2**2 + 2.0 * l1 * a2 * c) + It + Is
-    m_tp = ms * (a2**2 + l1 * a2 * c) + Is
-    m_pp = ms * a2**2 + Is
+    g = robot.gravity
+    m_tt, m_tp, m_pp = dyn.leg_inertia(robot, jnp.cos(psi))
     g_t = g * ((mt * a1 + ms * l1) * jnp.sin(theta) + ms * a2 * jnp.sin(theta + psi))
     g_p = g * ms * a2 * jnp.sin(theta + psi)
     return m_tt * theta_dd + m_tp * psi_dd + g_t, m_tp * theta_dd + m_pp * psi_dd + g_p

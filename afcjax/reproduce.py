@@ -38,7 +38,7 @@ import pandas as pd
 
 from afcjax import scenario
 from afcjax import status as st
-from afcjax.afc import AFC, AFCParams
+from afcjax.afc import AFCParams
 from afcjax.batch import simulate_batch, stack
 from afcjax.params import GaitParams, RobotParams
 from afcjax.strategy import PotholeStrategy, StrategyParams

@@ -3,8 +3,9 @@
     python benchmarks/throughput.py --batches 1 64 1024 16384 [--mjx] [--steps 2000] [--json OUT.json]
 
 Three rates per batch size (instance-steps per second, compile excluded, best of ``--repeats``):
-- ``physics``: one ``afcjax.step`` per instance per step (mass matrix by autodiff, implicit contact
-  solve, joint PD torques holding a posture on compliant ground), no walking logic;
+- ``physics``: one ``afcjax.step`` per instance per step (closed-form mass matrix and bias forces,
+  implicit 3-pass contact solve, joint PD torques holding a posture on compliant ground), no walking
+  logic;
 - ``walk``: the full walking loop (gait controller, events, records, status) of ``afcjax.walk``;
 - ``mjx``: ``mujoco.mjx.step`` on the equivalent MJCF biped (``afcjax.mjx.bench``), if ``--mjx``.
 Results are printed as a table with the device and appended as JSON if ``--json`` is given.
@@ -18,7 +19,6 @@ import time
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 import afcjax
 from afcjax import integrator

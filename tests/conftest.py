@@ -1,5 +1,4 @@
 """Shared fixtures: float64 on demand (never flipped on import)."""
-import jax
 import pytest
 
 import afcjax

@@ -10,8 +10,6 @@ where the derivative is 22.5, one of 1e-7 m differs by 0.5 %), so the x_f step i
 """
 import jax
 import jax.numpy as jnp
-import numpy as np
-import pytest
 
 import afcjax
 

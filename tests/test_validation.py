@@ -1,6 +1,5 @@
 """Bad input is rejected at the boundary with the field and its valid range; the CLI exits 2."""
 import json
-import os
 import subprocess
 import sys
 

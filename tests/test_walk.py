@@ -1,8 +1,6 @@
 """The walking loop: nominal gait, smoothness in gait parameters, printed grounds, batching."""
-import jax
 import jax.numpy as jnp
 import numpy as np
-import pytest
 
 import afcjax
 from afcjax import status as st
