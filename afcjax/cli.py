@@ -12,6 +12,7 @@ from typing import Sequence
 import numpy as np
 
 from afcjax import sweep_cli
+from afcjax.strategy import VARIANTS
 from afcjax.validation import ParameterError
 
 EXIT_BAD_INPUT = 2
@@ -39,7 +40,8 @@ def _pothole(text: str) -> tuple[str, float, float]:
             f"got {text!r}") from None
 
 
-STRATEGIES = {"none": (0.0, 0.0), "step-length": (1.0, 0.0), "velocity": (0.0, 1.0), "both": (1.0, 1.0)}
+# the Fig. 5 variants with option-style names (step-length)
+STRATEGIES = {name.replace(" ", "-"): flags for name, flags in VARIANTS.items()}
 
 
 def _add_walk(sub) -> None:

@@ -41,21 +41,20 @@ from afcjax import status as st
 from afcjax.afc import AFCParams
 from afcjax.batch import simulate_batch, stack
 from afcjax.params import GaitParams, RobotParams
-from afcjax.strategy import PotholeStrategy, StrategyParams
+from afcjax.strategy import VARIANTS, PotholeStrategy, StrategyParams
 from afcjax.sweep_store import atomic_write
 from afcjax.walk import CycleRecord, WalkParams
 
 FIG5_WIDTHS = tuple(round(0.19 + 0.01 * i, 2) for i in range(9))  # m
-FIG5_VARIANTS = {"none": (0.0, 0.0), "step length": (1.0, 0.0), "velocity": (0.0, 1.0), "both": (1.0, 1.0)}
 FIG5_CYCLES = 20
 FIG6_PRESETS = ("table5-6-7", "table5-8-9")
 KAPPA = 0.32
 KAPPA_GROUNDS = {"PVC": (9.7e4, 115.0), "poplar board": (69e4, 35.0)}  # Table 2: (k in N/m, c in N*s/m)
 KAPPA_STEP = 6
 KAPPA_CYCLES = 16
-POTHOLE_SPEED = 0.45  # m/s, the AFC's u_fd in the pothole experiments (docs/potholes.md: the middle of the
-# speed range [0.45, 0.60] m/s where the AFC holds 5 % on every continuous ground, low enough for the
-# boost after a span to stay inside it)
+POTHOLE_SPEED = 0.45  # m/s, the AFC's u_fd in the pothole experiments (docs/potholes.md section 2: chosen when
+# the AFC held 5 % on every continuous ground only for [0.45, 0.60] m/s, so the boost after a span stayed
+# controllable; kept, with the fixed L_Sd, so the reproductions stay comparable)
 POTHOLE_AFC = AFCParams(desired_speed=POTHOLE_SPEED)
 
 
@@ -102,7 +101,7 @@ def _strategy_walk(terrain, step_on: float, velocity_on: float, afc: AFCParams) 
 def fig5_cases(widths: Sequence[float] = FIG5_WIDTHS, afc: AFCParams = POTHOLE_AFC):
     """(label, WalkParams) for every variant x width of Fig. 5."""
     cases = []
-    for variant, (step_on, velocity_on) in FIG5_VARIANTS.items():
+    for variant, (step_on, velocity_on) in VARIANTS.items():
         anchor = "landing" if step_on else "takeoff"
         for width in widths:
             terrain = scenario.fig5(width, placement=scenario.Placement(anchor=anchor)).terrain
@@ -111,7 +110,7 @@ def fig5_cases(widths: Sequence[float] = FIG5_WIDTHS, afc: AFCParams = POTHOLE_A
 
 
 def _paper_claims(walks: pd.DataFrame) -> list[tuple[str, str, bool]]:
-    ok = {v: walks[walks.variant == v].set_index("width").completed for v in FIG5_VARIANTS}
+    ok = {v: walks[walks.variant == v].set_index("width").completed for v in VARIANTS}
     widths = np.asarray(sorted(walks.width.unique()))
     step = ok["step length"]
     velocity = ok["velocity"]
@@ -150,7 +149,7 @@ def reproduce_fig5(out_dir: str, widths: Sequence[float] = FIG5_WIDTHS, cycles: 
              "Figures: fig5_velocity.png, fig5_success.png. Data: fig5_walks.csv, fig5_cycles.csv.", "",
              "| variant | " + " | ".join(f"{w:.2f}" for w in sorted(walks.width.unique())) + " |",
              "|---|" + "---|" * walks.width.nunique()]
-    for variant in FIG5_VARIANTS:
+    for variant in VARIANTS:
         sub = walks[walks.variant == variant].sort_values("width")
         lines.append(f"| {variant} | " + " | ".join(
             "walks" if r.completed else f"{r.status} @{int(r.fall_cycle)}" for r in sub.itertuples()) + " |")

@@ -54,6 +54,8 @@ from afcjax.validation import ParameterError, check_choice, check_range, is_conc
 
 BASES = ("afc", "fixed")
 NO_SPAN = -(10**6)  # last_span of a walk that has crossed no pothole yet
+# The substrategy variants of Fig. 5: name -> (step_length_control, velocity_control), 1 = on.
+VARIANTS = {"none": (0.0, 0.0), "step length": (1.0, 0.0), "velocity": (0.0, 1.0), "both": (1.0, 1.0)}
 
 
 @pytree_dataclass

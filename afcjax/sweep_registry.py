@@ -48,8 +48,7 @@ import numpy as np
 from afcjax import scenario, terrain_gen
 from afcjax.afc import AFC, AFCParams
 from afcjax.policy import FixedGait
-from afcjax.reproduce import FIG5_VARIANTS
-from afcjax.strategy import PotholeStrategy, StrategyParams
+from afcjax.strategy import VARIANTS, PotholeStrategy, StrategyParams
 from afcjax.terrain import Terrain, flat, ground
 from afcjax.validation import ParameterError
 
@@ -73,7 +72,7 @@ class Controller:
 
 
 # Substrategy variants of Fig. 5: name -> (step_length_control, velocity_control), 1 = on.
-STRATEGIES: dict[str, tuple[float, float]] = dict(FIG5_VARIANTS)
+STRATEGIES: dict[str, tuple[float, float]] = dict(VARIANTS)
 # The leaves and the terrain argument a ``strategy`` key sets (afcjax.sweep_spec).
 STRATEGY_PATHS = ("policy.step_length_control", "policy.velocity_control", "terrain.args.anchor")
 
