@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from afcjax import kinematics as kin
 from afcjax import terrain as terr
@@ -81,6 +82,11 @@ def spring_energy(d, gate, k):
     return jnp.sum(gate * 0.5 * k * jnp.maximum(d, 0.0) ** 2)
 
 
+# _TANGENT_TO_NORMAL[t, n] = 1 for each foot's (tangential row, normal column).
+_TANGENT_TO_NORMAL = np.zeros((4, 4))
+_TANGENT_TO_NORMAL[1, 0] = _TANGENT_TO_NORMAL[3, 2] = 1.0
+
+
 def _solve(W, w_free, a, G, slide=None, mu=None):
     """P solving (I + diag(G) W) P = a - G w_free (4,).
 
@@ -88,15 +94,16 @@ def _solve(W, w_free, a, G, slide=None, mu=None):
     direction of the friction impulse) are replaced by P_t = slide mu P_n, so
     the Coulomb impulse stays consistent with the normal impulse it depends on.
     """
-    system = jnp.eye(4, dtype=W.dtype) + G[:, None] * W
+    eye = jnp.eye(4, dtype=W.dtype)
+    system = eye + G[:, None] * W
     rhs = a - G * w_free
     if slide is not None:
-        for foot in range(2):
-            n, t = 2 * foot, 2 * foot + 1
-            sliding = slide[foot] != 0
-            row = jnp.zeros(4, W.dtype).at[t].set(1.0).at[n].set(-slide[foot] * mu)
-            system = system.at[t].set(jnp.where(sliding, row, system[t]))
-            rhs = rhs.at[t].set(jnp.where(sliding, 0.0, rhs[t]))
+        # Whole-matrix selects (a row scatter per foot costs ~10x the arithmetic under vmap).
+        sliding = _interleave(jnp.zeros_like(slide, bool), slide != 0)
+        coupling = _interleave(jnp.zeros_like(slide), slide * mu)  # row t's entry in column n
+        cone_rows = eye - coupling[:, None] * jnp.asarray(_TANGENT_TO_NORMAL, W.dtype)
+        system = jnp.where(sliding[:, None], cone_rows, system)
+        rhs = jnp.where(sliding, 0.0, rhs)
     return lu_solve_nopivot(system, rhs)
 
 

@@ -20,19 +20,26 @@ def lu_solve_nopivot(a, b):
     ``I + G W`` with G diagonal >= 0 and W symmetric positive semi-definite
     (the contact systems of ``afcjax.contact``): each minor equals
     det(I + G_k^(1/2) W_k G_k^(1/2)) >= 1.
+
+    One reciprocal per pivot, reused by the elimination and the back
+    substitution: on XLA:CPU a division with several users is a kernel
+    boundary, and n divisions instead of n (n + 1) / 2 made the physics step
+    1.4x faster at batch 1 (benchmarks/RESULTS.md).
     """
     n = a.shape[-1]
     m = [[a[i, j] for j in range(n)] for i in range(n)]
     r = [b[i] for i in range(n)]
+    inv = [None] * n
     for k in range(n):
+        inv[k] = 1.0 / m[k][k]
         for i in range(k + 1, n):
-            f = m[i][k] / m[k][k]
+            f = m[i][k] * inv[k]
             for j in range(k + 1, n):
                 m[i][j] = m[i][j] - f * m[k][j]
             r[i] = r[i] - f * r[k]
     x = [None] * n
     for i in reversed(range(n)):
-        x[i] = (r[i] - sum(m[i][j] * x[j] for j in range(i + 1, n))) / m[i][i]
+        x[i] = (r[i] - sum(m[i][j] * x[j] for j in range(i + 1, n))) * inv[i]
     return jnp.stack(x)
 
 

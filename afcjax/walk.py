@@ -266,41 +266,49 @@ def _advance(params: WalkParams, policy, cfg: SimConfig, max_cycles: int, c: Wal
         ~c.redo & (y0 > 0) & (y1 <= 0) & supported & (gaitlib.phase(robot, c.phase, q1) > TOUCHDOWN_MIN_PHASE)
     )
 
-    # Event state by linear interpolation inside the step.
+    # Event fraction of the step (linear interpolation of the swing foot's height).
     theta = jnp.clip(y0 / jnp.where(y0 - y1 > 0, y0 - y1, 1.0), 0.0, 1.0)
-    q_e = c.q + theta * (q1 - c.q)
-    qd_e = c.qd + theta * (qd1 - c.qd)
-    com_e, vcom_e = _com_and_velocity(robot, q_e, qd_e)
-    feet_e = kin.foot_positions(robot, q_e)
-    t_e = (c.step + theta) * dt
-    record = CycleRecord(
-        t=t_e,
-        u_i=c.start[0],
-        v_i=c.start[1],
-        x_i=c.start[2],
-        y_i=c.start[3],
-        u_f=vcom_e[0],
-        v_f=vcom_e[1],
-        x_f=com_e[0] - c.phase.stance_x,
-        y_f=com_e[1],
-        step_length=feet_e[swing, 0] - c.phase.stance_x,
-        x_fc=c.command.final_com_x,
-        u_fd=c.command.desired_speed,
-        lam=c.command.dissipation_ratio,
-        status=jnp.int32(st.RUNNING),
-    )
-    command, policy_state = jax.lax.cond(
+
+    def book_touchdown():
+        """Event state, the finished cycle's record, the policy update and the swapped gait phase."""
+        q_e = c.q + theta * (q1 - c.q)
+        qd_e = c.qd + theta * (qd1 - c.qd)
+        com_e, vcom_e = _com_and_velocity(robot, q_e, qd_e)
+        feet_e = kin.foot_positions(robot, q_e)
+        t_e = (c.step + theta) * dt
+        record = CycleRecord(
+            t=t_e,
+            u_i=c.start[0],
+            v_i=c.start[1],
+            x_i=c.start[2],
+            y_i=c.start[3],
+            u_f=vcom_e[0],
+            v_f=vcom_e[1],
+            x_f=com_e[0] - c.phase.stance_x,
+            y_f=com_e[1],
+            step_length=feet_e[swing, 0] - c.phase.stance_x,
+            x_fc=c.command.final_com_x,
+            u_fd=c.command.desired_speed,
+            lam=c.command.dissipation_ratio,
+            status=jnp.int32(st.RUNNING),
+        )
+        command, policy_state = policy.update(params, c.policy_state, record)
+        new_phase = gaitlib.GaitPhase(
+            stance=swing,
+            stance_x=feet_e[swing, 0],
+            swing_x0=feet_e[stance, 0],
+            x_i=feet_e[swing, 0] - com_e[0],
+            step_length=command.step_length,
+            final_com_x=command.final_com_x,
+        )
+        start = jnp.stack([vcom_e[0], vcom_e[1], new_phase.x_i, com_e[1]])
+        return command, policy_state, new_phase, start, t_e, record
+
+    # Only a touchdown iteration pays for the bookkeeping (under vmap the cond is a select of both).
+    command, policy_state, phase, start, cycle_t0, pending = jax.lax.cond(
         touchdown,
-        lambda: policy.update(params, c.policy_state, record),
-        lambda: (c.command, c.policy_state),
-    )
-    new_phase = gaitlib.GaitPhase(
-        stance=swing,
-        stance_x=feet_e[swing, 0],
-        swing_x0=feet_e[stance, 0],
-        x_i=feet_e[swing, 0] - com_e[0],
-        step_length=command.step_length,
-        final_com_x=command.final_com_x,
+        book_touchdown,
+        lambda: (c.command, c.policy_state, c.phase, c.start, c.cycle_t0, c.pending),
     )
 
     # Falls and completion of an accepted step, in priority order (the event
@@ -330,14 +338,13 @@ def _advance(params: WalkParams, policy, cfg: SimConfig, max_cycles: int, c: Wal
     done = _pack_record(c.pending._replace(status=status), c.unwritten.dtype)
     power = jnp.abs(tau * _joint_velocities(qd1))
     work = dt * (power[0] + power[1] + power[2])
-    keep = lambda new, old: jax.tree.map(lambda a, b: jnp.where(touchdown, a, b), new, old)
     return WalkCarry(
         q=jnp.where(accept, q1, c.q),
         qd=jnp.where(accept, qd1, c.qd),
         step=c.step + (~touchdown).astype(jnp.int32),
-        phase=keep(new_phase, c.phase),
-        start=keep(jnp.stack([vcom_e[0], vcom_e[1], new_phase.x_i, com_e[1]]), c.start),
-        cycle_t0=keep(t_e, c.cycle_t0),
+        phase=phase,
+        start=start,
+        cycle_t0=cycle_t0,
         cycle=c.cycle + touchdown.astype(jnp.int32),
         foot_step=jnp.where(c.redo, c.foot_step.at[stance].set(c.cycle), c.foot_step),
         status=status,
@@ -352,7 +359,7 @@ def _advance(params: WalkParams, policy, cfg: SimConfig, max_cycles: int, c: Wal
         redo=touchdown,
         theta=theta,
         tau_event=tau,
-        pending=record,
+        pending=pending,
     )
 
 

@@ -1,8 +1,12 @@
 """Integration steps per second: afcjax's step and walking loop, and MuJoCo MJX, same batch and dt.
 
-    python benchmarks/throughput.py --batches 1 64 1024 16384 [--mjx] [--steps 2000] [--json OUT.json]
+    python benchmarks/throughput.py --batches single 1 64 1024 16384 [--mjx] [--steps 2000] [--json OUT.json]
 
-Three rates per batch size (instance-steps per second, compile excluded, best of ``--repeats``):
+Three rates per batch size (instance-steps per second, compile excluded, best of ``--repeats``).
+A batch of N is ``jax.vmap`` over N instances (N = 1 included); ``single`` is one simulation without
+``vmap`` (``jax.jit`` of the one-instance function, ``afcjax.simulate`` for the walk, MJX likewise),
+which is what one walk costs a user: under ``vmap`` every ``lax.cond`` runs both branches, and MJX
+loses ~2.7x at batch 1 to that (3.3e3 vs 8.9e3 steps/s on the 2-core CPU).
 - ``physics``: one ``afcjax.step`` per instance per step (closed-form mass matrix and bias forces,
   implicit 3-pass contact solve, joint PD torques holding a posture on compliant ground), no walking
   logic;
@@ -42,8 +46,15 @@ def _params(batch: int):
     return base, params.replace(terrain=params.terrain.replace(unit_stiffness=k))
 
 
-def physics_rate(batch: int, n_steps: int, repeats: int, dt: float = 1e-4) -> float:
-    base, params = _params(batch)
+SINGLE = "single"  # --batches token: one instance, no vmap
+
+
+def _size(batch) -> int:
+    return 1 if batch == SINGLE else int(batch)
+
+
+def physics_rate(batch, n_steps: int, repeats: int, dt: float = 1e-4) -> float:
+    base, params = _params(_size(batch))
     cfg = afcjax.SimConfig(dt=dt)
     q0, _ = initial_state(base, afcjax.FixedGait().init(base)[0])
     joints = lambda x: jnp.stack([x[4] - x[2], x[3], x[5]])
@@ -57,26 +68,28 @@ def physics_rate(batch: int, n_steps: int, repeats: int, dt: float = 1e-4) -> fl
 
         return jax.lax.scan(body, (q0, jnp.zeros(6).at[0].set(0.1)), None, length=n_steps)[0]
 
-    fn = jax.jit(jax.vmap(one))
-    return batch * n_steps / best_seconds(fn, params, repeats=repeats)
+    if batch == SINGLE:
+        return n_steps / best_seconds(jax.jit(one), base, repeats=repeats)
+    return _size(batch) * n_steps / best_seconds(jax.jit(jax.vmap(one)), params, repeats=repeats)
 
 
-def walk_rate(batch: int, n_steps: int, repeats: int, dt: float = 1e-4) -> float:
-    _, params = _params(batch)
-    cfg = afcjax.SimConfig(dt=dt)
-    fn = lambda p: afcjax.simulate_batch(p, cfg=cfg, max_cycles=1000, max_time=n_steps * dt, validate=False)
-    return batch * n_steps / best_seconds(fn, params, repeats=repeats)
+def walk_rate(batch, n_steps: int, repeats: int, dt: float = 1e-4) -> float:
+    base, params = _params(_size(batch))
+    run = afcjax.simulate if batch == SINGLE else afcjax.simulate_batch
+    fn = lambda p: run(p, cfg=afcjax.SimConfig(dt=dt), max_cycles=1000, max_time=n_steps * dt, validate=False)
+    return _size(batch) * n_steps / best_seconds(fn, base if batch == SINGLE else params, repeats=repeats)
 
 
-def mjx_rate(batch: int, n_steps: int, repeats: int, dt: float = 1e-4) -> float:
+def mjx_rate(batch, n_steps: int, repeats: int, dt: float = 1e-4) -> float:
     from afcjax.mjx.bench import mjx_steps_per_second
 
-    return mjx_steps_per_second(batch, n_steps, dt=dt)
+    return mjx_steps_per_second(_size(batch), n_steps, dt=dt, repeats=repeats, vmap=batch != SINGLE)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--batches", type=int, nargs="+", default=[1, 64, 1024])
+    batch = lambda v: v if v == SINGLE else int(v)
+    ap.add_argument("--batches", type=batch, nargs="+", default=[SINGLE, 64, 1024], help="sizes, or 'single' (no vmap)")
     ap.add_argument("--steps", type=int, default=2000, help="integration steps per timed call")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--mjx", action="store_true", help="also time MuJoCo MJX")
@@ -100,7 +113,7 @@ def main() -> None:
         row["mjx"] = mjx_rate(b, args.steps, args.repeats) if args.mjx else None
         ratio = row["physics"] / row["mjx"] if row["mjx"] else float("nan")
         fmt = lambda v: f"{v:.3g}" if v else "-"
-        print(f"{b:>7} {fmt(row['physics']):>16} {fmt(row['walk']):>14} {fmt(row['mjx']):>13} {ratio:>12.3g}", flush=True)
+        print(f"{str(b):>7} {fmt(row['physics']):>16} {fmt(row['walk']):>14} {fmt(row['mjx']):>13} {ratio:>12.3g}", flush=True)
         rows.append(row)
     if args.json:
         with open(args.json, "a") as fh:

@@ -30,13 +30,14 @@ def _standing(robot):
     return q, qd
 
 
-def mjx_steps_per_second(batch: int, n_steps: int, dt: float = 1e-4, *, repeats: int = 1) -> float:
+def mjx_steps_per_second(batch: int, n_steps: int, dt: float = 1e-4, *, repeats: int = 1, vmap: bool = True) -> float:
     """Simulated steps per wall-clock second summed over the batch (batch * n_steps / s), compile excluded.
 
     batch: parallel worlds (vmapped); n_steps: steps per world in one
     ``lax.scan``; dt: time step (s). Grounds: k = linspace(3e4, 6e5) N/m
     across the batch, c = 100 N*s/m, friction 0.8. The best of ``repeats``
-    timed runs is returned.
+    timed runs is returned. ``vmap=False`` (batch 1 only) times one world
+    without ``jax.vmap`` (k = 3e4 N/m), as a single simulation runs.
     """
     robot = uabot()
     terrain = terr.flat(48e4, 100.0)
@@ -61,11 +62,16 @@ def mjx_steps_per_second(batch: int, n_steps: int, dt: float = 1e-4, *, repeats:
 
         return jax.lax.scan(body, data, None, length=n_steps)[0].qpos
 
-    run = jax.jit(jax.vmap(one))
-    jax.block_until_ready(run(solref, solimp))  # compile
+    if vmap:
+        run, args = jax.jit(jax.vmap(one)), (solref, solimp)
+    elif batch == 1:
+        run, args = jax.jit(one), (solref[0], solimp[0])
+    else:
+        raise ValueError(f"vmap=False times one world; got batch={batch}")
+    jax.block_until_ready(run(*args))  # compile
     best = np.inf
     for _ in range(max(1, repeats)):
         t0 = time.perf_counter()
-        jax.block_until_ready(run(solref, solimp))
+        jax.block_until_ready(run(*args))
         best = min(best, time.perf_counter() - t0)
     return batch * n_steps / best
