@@ -98,7 +98,8 @@ def _solve(W, w_free, a, G, slide=None, mu=None):
     system = eye + G[:, None] * W
     rhs = a - G * w_free
     if slide is not None:
-        # Whole-matrix selects (a row scatter per foot costs ~10x the arithmetic under vmap).
+        # Whole-matrix selects: the per-foot row scatters were ~300 of the step's ~2,000 element-ops
+        # per instance at batch 64 (benchmarks/RESULTS.md, session 4).
         sliding = _interleave(jnp.zeros_like(slide, bool), slide != 0)
         coupling = _interleave(jnp.zeros_like(slide), slide * mu)  # row t's entry in column n
         cone_rows = eye - coupling[:, None] * jnp.asarray(_TANGENT_TO_NORMAL, W.dtype)
