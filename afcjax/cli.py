@@ -53,15 +53,16 @@ def _add_walk(sub) -> None:
     g = p.add_argument_group("ground")
     g.add_argument("--stiffness", "-k", type=float, default=48e4, help="ground stiffness k (N/m), default 48e4")
     g.add_argument("--damping", "-c", type=float, default=100.0, help="ground damping c (N*s/m), default 100")
-    g.add_argument("--friction", type=float, default=0.8, help="Coulomb friction coefficient, default 0.8")
+    g.add_argument("--friction", type=float, default=None,
+                   help="Coulomb friction coefficient, default 0.8 (or a terrain file's; not both)")
     g.add_argument(
         "--pothole", type=_pothole, action="append", default=[], metavar="W@P|START:WIDTH",
         help="pothole of width W m at span step P (placed on the foothold plan, docs/potholes.md), or from "
         "x = START m of WIDTH m (repeatable; one form per walk)",
     )
-    g.add_argument("--terrain", default="flat", choices=("flat",) + tuple(_presets()),
-                   help="flat (-k, -c, --pothole) or a paper preset: compliance Tables 5+6 or 5+8 with pothole "
-                   "Tables 7 or 9")
+    g.add_argument("--terrain", default="flat", metavar="flat|PRESET|FILE",
+                   help=f"flat (-k, -c, --pothole), a paper preset ({', '.join(_presets())}: compliance Tables 5+6 "
+                   "or 5+8 with pothole Tables 7 or 9), or a terrain file (TOML/JSON, docs/terrain-files.md)")
     g.add_argument("--damping-unit", choices=("printed", "slip"), default="printed",
                    help="presets: Tables 6 and 8 damping in 1e5 N*s/m as printed, or 1e3 (unit slip)")
     c = p.add_argument_group("controller")
@@ -100,6 +101,22 @@ def _presets() -> tuple[str, ...]:
     return scenario.list_presets()
 
 
+def _terrain_kind(value: str) -> str:
+    """"flat", "preset" or "file" for a --terrain value; ParameterError when it is none of them."""
+    import os
+
+    if value == "flat":
+        return "flat"
+    if value in _presets():
+        return "preset"
+    if os.path.exists(value):
+        return "file"  # terrain_file checks the extension and the content
+    raise ParameterError(
+        f"--terrain must be flat, a preset ({', '.join(_presets())}) or a terrain file (.toml/.json, "
+        f"docs/terrain-files.md); got {value!r}: not a preset, and no such file exists"
+    )
+
+
 def _walk_terrain_and_policy(args):
     """(Terrain, policy, policy parameters) from the walk options; ParameterError on bad combinations."""
     from afcjax import scenario
@@ -112,23 +129,31 @@ def _walk_terrain_and_policy(args):
     by_x = [(a, b) for kind, a, b in args.pothole if kind == "x"]
     if by_step and by_x:
         raise ParameterError("--pothole: give every pothole as W@P or every one as START:WIDTH, not both")
-    if args.terrain != "flat" and args.pothole:
-        raise ParameterError(f"--pothole cannot be added to --terrain {args.terrain} (its potholes are Table 7 or 9)")
-    if args.strategy is not None and not (by_step or args.terrain != "flat"):
-        raise ParameterError("--strategy needs potholes given as W@P (span steps) or a --terrain preset")
+    kind = _terrain_kind(args.terrain)
+    if kind != "flat" and args.pothole:
+        where = "its potholes are Table 7 or 9" if kind == "preset" else "the file lists its potholes"
+        raise ParameterError(f"--pothole cannot be added to --terrain {args.terrain} ({where})")
+    if args.strategy is not None and not (by_step or kind != "flat"):
+        raise ParameterError("--strategy needs potholes given as W@P (span steps), a --terrain preset or a terrain file")
     step_on, velocity_on = STRATEGIES.get(args.strategy, (0.0, 0.0))
     if velocity_on and args.controller != "afc":
         raise ParameterError("--strategy velocity/both needs --controller afc (eq. 6 sets the AFC's u_fd)")
     placement = scenario.Placement(anchor="landing" if step_on else "takeoff")
-    if args.terrain != "flat":
+    friction = 0.8 if args.friction is None else args.friction
+    if kind == "file":  # the file's friction, else --friction's; both given is an error (terrain_file)
+        from afcjax import terrain_file
+
+        given = {} if args.friction is None else {"friction": args.friction}
+        terrain = terrain_file.load_scenario(args.terrain, placement=placement, **given).terrain
+    elif kind == "preset":
         terrain = scenario.preset(args.terrain, damping_unit=args.damping_unit, placement=placement,
-                                  friction=args.friction).terrain
+                                  friction=friction).terrain
     elif by_step:
         widths, steps = zip(*by_step)
         terrain = scenario.flat_with_potholes(steps, widths, stiffness=args.stiffness, damping=args.damping,
-                                              placement=placement, friction=args.friction).terrain
+                                              placement=placement, friction=friction).terrain
     else:
-        terrain = ground([-1e9], [args.stiffness], [args.damping], potholes=by_x, friction=args.friction)
+        terrain = ground([-1e9], [args.stiffness], [args.damping], potholes=by_x, friction=friction)
     afc = AFCParams(desired_speed=args.u_fd, relaxation=args.relaxation)
     if args.strategy is not None:
         base = "afc" if args.controller == "afc" else "fixed"

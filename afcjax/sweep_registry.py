@@ -18,8 +18,10 @@ Registered here:
 
 - builders ``flat``, ``ground`` (``afcjax.terrain``), ``fig5`` (one pothole on
   flat ground, ``scenario.fig5``), ``preset`` (the Fig. 6 table sets,
-  ``scenario.preset``) and ``random`` (``terrain_gen.random_scenario``); the
-  scenario builders take the pothole placement ``anchor`` and ``margin`` (m);
+  ``scenario.preset``), ``file`` (a terrain file, ``terrain_file.load_scenario``;
+  a relative ``path`` is read from the spec file's folder, ``PATH_ARGS``) and
+  ``random`` (``terrain_gen.random_scenario``); the scenario builders take the
+  pothole placement ``anchor`` and ``margin`` (m);
 - controllers ``fixed`` (``FixedGait``), ``afc`` (``AFC``) and ``strategy``
   (``PotholeStrategy``: options ``base`` = "afc" | "fixed" and ``mode`` of its
   AFC, default the AFC's; params ``afc`` = a table of ``AFCParams`` fields and the
@@ -41,11 +43,12 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+import os
 from typing import Any, Callable
 
 import numpy as np
 
-from afcjax import scenario, terrain_gen
+from afcjax import scenario, terrain_file, terrain_gen
 from afcjax.afc import AFC, AFCParams
 from afcjax.policy import FixedGait
 from afcjax.strategy import VARIANTS, PotholeStrategy, StrategyParams
@@ -119,6 +122,13 @@ def preset_terrain(
     return scenario.preset(name, damping_unit=damping_unit, order=order, placement=_placement(anchor, margin)).terrain
 
 
+def file_terrain(path: str, anchor: str = "landing", margin: float = 0.01) -> Terrain:
+    """A terrain file (TOML / JSON, ``terrain_file``; docs/terrain-files.md), potholes placed by ``anchor``
+    with ``margin`` (m). A relative ``path`` is read from the current directory; in a sweep spec from the
+    spec file's folder (``PATH_ARGS``, ``resolve_paths``)."""
+    return terrain_file.load_scenario(path, placement=_placement(anchor, margin)).terrain
+
+
 def random_terrain(seed: int, anchor: str = "landing", margin: float = 0.01, **dist: Any) -> Terrain:
     """A seeded random ground (``terrain_gen.random_scenario``); ``dist`` overrides fields of
     ``TerrainDistribution`` (ranges as [lo, hi] lists: ``stiffness`` in N/m, ``width`` in m ...)."""
@@ -143,8 +153,23 @@ def strategy_params(afc: dict | None = None, **leaves: Any) -> StrategyParams:
 
 
 TERRAIN_BUILDERS: dict[str, Callable[..., Terrain]] = {
-    "flat": flat, "ground": ground, "fig5": fig5_terrain, "preset": preset_terrain, "random": random_terrain,
+    "flat": flat, "ground": ground, "fig5": fig5_terrain, "preset": preset_terrain, "file": file_terrain,
+    "random": random_terrain,
 }
+
+# Builder arguments that name files: a sweep spec's relative paths there are read from the spec's folder.
+PATH_ARGS: dict[str, tuple[str, ...]] = {"file": ("path",)}
+
+
+def resolve_paths(builder: str, args: dict, folder: str | None) -> dict:
+    """``args`` with the relative file arguments of ``builder`` (``PATH_ARGS``) joined to ``folder``
+    (unchanged when ``folder`` is None: the current directory)."""
+    names = PATH_ARGS.get(builder, ())
+    if folder is None or not any(isinstance(args.get(n), str) for n in names):
+        return args
+    return {k: os.path.join(folder, v) if k in names and isinstance(v, str) and not os.path.isabs(v) else v
+            for k, v in args.items()}
+
 
 CONTROLLERS: dict[str, Controller] = {
     "fixed": Controller(policy=FixedGait, params=lambda: (), has_target_speed=False),

@@ -33,6 +33,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import os
 import tomllib
 import zlib
 from typing import Any
@@ -115,6 +116,7 @@ class Spec:
     groups: tuple[Group, ...]
     raw: dict
     hash: str
+    folder: str | None = None  # the spec file's folder: relative file arguments of builders resolve here
 
     @property
     def n_walks(self) -> int:
@@ -140,7 +142,7 @@ def load(path: str) -> Spec:
         raise SpecError(f"cannot read spec {path!r}: {exc.strerror}") from None
     except tomllib.TOMLDecodeError as exc:
         raise SpecError(f"spec {path!r} is not valid TOML: {exc}") from None
-    return parse(data)
+    return parse(data, folder=os.path.dirname(os.path.abspath(path)))
 
 
 def spec_hash(data: dict) -> str:
@@ -149,8 +151,10 @@ def spec_hash(data: dict) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def parse(data: dict) -> Spec:
-    """Check a spec's keys and types and expand its axes (walk parameters are checked by ``WalkBuilder``)."""
+def parse(data: dict, folder: str | None = None) -> Spec:
+    """Check a spec's keys and types and expand its axes (walk parameters are checked by ``WalkBuilder``).
+    ``folder``: where relative file arguments of builders (``sweep_registry.PATH_ARGS``) resolve; None:
+    the current directory."""
     for key in data:
         if key not in _SECTIONS:
             raise SpecError(f"unknown top-level key {key!r}; known: {', '.join(_SECTIONS)}")
@@ -187,7 +191,7 @@ def parse(data: dict) -> Spec:
         name=str(sweep.get("name", "sweep")), description=str(sweep.get("description", "")),
         max_cycles=max_cycles, max_time=max_time, dt=dt, contact_model=contact_model, precision=precision,
         seed=seed, controller=controller, terrain=terrain, params=params, groups=groups, raw=data,
-        hash=spec_hash(data),
+        hash=spec_hash(data), folder=folder,
     )
 
 
@@ -400,6 +404,7 @@ class WalkBuilder:
         key = json.dumps([builder, args], sort_keys=True, default=str)
         if key not in self._terrains:
             fn = _call(registry.terrain_builder, {"name": builder}, "terrain.builder")
+            args = registry.resolve_paths(builder, args, self.spec.folder)
             self._terrains[key] = _call(fn, args, f"terrain builder {builder!r}")
         return self._terrains[key]
 

@@ -81,7 +81,7 @@ def test_table3x4_spec_expands_product_first_axis_slowest():
 
 
 def test_every_shipped_spec_parses_and_validates():
-    for name in sorted(os.listdir(os.path.join(ROOT, "sweeps"))):
+    for name in sorted(n for n in os.listdir(os.path.join(ROOT, "sweeps")) if n.endswith(".toml")):  # not terrains/
         spec = sweep_spec.load(os.path.join(ROOT, "sweeps", name))
         sweep_run.make_plan(spec, chunk_size=64, max_walks=1000)  # Monte Carlo specs hold up to 1e6 walks
 
