@@ -30,8 +30,10 @@ solves, same roots to 1e-9); ``mode="paper"``'s first-order lambda is biased
 by C lambda^2 at lambda ~ -1.2.
 
 A desired speed the rod model cannot produce from the current state (no real
-x_fc) is clipped to the nearest end of [final_x_min, final_x_max]; after
-``max_unreachable`` such cycles in a row the walk ends with POLICY_FAILURE.
+x_fc) is clipped to the nearest end of [final_x_min, final_x_max] and the
+cycle is flagged (``Command.no_root``); after ``max_unreachable`` such cycles
+in a row the walk ends with POLICY_FAILURE (0: never, the walk goes on until
+the robot physically falls).
 """
 from __future__ import annotations
 
@@ -56,7 +58,7 @@ class AFCParams:
     desired_speed: u_fd (m/s); final_x_min/max: admissible x_fc (m); lam_min/max:
     admissible lambda (dimensionless); relaxation: alpha in (0, 1] of the x_fc update
     (1 = the paper's deadbeat law); max_change: largest x_fc change per cycle (m);
-    max_unreachable: cycles in a row without a real x_fc before POLICY_FAILURE;
+    max_unreachable: cycles in a row without a real x_fc before POLICY_FAILURE (0 = never give up);
     step_speed, step_exponent, step_length_min/max: the policy's step length
     L_S = clip(gait.step_length (u_fd / step_speed)^step_exponent, min, max) (m/s, -, m, m;
     exponent 0 = the paper's fixed L_S).
@@ -83,7 +85,7 @@ class AFCParams:
         check_range("afc.lam_max", self.lam_max, -1.0, 10.0)
         check_range("afc.relaxation", self.relaxation, 0.0, 1.0, lo_open=True)
         check_range("afc.max_change", self.max_change, 0.0, 0.5, unit="m", lo_open=True)
-        check_range("afc.max_unreachable", self.max_unreachable, 1, 1000)
+        check_range("afc.max_unreachable", self.max_unreachable, 0, 1000)
         check_range("afc.step_speed", self.step_speed, 0.0, 3.0, unit="m/s", lo_open=True)
         check_range("afc.step_exponent", self.step_exponent, 0.0, 2.0)
         check_range("afc.step_length_min", self.step_length_min, 0.0, 1.0, unit="m", lo_open=True)
@@ -138,7 +140,7 @@ class AFC:
 
     def update(self, params, state, record):
         return self.control(params.policy, state, record, step_length(params.gait, params.policy),
-                            jnp.asarray(params.policy.desired_speed))
+                            jnp.asarray(params.policy.desired_speed), g=params.robot.gravity)
 
     def start(self, gait, afc: AFCParams):
         """Command for cycle 0 (the nominal gait, gait.step_length and gait.final_com_x) and the initial
@@ -150,11 +152,12 @@ class AFC:
             desired_speed=jnp.asarray(afc.desired_speed) + zero,
             dissipation_ratio=zero,
             status=jnp.int32(0),
+            no_root=zero,
         )
         return command, AFCState(zero, jnp.asarray(gait.final_com_x) + zero, jnp.int32(0), zero)
 
     def control(self, afc: AFCParams, state: AFCState, record, step_length, desired_speed, final_x_floor=None,
-                hold_lambda=None):
+                hold_lambda=None, g=rod.G, final_x_bounds=None, give_up=True):
         """One AFC update at a touchdown: (Command for the next cycle, new AFCState).
 
         record: the finished cycle's ``CycleRecord``; step_length: the next cycle's L_S (m);
@@ -162,13 +165,16 @@ class AFC:
         x_fc (m) for this cycle only (the relaxation goes on from the unbounded value), used by the
         pothole strategies in a span cycle; hold_lambda: optional bool, keep the last lambda
         instead of identifying it on this record (a cycle of another gait: the strategies'
-        adjustment and span cycles). All () arrays.
+        adjustment and span cycles); g: gravity (m/s^2) of the rod model; final_x_bounds: optional
+        (lower, upper) bounds of the command for this cycle instead of (final_x_min, final_x_max) (m; the
+        pothole strategies limit braking and let a span cycle send the CoM further); give_up: False =
+        never end the walk with POLICY_FAILURE, whatever ``max_unreachable`` says. All () arrays.
         """
         lam_args = (record.u_f, record.v_i, record.u_i, record.x_i, record.x_f, record.y_i)
         if self.mode == "closed":
-            lam, lam_status = rod.identify_lambda_closed_form(*lam_args, lam_min=afc.lam_min, lam_max=afc.lam_max)
+            lam, lam_status = rod.identify_lambda_closed_form(*lam_args, g=g, lam_min=afc.lam_min, lam_max=afc.lam_max)
         else:
-            lam, lam_status = rod.identify_lambda(*lam_args, mode=self.mode, lam_min=afc.lam_min, lam_max=afc.lam_max)
+            lam, lam_status = rod.identify_lambda(*lam_args, mode=self.mode, g=g, lam_min=afc.lam_min, lam_max=afc.lam_max)
         if hold_lambda is not None:
             lam = jnp.where(hold_lambda, state.lam, lam)
             lam_status = jnp.where(hold_lambda, rod.STATUS_OK, lam_status)
@@ -176,10 +182,11 @@ class AFC:
         bounds = dict(x_min=afc.final_x_min, x_max=afc.final_x_max)
         if self.mode == "closed":
             x_star, x_status = rod.touchdown_position_closed_form(
-                lam, record.v_f, record.u_f, x_i_next, record.y_f, desired_speed, **bounds)
+                lam, record.v_f, record.u_f, x_i_next, record.y_f, desired_speed, g=g, **bounds)
         else:
             x_star, x_status = rod.touchdown_position(
-                lam, record.v_f, record.u_f, x_i_next, record.y_f, step_length, desired_speed, mode=self.mode, **bounds)
+                lam, record.v_f, record.u_f, x_i_next, record.y_f, step_length, desired_speed, mode=self.mode, g=g,
+                **bounds)
         x_fc = state.final_x + jnp.clip(afc.relaxation * (x_star - state.final_x), -afc.max_change, afc.max_change)
         commanded = x_fc if final_x_floor is None else jnp.maximum(x_fc, final_x_floor)
         offset = record.x_fc - record.x_f if self.track_offset else state.offset
@@ -187,9 +194,11 @@ class AFC:
         unreachable = jnp.where(no_solution, state.unreachable + 1, 0)
         command = Command(
             step_length=step_length,
-            final_com_x=jnp.clip(commanded + offset, afc.final_x_min, afc.final_x_max),
+            final_com_x=jnp.clip(commanded + offset, *(final_x_bounds or (afc.final_x_min, afc.final_x_max))),
             desired_speed=desired_speed,
             dissipation_ratio=lam,
-            status=jnp.where(unreachable >= afc.max_unreachable, jnp.int32(1), jnp.int32(0)),
+            status=jnp.where(give_up & (afc.max_unreachable > 0) & (unreachable >= afc.max_unreachable),
+                             jnp.int32(1), jnp.int32(0)),
+            no_root=no_solution.astype(x_fc.dtype),
         )
         return command, AFCState(offset, x_fc, unreachable, lam)

@@ -76,6 +76,9 @@ def _add_walk(sub) -> None:
     c.add_argument("--strategy", choices=tuple(STRATEGIES), default=None,
                    help="pothole strategy over the controller: eq. 5 step length, eq. 6 desired velocity (AFC "
                    "only), both, or none (span steps only); needs potholes given as W@P or a --terrain preset")
+    c.add_argument("--preset", choices=("improved", "paper"), default="improved",
+                   help="with --strategy: the improved pothole controller (default) or the paper-faithful reading "
+                   "(docs/potholes.md section 2)")
     a = p.add_argument_group("gait (nominal; the AFC starts from it)")
     a.add_argument("--step-length", type=float, default=0.18, help="step length L_S (m), default 0.18; with --controller afc the step at u_fd = 0.6 m/s, "
                    "scaled by u_fd / 0.6 (afcjax.afc.step_length)")
@@ -122,7 +125,7 @@ def _walk_terrain_and_policy(args):
     from afcjax import scenario
     from afcjax.afc import AFC, AFCParams
     from afcjax.policy import FixedGait
-    from afcjax.strategy import PotholeStrategy, StrategyParams
+    from afcjax.strategy import PotholeStrategy, preset_params
     from afcjax.terrain import ground
 
     by_step = [(w, p) for kind, w, p in args.pothole if kind == "step"]
@@ -157,7 +160,8 @@ def _walk_terrain_and_policy(args):
     afc = AFCParams(desired_speed=args.u_fd, relaxation=args.relaxation)
     if args.strategy is not None:
         base = "afc" if args.controller == "afc" else "fixed"
-        return terrain, PotholeStrategy(base, AFC(mode=args.afc_mode)), StrategyParams(afc, step_on, velocity_on)
+        return terrain, PotholeStrategy(base, AFC(mode=args.afc_mode)), preset_params(
+            args.preset, afc, step_length_control=step_on, velocity_control=velocity_on)
     if args.controller == "afc":
         return terrain, AFC(mode=args.afc_mode), afc
     return terrain, FixedGait(), ()
@@ -272,6 +276,10 @@ def _add_reproduce(sub) -> None:
                    "without the controller; kappa: the physical-experiment case (kappa = 0.32) on Table 2 materials")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (created)")
     p.add_argument("--u-fd", type=float, default=None, help="AFC nominal desired velocity (m/s), default 0.45")
+    p.add_argument("--preset", choices=("improved", "paper"), default="improved",
+                   help="pothole controller: improved (default; lambda held through special cycles, footholds "
+                   "realigned, braking and eq. 6 bounded, no give-up) or paper (the paper-faithful reading); "
+                   "docs/potholes.md section 2")
     p.add_argument("--damping-unit", choices=("printed", "slip"), default="printed",
                    help="fig6: Tables 6 and 8 damping in 1e5 N*s/m as printed, or 1e3 (unit slip)")
     p.set_defaults(func=_cmd_reproduce)
@@ -284,11 +292,11 @@ def _cmd_reproduce(args) -> int:
     afc = reproduce.POTHOLE_AFC if args.u_fd is None else AFCParams(desired_speed=args.u_fd)
     afc.validate()
     if args.target == "fig5":
-        walks = reproduce.reproduce_fig5(args.out, afc=afc)
+        walks = reproduce.reproduce_fig5(args.out, afc=afc, preset=args.preset)
     elif args.target == "fig6":
-        walks = reproduce.reproduce_fig6(args.out, afc=afc, damping_unit=args.damping_unit)
+        walks = reproduce.reproduce_fig6(args.out, afc=afc, damping_unit=args.damping_unit, preset=args.preset)
     else:
-        walks = reproduce.reproduce_kappa(args.out, afc=afc)
+        walks = reproduce.reproduce_kappa(args.out, afc=afc, preset=args.preset)
     with open(f"{args.out}/{args.target}.md") as fh:
         print(fh.read())
     print(f"{int(walks.completed.sum())}/{len(walks)} walks completed; files in {args.out}")

@@ -16,9 +16,14 @@ Outputs and their targets:
   (y = 0) under the foot instead of from the foot, so a foot that lifts off or
   bounces on a stiff, undamped ground is pressed back and damped by the leg.
 - swing foot: world target x_d = x_sw0 + (x_stance + L_S - x_sw0) b(s),
-  b the smoothstep 3s^2 - 2s^3 on [0, 1]; y_d = clearance sin^2(pi s) on
-  [0, 1] (zero height and velocity at s = 1, so the foot arrives gently),
-  continued downwards as -clearance (s - 1) for s > 1 so the foot always lands.
+  b the minimum-jerk step 10 s^3 - 15 s^4 + 6 s^5 on [0, 1]; y_d = clearance
+  64 s^3 (1 - s)^3 on [0, 1] (peak ``clearance`` at s = 1/2), continued
+  downwards as -clearance 64 (s - 1)^3 for s > 1 so the foot always lands.
+  Both profiles have zero first and second derivatives at s = 0 and s = 1
+  (and are held constant for s < 0), so the target accelerations, and with
+  them the swing feed-forward torque, are continuous in s: a touchdown that
+  moves across a step boundary moves the walk continuously (docs/model.md
+  sections 5 and 8).
   Inverse kinematics gives swing thigh and knee targets, tracked by PD plus
   (scaled by ``swing_feedforward``) the inverse dynamics of the swing leg as a
   two-link pendulum on a fixed hip, M_leg(psi) q_d'' + G(q) (the hip motor
@@ -40,7 +45,7 @@ from afcjax import kinematics as kin
 from afcjax.params import GaitParams, RobotParams
 
 
-TOUCHDOWN_SLOPE = 1.0  # -dy/ds of the swing-foot target past s = 1, in units of the clearance
+SWING_HEIGHT_SCALE = 64.0  # 64 s^3 (1 - s)^3 peaks at 1 for s = 1/2; its mirror -64 (s - 1)^3 is the descent past s = 1
 
 
 class GaitPhase(NamedTuple):
@@ -66,16 +71,25 @@ def phase(robot: RobotParams, cyc: GaitPhase, q):
     return (x_com - cyc.stance_x + cyc.x_i) / (cyc.x_i + cyc.final_com_x)
 
 
-def _smoothstep(s):
+def minimum_jerk(s):
+    """10 s^3 - 15 s^4 + 6 s^5 on [0, 1], 0 below and 1 above: zero first and second derivatives at both ends."""
     s = jnp.clip(s, 0.0, 1.0)
-    return s * s * (3.0 - 2.0 * s)
+    return s * s * s * (10.0 + s * (-15.0 + 6.0 * s))
+
+
+def swing_height(s):
+    """Swing-foot height profile in units of the clearance: 64 s^3 (1 - s)^3 on [0, 1] (peak 1 at s = 1/2),
+    0 for s < 0 and -64 (s - 1)^3 for s > 1 (the foot keeps descending until it lands). C^2 everywhere."""
+    rise = jnp.clip(s, 0.0, 1.0)
+    below = jnp.maximum(s - 1.0, 0.0)
+    return SWING_HEIGHT_SCALE * (rise * (1.0 - rise)) ** 3 - SWING_HEIGHT_SCALE * below**3
 
 
 def swing_foot_target(gait: GaitParams, cyc: GaitPhase, s):
-    """World position (2,) the swing foot should be at for phase ``s`` (m)."""
-    x = cyc.swing_x0 + (cyc.stance_x + cyc.step_length - cyc.swing_x0) * _smoothstep(s)
-    sc = jnp.clip(s, 0.0, 1.0)
-    y = gait.clearance * jnp.sin(jnp.pi * sc) ** 2 - gait.clearance * TOUCHDOWN_SLOPE * jnp.maximum(s - 1.0, 0.0)
+    """World position (2,) the swing foot should be at for phase ``s`` (m): x by ``minimum_jerk``,
+    y = clearance ``swing_height(s)``."""
+    x = cyc.swing_x0 + (cyc.stance_x + cyc.step_length - cyc.swing_x0) * minimum_jerk(s)
+    y = gait.clearance * swing_height(s)
     return jnp.stack([x, y])
 
 

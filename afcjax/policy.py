@@ -22,14 +22,17 @@ import jax.numpy as jnp
 class Command(NamedTuple):
     """One cycle's command: step length L_S (m), final CoM position x_fc (m),
     desired end velocity u_fd (m/s, informative for policies that have one),
-    identified dissipation ratio lam (policies that identify it, else 0), and
-    a policy status code (0 = ok, otherwise the walk stops with POLICY_FAILURE)."""
+    identified dissipation ratio lam (policies that identify it, else 0), a
+    policy status code (0 = ok, otherwise the walk stops with POLICY_FAILURE),
+    and ``no_root``: 1.0 when the policy's model had no real solution for this
+    cycle and it took the nearest feasible x_fc instead (0.0 otherwise)."""
 
     step_length: Any
     final_com_x: Any
     desired_speed: Any
     dissipation_ratio: Any
     status: Any
+    no_root: Any
 
 
 @dataclasses.dataclass(frozen=True)
@@ -45,6 +48,7 @@ class FixedGait:
             desired_speed=zero,
             dissipation_ratio=zero,
             status=jnp.int32(0),
+            no_root=zero,
         )
 
     def init(self, params):

@@ -40,8 +40,8 @@ from afcjax import scenario
 from afcjax import status as st
 from afcjax.afc import AFCParams
 from afcjax.batch import simulate_batch, stack
-from afcjax.params import GaitParams, RobotParams
-from afcjax.strategy import VARIANTS, PotholeStrategy, StrategyParams
+from afcjax.params import RobotParams
+from afcjax.strategy import VARIANTS, PotholeStrategy, pothole_gait, preset_params
 from afcjax.sweep_store import atomic_write
 from afcjax.walk import CycleRecord, WalkParams
 
@@ -90,22 +90,32 @@ def _write_text(path: str, text: str) -> None:
     atomic_write(path, write)
 
 
-def _strategy_walk(terrain, step_on: float, velocity_on: float, afc: AFCParams) -> WalkParams:
-    policy = StrategyParams(afc, step_length_control=step_on, velocity_control=velocity_on)
-    return WalkParams(RobotParams(), terrain, GaitParams(), policy).validate()
+def _placement(preset: str, afc: AFCParams, anchor: str, margin: float = 0.01) -> scenario.Placement:
+    """Pothole placement on the plan of ``preset``'s gait at the AFC's nominal u_fd."""
+    gait = pothole_gait(float(np.asarray(afc.desired_speed)), preset)
+    return scenario.Placement.for_robot(gait=gait, anchor=anchor, margin=margin)
+
+
+def _strategy_walk(terrain, step_on: float, velocity_on: float, afc: AFCParams, preset: str) -> WalkParams:
+    policy = preset_params(preset, afc, step_length_control=step_on, velocity_control=velocity_on)
+    gait = pothole_gait(float(np.asarray(afc.desired_speed)), preset)
+    return WalkParams(RobotParams(), terrain, gait, policy).validate()
 
 
 # ----------------------------------------------------------------------------------------------- Fig. 5
 
 
-def fig5_cases(widths: Sequence[float] = FIG5_WIDTHS, afc: AFCParams = POTHOLE_AFC):
-    """(label, WalkParams) for every variant x width of Fig. 5."""
+def fig5_cases(widths: Sequence[float] = FIG5_WIDTHS, afc: AFCParams = POTHOLE_AFC, preset: str = "improved",
+               variants: Sequence[str] = tuple(VARIANTS)):
+    """(label, WalkParams) for every variant x width of Fig. 5 with the ``preset`` controller."""
     cases = []
-    for variant, (step_on, velocity_on) in VARIANTS.items():
-        anchor = "landing" if step_on else "takeoff"
+    for variant in variants:
+        step_on, velocity_on = VARIANTS[variant]
+        placement = _placement(preset, afc, "landing" if step_on else "takeoff")
         for width in widths:
-            terrain = scenario.fig5(width, placement=scenario.Placement(anchor=anchor)).terrain
-            cases.append((dict(variant=variant, width=width), _strategy_walk(terrain, step_on, velocity_on, afc)))
+            terrain = scenario.fig5(width, placement=placement).terrain
+            cases.append((dict(preset=preset, variant=variant, width=width),
+                          _strategy_walk(terrain, step_on, velocity_on, afc, preset)))
     return cases
 
 
@@ -132,12 +142,13 @@ def _listed(widths) -> str:
 
 
 def reproduce_fig5(out_dir: str, widths: Sequence[float] = FIG5_WIDTHS, cycles: int = FIG5_CYCLES,
-                   afc: AFCParams = POTHOLE_AFC) -> pd.DataFrame:
-    """Fig. 5: variants x widths on k = 48e4, c = 100; writes data, figures, fig5.md; per-walk table."""
+                   afc: AFCParams = POTHOLE_AFC, preset: str = "improved") -> pd.DataFrame:
+    """Fig. 5: variants x widths on k = 48e4, c = 100 with the ``preset`` controller ("improved" or
+    "paper"); writes data, figures, fig5.md; per-walk table."""
     from afcjax import plotting
 
     t0 = time.time()
-    walks, per_cycle, _ = run_cases(fig5_cases(widths, afc), PotholeStrategy(), cycles)
+    walks, per_cycle, _ = run_cases(fig5_cases(widths, afc, preset), PotholeStrategy(), cycles)
     seconds = time.time() - t0
     _save(out_dir, "fig5", walks, per_cycle)
     plotting.plot_fig5(per_cycle, walks, os.path.join(out_dir, "fig5_velocity.png"), span_cycle=scenario.FIG5_STEP)
@@ -145,7 +156,8 @@ def reproduce_fig5(out_dir: str, widths: Sequence[float] = FIG5_WIDTHS, cycles: 
                           title="Fig. 5: walks completed (cell: status, cycles)")
     lines = [f"# Fig. 5 reproduction ({cycles} cycles, {len(walks)} walks, {seconds:.0f} s)", "",
              f"k = {scenario.FIG5_STIFFNESS:.3g} N/m, c = {scenario.FIG5_DAMPING:.3g} N*s/m, pothole at span step "
-             f"{scenario.FIG5_STEP}, AFC u_fd = {float(np.asarray(afc.desired_speed)):.2f} m/s. "
+             f"{scenario.FIG5_STEP}, AFC u_fd = {float(np.asarray(afc.desired_speed)):.2f} m/s, controller preset "
+             f"{preset!r} (docs/potholes.md section 2). "
              "Figures: fig5_velocity.png, fig5_success.png. Data: fig5_walks.csv, fig5_cycles.csv.", "",
              "| variant | " + " | ".join(f"{w:.2f}" for w in sorted(walks.width.unique())) + " |",
              "|---|" + "---|" * walks.width.nunique()]
@@ -162,24 +174,25 @@ def reproduce_fig5(out_dir: str, widths: Sequence[float] = FIG5_WIDTHS, cycles: 
 # ----------------------------------------------------------------------------------------------- Fig. 6
 
 
-def fig6_cases(afc: AFCParams = POTHOLE_AFC, damping_unit: str = "printed"):
-    """{"with": [(label, WalkParams)], "without": [...]}: both presets with the controller (AFC + both
-    substrategies, landing anchor) and without it (fixed gait, takeoff anchor)."""
+def fig6_cases(afc: AFCParams = POTHOLE_AFC, damping_unit: str = "printed", preset: str = "improved"):
+    """{"with": [(label, WalkParams)], "without": [...]}: both table sets with the ``preset`` controller (AFC
+    + both substrategies, landing anchor) and without it (fixed gait, takeoff anchor)."""
     cases = {"with": [], "without": []}
     for name in FIG6_PRESETS:
         for controller, anchor, on in (("with", "landing", 1.0), ("without", "takeoff", 0.0)):
-            sc = scenario.preset(name, damping_unit=damping_unit, placement=scenario.Placement(anchor=anchor))
-            cases[controller].append((dict(tables=name, controller=controller, stop=int(sc.stop)),
-                                      _strategy_walk(sc.terrain, on, on, afc)))
+            sc = scenario.preset(name, damping_unit=damping_unit, placement=_placement(preset, afc, anchor))
+            cases[controller].append((dict(preset=preset, tables=name, controller=controller, stop=int(sc.stop)),
+                                      _strategy_walk(sc.terrain, on, on, afc, preset)))
     return cases
 
 
-def reproduce_fig6(out_dir: str, afc: AFCParams = POTHOLE_AFC, damping_unit: str = "printed") -> pd.DataFrame:
+def reproduce_fig6(out_dir: str, afc: AFCParams = POTHOLE_AFC, damping_unit: str = "printed",
+                   preset: str = "improved") -> pd.DataFrame:
     """Fig. 6: both table sets with and without the controller, walked to the Stop step; per-walk table."""
     from afcjax import plotting
 
     t0 = time.time()
-    cases = fig6_cases(afc, damping_unit)
+    cases = fig6_cases(afc, damping_unit, preset)
     cycles = max(label["stop"] for label, _ in cases["with"])
     with_w, with_c, _ = run_cases(cases["with"], PotholeStrategy("afc"), cycles)
     without_w, without_c, _ = run_cases(cases["without"], PotholeStrategy("fixed"), cycles)
@@ -190,9 +203,9 @@ def reproduce_fig6(out_dir: str, afc: AFCParams = POTHOLE_AFC, damping_unit: str
     plotting.plot_fig6(per_cycle, walks, holes, os.path.join(out_dir, "fig6.png"))
     lines = [f"# Fig. 6 reproduction ({len(walks)} walks to step {cycles}, {seconds:.0f} s)", "",
              f"Damping of Tables 6 and 8 read as {damping_unit!r} (docs/tables.md). With the controller: AFC "
-             "(u_fd = {:.2f} m/s) and both substrategies; without: the fixed gait, which only takes the span steps "
-             "that clear the potholes. Figure: fig6.png. Data: fig6_walks.csv, fig6_cycles.csv.".format(
-                 float(np.asarray(afc.desired_speed))), "",
+             "(u_fd = {:.2f} m/s) and both substrategies, preset {!r}; without: the fixed gait, which only takes the "
+             "span steps that clear the potholes. Figure: fig6.png. Data: fig6_walks.csv, fig6_cycles.csv.".format(
+                 float(np.asarray(afc.desired_speed)), preset), "",
              "| tables | controller | status | cycles | min u_f (m/s) |", "|---|---|---|---|---|"]
     for r in walks.itertuples():
         sub = per_cycle[(per_cycle.tables == r.tables) & (per_cycle.controller == r.controller)]
@@ -205,32 +218,32 @@ def reproduce_fig6(out_dir: str, afc: AFCParams = POTHOLE_AFC, damping_unit: str
 # ----------------------------------------------------------------------------------------------- kappa
 
 
-def kappa_cases(kappa: float = KAPPA, afc: AFCParams = POTHOLE_AFC, margin: float = 0.01):
+def kappa_cases(kappa: float = KAPPA, afc: AFCParams = POTHOLE_AFC, margin: float = 0.01, preset: str = "improved"):
     """(label, WalkParams) on both Table 2 materials: span (1 + kappa) L_Sd, adjustment (1 - kappa) L_Sd."""
-    nominal = float(GaitParams().step_length)
+    nominal = float(pothole_gait(float(np.asarray(afc.desired_speed)), preset).step_length)
     width = (1.0 + kappa) * nominal - 2.0 * margin
     cases = []
     for material, (k, c) in KAPPA_GROUNDS.items():
         for variant, on in (("no substrategy", 0.0), ("whole strategy", 1.0)):
-            placement = scenario.Placement(margin=margin, anchor="landing" if on else "takeoff")
+            placement = _placement(preset, afc, "landing" if on else "takeoff", margin)
             sc = scenario.flat_with_potholes([KAPPA_STEP], [width], stiffness=k, damping=c, placement=placement)
-            cases.append((dict(material=material, variant=variant, width=round(width, 4)),
-                          _strategy_walk(sc.terrain, on, on, afc)))
+            cases.append((dict(preset=preset, material=material, variant=variant, width=round(width, 4)),
+                          _strategy_walk(sc.terrain, on, on, afc, preset)))
     return cases
 
 
 def reproduce_kappa(out_dir: str, kappa: float = KAPPA, cycles: int = KAPPA_CYCLES,
-                    afc: AFCParams = POTHOLE_AFC) -> pd.DataFrame:
+                    afc: AFCParams = POTHOLE_AFC, preset: str = "improved") -> pd.DataFrame:
     """The physical-experiment-like case on Table 2 materials; per-walk table; writes kappa.png, kappa.md."""
     from afcjax import plotting
 
-    cases = kappa_cases(kappa, afc)
+    cases = kappa_cases(kappa, afc, preset=preset)
     walks, per_cycle, _ = run_cases(cases, PotholeStrategy(), cycles)
     _save(out_dir, "kappa", walks, per_cycle)
     plotting.plot_fig5(per_cycle.assign(variant=per_cycle.material + ", " + per_cycle.variant),
                        walks.assign(variant=walks.material + ", " + walks.variant),
                        os.path.join(out_dir, "kappa.png"), span_cycle=KAPPA_STEP, color_by="variant")
-    lines = [f"# kappa = {kappa} on the Table 2 materials ({cycles} cycles)", "",
+    lines = [f"# kappa = {kappa} on the Table 2 materials ({cycles} cycles, preset {preset!r})", "",
              f"Pothole of width {walks.width.iloc[0]:.3f} m at span step {KAPPA_STEP} (span (1 + kappa) L_Sd with "
              "1 cm margins). Figure: kappa.png.", "", "| material | variant | status | cycles |", "|---|---|---|---|"]
     lines += [f"| {r.material} | {r.variant} | {r.status} | {r.cycles} |" for r in walks.itertuples()]

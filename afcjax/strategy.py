@@ -48,7 +48,8 @@ from typing import Any, NamedTuple
 import jax.numpy as jnp
 
 from afcjax._struct import pytree_dataclass
-from afcjax.afc import AFC, AFCParams, AFCState
+from afcjax.afc import AFC, AFCParams, AFCState, step_length as afc_step_length
+from afcjax.params import GaitParams
 from afcjax.policy import Command
 from afcjax.validation import ParameterError, check_choice, check_range, is_concrete
 
@@ -71,6 +72,27 @@ class StrategyParams:
     span_com_fraction: least x_fc in the span cycle, as a fraction of the span (dimensionless).
     hold_lambda: 1.0 = keep the last lambda through adjustment and span cycles, 0.0 = identify it on
     every cycle (the paper).
+    vault_guard: 1.0 = bound x_fc from below so that the cycle after the next one can carry the CoM over
+    its foot (``vault_floor``: the inverted-pendulum energy bound, two cycles ahead), 0.0 = off (the
+    paper's one-cycle law).
+    vault_speed: the least CoM speed over the foot (m/s) the bound keeps in that cycle.
+    loss_rate: weight (0-1] of the newest normal cycle in the running estimate of the per-cycle
+    orbital-energy loss that the bound uses (dimensionless).
+    realign: 1.0 = a normal cycle steps to its planned foothold (n + 1) L_Sd (``gait.step_length``),
+    so footholds return to the plan the potholes were placed on after a span; 0.0 = nominal L_Sd from
+    wherever the foot is (the paper).
+    realign_limit: largest change (m) of a realigning step from L_Sd.
+    span_x_max: largest x_fc (m) of a span cycle (the AFC's final_x_max bounds every other cycle);
+    a wide span needs the CoM about half-way over it, beyond final_x_max.
+    velocity_cap: eq. (6) raises u_fd after a span to at most the nominal u_fd plus this (m/s).
+    brake_x_min: least commanded x_fc (m) of every other cycle, instead of the AFC's final_x_min: a
+    shorter x_fc brakes harder but starts the next cycle further behind its foot.
+    give_up: 1.0 = end the walk with POLICY_FAILURE after ``afc.max_unreachable`` cycles in a row
+    without a real x_fc (the AFC's rule); 0.0 = never: such a cycle takes the nearest feasible x_fc
+    (``Command.no_root``) and the walk ends only when the robot physically falls.
+
+    The field defaults are the improved controller (docs/potholes.md section 2);
+    ``StrategyParams.paper`` is the paper-faithful reading.
     """
 
     afc: AFCParams = AFCParams()
@@ -79,29 +101,110 @@ class StrategyParams:
     margin: Any = 0.01
     span_landing: Any = 0.03
     span_com_fraction: Any = 0.5
-    hold_lambda: Any = 0.0
+    hold_lambda: Any = 1.0
+    vault_guard: Any = 0.0
+    vault_speed: Any = 0.2
+    loss_rate: Any = 0.5
+    realign: Any = 1.0
+    realign_limit: Any = 0.05
+    span_x_max: Any = 0.22
+    velocity_cap: Any = 0.1
+    brake_x_min: Any = 0.07
+    give_up: Any = 0.0
+
+    @classmethod
+    def paper(cls, afc: AFCParams = AFCParams(), **overrides) -> "StrategyParams":
+        """The paper-faithful reading: lambda identified on every cycle, the one-cycle law (no vault
+        guard), nominal L_Sd from wherever the foot is, eq. (6) unbounded, the AFC's own x_fc range
+        (span cycles too) and its give-up rule. Keywords override fields."""
+        fields = dict(hold_lambda=0.0, vault_guard=0.0, realign=0.0, span_x_max=afc.final_x_max,
+                      velocity_cap=10.0, brake_x_min=afc.final_x_min, give_up=1.0)
+        fields.update(overrides)
+        return cls(afc, **fields)
 
     def validate(self) -> "StrategyParams":
         self.afc.validate()
-        for name in ("step_length_control", "velocity_control", "hold_lambda"):
+        for name in ("step_length_control", "velocity_control", "hold_lambda", "vault_guard", "realign", "give_up"):
             value = getattr(self, name)
             if is_concrete(value) and not jnp.all((jnp.asarray(value) == 0) | (jnp.asarray(value) == 1)):
                 raise ParameterError(f"strategy.{name} must be 0 (off) or 1 (on); got {value}")
         check_range("strategy.margin", self.margin, 0.0, 0.1, unit="m", lo_open=True)
         check_range("strategy.span_landing", self.span_landing, 0.0, 0.1, unit="m", lo_open=True)
         check_range("strategy.span_com_fraction", self.span_com_fraction, 0.0, 1.0)
+        check_range("strategy.vault_speed", self.vault_speed, 0.0, 2.0, unit="m/s")
+        check_range("strategy.loss_rate", self.loss_rate, 0.0, 1.0, lo_open=True)
+        check_range("strategy.realign_limit", self.realign_limit, 0.0, 0.1, unit="m")
+        check_range("strategy.span_x_max", self.span_x_max, 0.0, 0.5, unit="m", lo_open=True)
+        check_range("strategy.velocity_cap", self.velocity_cap, 0.0, 10.0, unit="m/s")
+        check_range("strategy.brake_x_min", self.brake_x_min, 0.0, 0.5, unit="m")
         return self
+
+
+PRESETS = ("improved", "paper")
+
+
+def preset_params(name: str, afc: AFCParams = AFCParams(), **overrides) -> "StrategyParams":
+    """``StrategyParams`` of a named controller: "improved" (the field defaults, docs/potholes.md section
+    2) or "paper" (``StrategyParams.paper``); ``afc`` is the AFC base's parameters, keywords override."""
+    check_choice("strategy preset", name, PRESETS)
+    return StrategyParams.paper(afc, **overrides) if name == "paper" else StrategyParams(afc, **overrides)
+
+
+def pothole_gait(desired_speed, name: str = "improved", gait: GaitParams = GaitParams()) -> GaitParams:
+    """Nominal gait of a pothole walk at u_fd = ``desired_speed`` (m/s): its step is the plan L_Sd that the
+    potholes are placed on (``scenario.Placement.for_robot(gait=...)``).
+
+    "paper": ``gait`` unchanged (L_Sd = 0.18 m at every speed). "improved": L_Sd grows with the speed
+    as the AFC's step of the desired speed (``afc.step_length``, 0.3 s per step) but never below
+    gait.step_length, L_Sd = max(0.18, 0.3 u_fd) m, and x_fc scales with it; 0.75 m/s takes 0.225 m
+    steps (the swing saturates the hip at 0.18 m, docs/model.md section 9).
+    """
+    check_choice("strategy preset", name, PRESETS)
+    if name == "paper":
+        return gait
+    plan = AFCParams(desired_speed=desired_speed, step_length_min=float(gait.step_length))
+    L = float(afc_step_length(gait, plan))
+    return gait.replace(step_length=L, final_com_x=float(gait.final_com_x) * L / float(gait.step_length))
 
 
 class StrategyState(NamedTuple):
     """Policy memory: the AFC's state, the stance foot's x (m), the cycle about to start (int32),
-    the last span cycle's index (int32, ``NO_SPAN`` before any) and its end velocity u_f (m/s)."""
+    the last span cycle's index (int32, ``NO_SPAN`` before any), its end velocity u_f (m/s), and the
+    running estimate of the orbital-energy loss per normal cycle (m^2/s^2, ``orbital_energy``)."""
 
     afc: AFCState
     stance_x: Any
     cycle: Any
     last_span: Any
     span_speed: Any
+    loss: Any
+
+
+def orbital_energy(u, x, y, g):
+    """Orbital energy per unit mass of the linear inverted pendulum at height y (m^2/s^2): u^2 - (g / y) x^2.
+
+    u: CoM forward speed (m/s); x: CoM distance from the stance foot (m, either sign); y: CoM height (m).
+    At constant height it is conserved over a stance; the CoM passes over the foot iff it is > 0, with
+    speed sqrt of it there.
+    """
+    return u**2 - (g / y) * x**2
+
+
+def vault_floor(energy, loss, step_length, y, vault_speed, g):
+    """Least x_fc (m) for which the cycle after the next one carries the CoM over its foot (LIP bound).
+
+    The next cycle starts with orbital energy ``energy`` (E1) and ends, after a loss ``loss`` (D), at
+    x_fc with u_f^2 = E1 - D + w^2 x_fc^2 (w^2 = g / y); the cycle after starts x_i = L_S - x_fc behind
+    its foot (L_S = ``step_length``, the next cycle's step), so its energy is u_f^2 - w^2 (L_S - x_fc)^2
+    and, after another loss D, the speed over its foot is at least ``vault_speed`` (v) iff
+    E1 - 2 D + w^2 (2 L_S x_fc - L_S^2) >= v^2, i.e.
+
+        x_fc >= L_S / 2 + (v^2 + 2 D - E1) / (2 w^2 L_S).
+
+    The bound is linear in x_fc because the two quadratic terms cancel. Units: m^2/s^2, m, m/s.
+    """
+    w2 = g / y
+    return 0.5 * step_length + (vault_speed**2 + 2.0 * loss - energy) / (2.0 * w2 * step_length)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -119,7 +222,7 @@ class PotholeStrategy:
         zero = jnp.zeros_like(jnp.asarray(params.gait.step_length))
         if self.base == "fixed":
             command = command._replace(desired_speed=zero)
-        return command, StrategyState(afc_state, zero, jnp.int32(0), jnp.int32(NO_SPAN), zero)
+        return command, StrategyState(afc_state, zero, jnp.int32(0), jnp.int32(NO_SPAN), zero, zero)
 
     def update(self, params, state: StrategyState, record):
         p, gait, terrain = params.policy, params.gait, params.terrain
@@ -134,10 +237,13 @@ class PotholeStrategy:
         far_edge = jnp.sum(jnp.where(steps - 1 == n, terrain.pothole_end, 0.0))
         near_edge = jnp.sum(jnp.where(steps - 2 == n, terrain.pothole_start, 0.0))
         nominal = jnp.asarray(gait.step_length)
+        # a normal cycle, realigning: to planned foothold n + 1 at (n + 1) L_Sd, at most realign_limit off L_Sd
+        planned = jnp.clip((n + 1) * nominal - x_stance, nominal - p.realign_limit, nominal + p.realign_limit)
+        normal_step = jnp.where(p.realign > 0.5, planned, nominal)
         step_length = jnp.where(
             is_span,
             far_edge + p.span_landing - x_stance,
-            jnp.where(is_adjustment & (p.step_length_control > 0.5), near_edge - p.margin - x_stance, nominal),
+            jnp.where(is_adjustment & (p.step_length_control > 0.5), near_edge - p.margin - x_stance, normal_step),
         )
         floor = jnp.where(is_span, p.span_com_fraction * step_length, 0.0)
 
@@ -145,16 +251,29 @@ class PotholeStrategy:
         finished_was_span = jnp.any(steps - 1 == finished)
         finished_was_special = finished_was_span | jnp.any(steps - 2 == finished)
         last_span = jnp.where(finished_was_span, finished, state.last_span)
-        span_speed = jnp.where(finished_was_span, record.u_f, state.span_speed)
+        span_speed = jnp.where(finished_was_span, jnp.minimum(record.u_f, p.afc.desired_speed + p.velocity_cap),
+                               state.span_speed)
         after = n - last_span
         u_nominal = jnp.asarray(p.afc.desired_speed)
         on = p.velocity_control > 0.5
         desired = jnp.where(on & ((after == 1) | (after == 2)), span_speed,
                             jnp.where(on & (after == 3), 0.5 * (record.u_f + u_nominal), u_nominal))
 
+        # the over-the-foot bound two cycles ahead, with the loss estimated on normal cycles only
+        g = params.robot.gravity
+        measured_loss = (orbital_energy(record.u_i, record.x_i, record.y_i, g)
+                         - orbital_energy(record.u_f, record.x_f, record.y_f, g))
+        loss = jnp.where(finished_was_special, state.loss, state.loss + p.loss_rate * (measured_loss - state.loss))
+        energy = orbital_energy(record.u_f, record.step_length - record.x_f, record.y_f, g)
+        vault = vault_floor(energy, loss, step_length, record.y_f, p.vault_speed, g)
+        floor = jnp.where(p.vault_guard > 0.5, jnp.maximum(floor, vault), floor)
+
         if self.base == "afc":
             command, afc_state = self.afc.control(p.afc, state.afc, record, step_length, desired, floor,
-                                                  hold_lambda=finished_was_special & (p.hold_lambda > 0.5))
+                                                  hold_lambda=finished_was_special & (p.hold_lambda > 0.5),
+                                                  g=g, give_up=p.give_up > 0.5,
+                                                  final_x_bounds=(p.brake_x_min,
+                                                                  jnp.where(is_span, p.span_x_max, p.afc.final_x_max)))
         else:
             command = Command(
                 step_length=step_length,
@@ -162,6 +281,7 @@ class PotholeStrategy:
                 desired_speed=jnp.zeros_like(nominal),
                 dissipation_ratio=jnp.zeros_like(nominal),
                 status=jnp.int32(0),
+                no_root=jnp.zeros_like(nominal),
             )
             afc_state = state.afc
-        return command, StrategyState(afc_state, x_stance, n, last_span, span_speed)
+        return command, StrategyState(afc_state, x_stance, n, last_span, span_speed, loss)

@@ -65,7 +65,9 @@ class CycleRecord(NamedTuple):
     u_f, v_f, x_f, y_f: CoM velocity, distance ahead of the stance foot and
     height at its end. step_length: distance between the cycle's two footholds
     L_S (m). x_fc, u_fd, lam: the command in force (commanded x_f, desired
-    end velocity, identified dissipation ratio). status: walk status after the
+    end velocity, identified dissipation ratio). no_root: 1 when the policy's
+    model had no real solution for this cycle's command (the nearest feasible
+    x_fc was taken; ``Command.no_root``). status: walk status after the
     cycle. In ``WalkResult.records`` every field is an array (max_cycles,),
     rows beyond ``WalkResult.cycles`` are zero.
     """
@@ -83,6 +85,7 @@ class CycleRecord(NamedTuple):
     x_fc: Any
     u_fd: Any
     lam: Any
+    no_root: Any
     status: Any
 
 
@@ -98,8 +101,8 @@ class WalkCarry(NamedTuple):
     status: Any
     command: Command
     policy_state: Any
-    records: Any  # (max_cycles, 14) packed CycleRecord rows (``_pack_record``); written once per chunk
-    unwritten: Any  # (UNWRITTEN_SLOTS, 14) finished rows not yet in ``records``
+    records: Any  # (max_cycles, 15) packed CycleRecord rows (``_pack_record``); written once per chunk
+    unwritten: Any  # (UNWRITTEN_SLOTS, 15) finished rows not yet in ``records``
     unwritten_rows: Any  # (UNWRITTEN_SLOTS,) int32 their row indices (max_cycles: empty slot)
     n_unwritten: Any  # int32 filled slots
     max_penetration: Any
@@ -174,10 +177,10 @@ def initial_state(params: WalkParams, command: Command):
 
 def _empty_records(shape, dtype) -> CycleRecord:
     zeros = jnp.zeros(shape, dtype)
-    return CycleRecord(*([zeros] * 13 + [jnp.zeros(shape, jnp.int32)]))
+    return CycleRecord(*([zeros] * (len(CycleRecord._fields) - 1) + [jnp.zeros(shape, jnp.int32)]))
 
 
-# Finished cycle records wait in a few slots of the carry and are written into the (max_cycles, 14)
+# Finished cycle records wait in a few slots of the carry and are written into the (max_cycles, 15)
 # buffer once per chunk: a scatter per step (under vmap the conditional write runs at every step)
 # cost more than the physics step at batch 1 on the CPU. Status codes are small integers, exact in
 # any float dtype. A chunk that fills every slot holds its remaining steps for the next chunk.
@@ -290,6 +293,7 @@ def _advance(params: WalkParams, policy, cfg: SimConfig, max_cycles: int, c: Wal
             x_fc=c.command.final_com_x,
             u_fd=c.command.desired_speed,
             lam=c.command.dissipation_ratio,
+            no_root=c.command.no_root,
             status=jnp.int32(st.RUNNING),
         )
         command, policy_state = policy.update(params, c.policy_state, record)

@@ -19,6 +19,7 @@ import numpy as np
 import pandas as pd
 
 import afcjax
+from afcjax import rod
 from afcjax import status as st
 from afcjax.walk import initial_state
 
@@ -54,6 +55,15 @@ def _walks(policy, policy_params: list, cycles: int, matched: bool = False):
     return afcjax.simulate_batch(afcjax.stack(params), policy, max_cycles=cycles, max_time=0.5 * cycles + 2.0)
 
 
+def rod_prediction_error(records, j: int, first: int, last: int) -> np.ndarray:
+    """|U_rod - u_f| / u_f of walk j's cycles first..last-1: the rod model's one-cycle prediction (eq. 1 with
+    the command's lambda, identified on the cycle before, the measured start state and the measured x_f)
+    against the measured end velocity. Dimensionless, shape (last - first,)."""
+    r = {name: np.asarray(getattr(records, name))[j, first:last] for name in ("lam", "v_i", "u_i", "x_i", "x_f", "y_i", "u_f")}
+    predicted = np.asarray(jax.vmap(rod.rod_velocity)(r["lam"], r["v_i"], r["u_i"], r["x_i"], r["x_f"], r["y_i"]))
+    return np.abs(predicted - r["u_f"]) / r["u_f"]
+
+
 def _rows(result, controller: str, speeds, cycles: int, settle: int) -> list[dict]:
     uf = np.asarray(result.records.u_f)
     rows = []
@@ -65,9 +75,11 @@ def _rows(result, controller: str, speeds, cycles: int, settle: int) -> list[dic
         ref = u_fd if speeds else (tail.mean() if tail.size else float("nan"))
         err = float(np.max(np.abs(tail - ref)) / ref) if tail.size else float("nan")
         status = st.name(int(result.status[j]))
+        rod_err = rod_prediction_error(result.records, j, settle, n) if speeds and n > settle else np.array([np.nan])
         rows.append(dict(controller=controller, u_fd=u_fd, ground=name, k=k, c=c, status=status, cycles=n,
                          mean_u_f=float(tail.mean()) if tail.size else float("nan"), max_rel_error=err,
-                         holds=bool(status == "completed" and n >= cycles and err < 0.05)))
+                         holds=bool(status == "completed" and n >= cycles and err < 0.05),
+                         rod_error_median=float(np.median(rod_err)), rod_error_max=float(np.max(rod_err))))
     return rows
 
 
@@ -103,6 +115,14 @@ def to_markdown(df: pd.DataFrame, seconds: float, cycles: int, settle: int, matc
     summary = df[df.controller == "afc"].groupby("u_fd").holds.agg(["sum", "count"])
     lines += ["| u_fd (m/s) | grounds where the AFC holds 5 % |", "|---|---|"]
     lines += [f"| {u:.2f} | {int(r['sum'])} / {int(r['count'])} |" for u, r in summary.iterrows()]
+    afc_rows = df[df.controller == "afc"]
+    lines += ["", "The rod model's one-cycle prediction of u_f (eq. 1 with the command's lambda, identified on the "
+              "cycle before, the measured start state and the measured x_f), relative error over the same cycles, "
+              "per ground: median of the per-ground medians "
+              f"{100 * afc_rows.rod_error_median.median():.1f} %, largest per-ground median "
+              f"{100 * afc_rows.rod_error_median.max():.1f} %, largest single cycle {100 * afc_rows.rod_error_max.max():.1f} %; "
+              f"grounds x speeds with a median below 5 %: {int((afc_rows.rod_error_median < 0.05).sum())} / {len(afc_rows)} "
+              "(columns rod_error_median, rod_error_max of the CSV)."]
     lines += ["", "| ground | k (N/m) | c (N*s/m) | fixed: status, cycles, mean u_f, drift |"
               + "".join(f" AFC u_fd={u:.2f}: status, cycles, err |" for u in sorted(df[df.controller == 'afc'].u_fd.unique())),
               "|---|---|---|---|" + "---|" * df[df.controller == "afc"].u_fd.nunique()]

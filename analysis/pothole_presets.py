@@ -1,0 +1,205 @@
+"""The pothole controllers side by side: the paper-faithful preset, the improved one and its ablations.
+
+    python -m analysis.pothole_presets --out docs/pothole-presets.md [--mc 256] [--grid] [--csv DIR]
+
+Three studies, each one batched call (docs/potholes.md sections 2-4 explain the controllers):
+
+1. **Fig. 5 ground** (k = 48e4 N/m, c = 100 N*s/m, one pothole at span step 6), whole strategy (both
+   substrategies), widths 0.19-0.31 m, u_fd = 0.45, 0.6 and 0.75 m/s, 20 cycles: the presets "paper" and
+   "improved" and the improved preset with one departure switched back to the paper's reading (ablation).
+2. **Table 3 x 4 grid** (``--grid``): the 25 grounds x the 9 Fig. 5 widths (0.19-0.27 m) at u_fd = 0.45 m/s,
+   improved preset, whole strategy, step length only and velocity only.
+3. **Monte Carlo** (``--mc N``): N random series from ``afcjax.terrain_gen`` (45 steps, 4-8 potholes of
+   0.19-0.25 m, k log-uniform on [3e4, 6.9e5] N/m and c on [35, 5.12e4] N*s/m, i.e. Tables 2-4's full
+   ranges), improved and paper presets at u_fd = 0.45 m/s: completion rate with its Wilson 95 % interval.
+
+Writes a markdown report (``--out``) and, with ``--csv DIR``, one CSV per study. Progress goes to stderr.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+import numpy as np
+import pandas as pd
+
+from afcjax import scenario, tables, terrain_gen
+from afcjax import status as st
+from afcjax.afc import AFCParams
+from afcjax.batch import simulate_batch, stack
+from afcjax.params import RobotParams
+from afcjax.strategy import VARIANTS, PotholeStrategy, pothole_gait, preset_params
+from afcjax.walk import WalkParams
+from analysis.stats import wilson_interval
+
+SPEEDS = (0.45, 0.6, 0.75)  # m/s
+WIDE = tuple(round(0.19 + 0.01 * i, 2) for i in range(13))  # m, 0.19 ... 0.31
+FIG5 = WIDE[:9]  # 0.19 ... 0.27
+POTHOLE_SPEED = 0.45  # m/s, u_fd of the grid and the Monte Carlo (as ``afcjax reproduce``)
+MC_DIST = terrain_gen.TerrainDistribution(stiffness=(3e4, 6.9e5), damping=(35.0, 5.12e4))
+# The improved preset with one departure put back to the paper's reading (field overrides; the gait switch
+# is handled by ``_gait_preset``): name -> overrides
+ABLATIONS = {
+    "improved": {},
+    "lambda on every cycle": dict(hold_lambda=0.0),
+    "no realignment": dict(realign=0.0),
+    "eq. 6 unbounded": dict(velocity_cap=10.0),
+    "AFC's x_fc floor (0.03 m)": dict(brake_x_min=0.03),
+    "span x_fc <= 0.16 m": dict(span_x_max=0.16),
+    "give up after 3 no-root cycles": dict(give_up=1.0),
+    "fixed L_Sd = 0.18 m": dict(),
+    "+ vault guard (0.2 m/s)": dict(vault_guard=1.0),
+}
+
+
+def _log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def _walk(terrain, u_fd: float, preset: str, step_on: float = 1.0, velocity_on: float = 1.0, gait_preset=None,
+          **overrides) -> WalkParams:
+    policy = preset_params(preset, AFCParams(desired_speed=u_fd), step_length_control=step_on,
+                           velocity_control=velocity_on, **overrides)
+    return WalkParams(RobotParams(), terrain, pothole_gait(u_fd, gait_preset or preset), policy).validate()
+
+
+def _placement(u_fd: float, preset: str, anchor: str = "landing") -> scenario.Placement:
+    return scenario.Placement.for_robot(gait=pothole_gait(u_fd, preset), anchor=anchor)
+
+
+def _gait_preset(name: str) -> str:
+    return "paper" if name == "fixed L_Sd = 0.18 m" else "improved"
+
+
+def run(cases, cycles: int, label: str) -> pd.DataFrame:
+    """Simulate (label dict, WalkParams) cases in one batch: one row per walk (labels, status, cycles,
+    fall cycle (1-based), no-root cycles)."""
+    t0 = time.time()
+    _log(f"{label}: {len(cases)} walks x {cycles} cycles in one batch ...")
+    r = simulate_batch(stack([p for _, p in cases]), PotholeStrategy(), max_cycles=cycles,
+                       max_time=0.6 * cycles + 2.0)
+    status, done = np.asarray(r.status), np.asarray(r.cycles)
+    no_root = np.asarray(r.records.no_root).sum(axis=1)
+    _log(f"{label}: {time.time() - t0:.0f} s")
+    rows = []
+    for j, (lab, _) in enumerate(cases):
+        ok = int(status[j]) == st.COMPLETED
+        rows.append(dict(lab, status=st.name(int(status[j])), completed=ok, cycles=int(done[j]),
+                         fall_cycle=np.nan if ok else int(done[j]) + 1, no_root_cycles=int(no_root[j])))
+    return pd.DataFrame(rows)
+
+
+def fig5_study() -> pd.DataFrame:
+    cases = []
+    for u in SPEEDS:
+        for width in WIDE:
+            paper = scenario.fig5(width, placement=_placement(u, "paper")).terrain
+            cases.append((dict(controller="paper", u_fd=u, width=width), _walk(paper, u, "paper")))
+            for name, overrides in ABLATIONS.items():
+                gp = _gait_preset(name)
+                terrain = scenario.fig5(width, placement=_placement(u, gp)).terrain
+                cases.append((dict(controller=name, u_fd=u, width=width),
+                              _walk(terrain, u, "improved", gait_preset=gp, **overrides)))
+    return run(cases, 20, "Fig. 5 ground, presets and ablations")
+
+
+def grid_study() -> pd.DataFrame:
+    k_values = tables.interpret(3)["stiffness"].to_numpy()
+    c_values = tables.interpret(4)["damping"].to_numpy()
+    cases = []
+    for variant in ("both", "step length", "velocity"):
+        step_on, velocity_on = VARIANTS[variant]
+        placement = _placement(POTHOLE_SPEED, "improved", "landing" if step_on else "takeoff")
+        for k in k_values:
+            for c in c_values:
+                for width in FIG5:
+                    terrain = scenario.fig5(width, placement=placement, stiffness=float(k), damping=float(c)).terrain
+                    cases.append((dict(variant=variant, k=float(k), c=float(c), width=width),
+                                  _walk(terrain, POTHOLE_SPEED, "improved", step_on, velocity_on)))
+    return run(cases, 20, "Table 3 x 4 grid x widths")
+
+
+def mc_study(n: int, seed0: int = 20261214) -> pd.DataFrame:
+    cases = []
+    for preset in ("improved", "paper"):
+        placement = _placement(POTHOLE_SPEED, preset)
+        for seed in range(seed0, seed0 + n):
+            sc = terrain_gen.random_scenario(seed, MC_DIST, placement=placement)
+            widths = np.asarray(sc.pothole_width)
+            count = int((np.asarray(sc.pothole_step) != scenario.NO_POTHOLE).sum())
+            cases.append((dict(controller=preset, seed=seed, potholes=count, widest=float(widths.max())),
+                          _walk(sc.terrain, POTHOLE_SPEED, preset)))
+    return run(cases, MC_DIST.last_step + 8, f"Monte Carlo, {n} series x 2 presets")
+
+
+def _cell(row) -> str:
+    return "." if row.completed else f"{row.status[:5]} {int(row.fall_cycle)}"
+
+
+def report(fig5: pd.DataFrame, grid: pd.DataFrame | None, mc: pd.DataFrame | None, command: str) -> str:
+    lines = ["# Pothole controllers: paper-faithful, improved, ablations", "",
+             f"Generated by `{command}` (analysis/pothole_presets.py). Cells: `.` = walked all cycles, else the "
+             "status and the 1-based cycle it fell in (the span cycle is 6). Controllers: docs/potholes.md section 2.",
+             "", "## 1. Fig. 5 ground, whole strategy, widths 0.19-0.31 m", ""]
+    for u in SPEEDS:
+        sub = fig5[fig5.u_fd == u]
+        lines += [f"u_fd = {u} m/s:", "", "| controller | " + " | ".join(f"{w:.2f}" for w in WIDE) + " | walks |",
+                  "|---|" + "---|" * (len(WIDE) + 1)]
+        for name in ["paper"] + list(ABLATIONS):
+            rows = sub[sub.controller == name].sort_values("width")
+            lines.append(f"| {name} | " + " | ".join(_cell(r) for r in rows.itertuples())
+                         + f" | {int(rows.completed.sum())}/{len(rows)} |")
+        lines.append("")
+    totals = fig5.groupby("controller").completed.agg(["sum", "count"])
+    lines += ["Totals over the three speeds (39 walks each): " + ", ".join(
+        f"{name} {int(totals.loc[name, 'sum'])}" for name in ["paper"] + list(ABLATIONS)) + ".", ""]
+    if grid is not None:
+        lines += ["## 2. Table 3 x 4 grounds x widths 0.19-0.27 m (u_fd = 0.45 m/s, improved preset)", "",
+                  "| variant | walks | share |", "|---|---|---|"]
+        for variant, sub in grid.groupby("variant", sort=False):
+            lines.append(f"| {variant} | {int(sub.completed.sum())}/{len(sub)} | {sub.completed.mean():.1%} |")
+        both = grid[grid.variant == "both"]
+        lines += ["", "Whole strategy, walks per width: " + ", ".join(
+            f"{w:.2f}: {int(s.completed.sum())}/{len(s)}" for w, s in both.groupby("width")) + ".", ""]
+    if mc is not None:
+        lines += [f"## 3. Monte Carlo: random series (45 steps, 4-8 potholes of 0.19-0.25 m, k on [3e4, 6.9e5] N/m, "
+                  "c on [35, 5.12e4] N*s/m, log-uniform), u_fd = 0.45 m/s", "",
+                  "| controller | completed | P | Wilson 95 % | no-root cycles (mean) |", "|---|---|---|---|---|"]
+        for name, sub in mc.groupby("controller", sort=False):
+            k, n = int(sub.completed.sum()), len(sub)
+            lo, hi = wilson_interval(k, n)
+            lines.append(f"| {name} | {k}/{n} | {k / n:.3f} | {lo:.3f}-{hi:.3f} | {sub.no_root_cycles.mean():.2f} |")
+        imp = mc[mc.controller == "improved"]
+        lines += ["", "Improved preset, completion by number of potholes: " + ", ".join(
+            f"{c}: {int(s.completed.sum())}/{len(s)}" for c, s in imp.groupby("potholes")) + "; how the others "
+            "fell: " + ", ".join(f"{k} {v}" for k, v in imp[~imp.completed].status.value_counts().items()) + ".", ""]
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--out", required=True, help="markdown report")
+    parser.add_argument("--csv", default=None, help="folder for the per-walk CSV tables")
+    parser.add_argument("--grid", action="store_true", help="also the Table 3 x 4 x widths study (675 walks)")
+    parser.add_argument("--mc", type=int, default=0, help="also N random series per preset (0: skip)")
+    args = parser.parse_args(argv)
+    fig5 = fig5_study()
+    grid = grid_study() if args.grid else None
+    mc = mc_study(args.mc) if args.mc else None
+    command = "python -m analysis.pothole_presets " + " ".join(argv if argv is not None else sys.argv[1:])
+    text = report(fig5, grid, mc, command)
+    with open(args.out, "w") as fh:
+        fh.write(text + "\n")
+    if args.csv:
+        os.makedirs(args.csv, exist_ok=True)
+        for name, table in (("fig5", fig5), ("grid", grid), ("mc", mc)):
+            if table is not None:
+                table.to_csv(os.path.join(args.csv, f"pothole_presets_{name}.csv"), index=False)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
