@@ -163,7 +163,9 @@ def pothole_gait(desired_speed, name: str = "improved", gait: GaitParams = GaitP
     if name == "paper":
         return gait
     plan = AFCParams(desired_speed=desired_speed, step_length_min=float(gait.step_length))
-    L = float(afc_step_length(gait, plan))
+    L = round(float(afc_step_length(gait, plan)), 6)  # to the micrometre: the float32 rule, exact plan values
+    if L == float(gait.step_length):
+        return gait
     return gait.replace(step_length=L, final_com_x=float(gait.final_com_x) * L / float(gait.step_length))
 
 

@@ -6,7 +6,7 @@ import pytest
 
 import afcjax
 from afcjax import gait as gaitlib
-from afcjax import walk as walklib
+from afcjax.walk import init_carry
 from afcjax.policy import FixedGait
 
 
@@ -22,7 +22,8 @@ def test_profiles_have_zero_rate_and_curvature_at_the_ends(s, side):
         for f, value in ((gaitlib.minimum_jerk, s), (gaitlib.swing_height, 0.0)):
             v, d1, d2 = _derivatives(f, jnp.float64(s + side))
             assert v == pytest.approx(value, abs=1e-10)
-            assert abs(d1) < 1e-6 and abs(d2) < 0.05  # O(side) and O(side): no jump across s
+            # rate O(side^2) (<= 192 side^2 for the height), curvature O(side): both -> 0, no jump across s
+            assert abs(d1) < 1e-5 and abs(d2) < 0.05
 
 
 def test_height_peaks_at_the_clearance_and_keeps_descending_after_touchdown_phase():
@@ -37,7 +38,7 @@ def test_torque_at_the_first_state_is_the_same_traced_and_concrete():
     concrete; with C^2 profiles both agree."""
     with afcjax.float64():
         params = afcjax.WalkParams(afcjax.RobotParams(), afcjax.flat_ground(48e4, 100.0), afcjax.GaitParams())
-        carry = walklib.init_carry(params, FixedGait(), 4)
+        carry = init_carry(params, FixedGait(), 4)
         torques = lambda p: gaitlib.joint_torques(p.robot, p.gait, carry.phase, carry.q, carry.qd)
         traced = np.asarray(jax.jit(torques)(params))
         with jax.disable_jit():
