@@ -78,7 +78,8 @@ def _add_walk(sub) -> None:
                    "only), both, or none (span steps only); needs potholes given as W@P or a --terrain preset")
     c.add_argument("--preset", choices=("improved", "paper"), default="improved",
                    help="with --strategy: the improved pothole controller (default) or the paper-faithful reading "
-                   "(docs/potholes.md section 2)")
+                   "(docs/potholes.md section 2); the walk keeps --step-length as the plan step L_Sd at every "
+                   "u_fd (afcjax reproduce scales it with the improved preset)")
     a = p.add_argument_group("gait (nominal; the AFC starts from it)")
     a.add_argument("--step-length", type=float, default=0.18, help="step length L_S (m), default 0.18; with --controller afc the step at u_fd = 0.6 m/s, "
                    "scaled by u_fd / 0.6 (afcjax.afc.step_length)")

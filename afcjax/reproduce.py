@@ -90,32 +90,37 @@ def _write_text(path: str, text: str) -> None:
     atomic_write(path, write)
 
 
-def _placement(preset: str, afc: AFCParams, anchor: str, margin: float = 0.01) -> scenario.Placement:
-    """Pothole placement on the plan of ``preset``'s gait at the AFC's nominal u_fd."""
-    gait = pothole_gait(float(np.asarray(afc.desired_speed)), preset)
-    return scenario.Placement.for_robot(gait=gait, anchor=anchor, margin=margin)
+def pothole_placement(u_fd: float, preset: str, anchor: str, margin: float = 0.01) -> scenario.Placement:
+    """Pothole placement (``scenario.Placement``) on the plan step of ``preset``'s gait at u_fd (m/s)."""
+    return scenario.Placement.for_robot(gait=pothole_gait(u_fd, preset), anchor=anchor, margin=margin)
 
 
-def _strategy_walk(terrain, step_on: float, velocity_on: float, afc: AFCParams, preset: str) -> WalkParams:
-    policy = preset_params(preset, afc, step_length_control=step_on, velocity_control=velocity_on)
-    gait = pothole_gait(float(np.asarray(afc.desired_speed)), preset)
+def strategy_walk(terrain, afc: AFCParams, preset: str, step_on: float = 1.0, velocity_on: float = 1.0, *,
+                  gait_preset: str | None = None, **overrides) -> WalkParams:
+    """Validated ``WalkParams`` of a pothole walk: the ``preset`` strategy over ``afc`` with the substrategy
+    switches, ``overrides`` of its fields, and the gait of ``gait_preset`` (default: ``preset``; the gait
+    must match the placement the terrain was built with, ``pothole_placement``)."""
+    policy = preset_params(preset, afc, step_length_control=step_on, velocity_control=velocity_on, **overrides)
+    gait = pothole_gait(float(np.asarray(afc.desired_speed)), gait_preset or preset)
     return WalkParams(RobotParams(), terrain, gait, policy).validate()
+
+
+def _placement(preset: str, afc: AFCParams, anchor: str, margin: float = 0.01) -> scenario.Placement:
+    return pothole_placement(float(np.asarray(afc.desired_speed)), preset, anchor, margin)
 
 
 # ----------------------------------------------------------------------------------------------- Fig. 5
 
 
-def fig5_cases(widths: Sequence[float] = FIG5_WIDTHS, afc: AFCParams = POTHOLE_AFC, preset: str = "improved",
-               variants: Sequence[str] = tuple(VARIANTS)):
+def fig5_cases(widths: Sequence[float] = FIG5_WIDTHS, afc: AFCParams = POTHOLE_AFC, preset: str = "improved"):
     """(label, WalkParams) for every variant x width of Fig. 5 with the ``preset`` controller."""
     cases = []
-    for variant in variants:
-        step_on, velocity_on = VARIANTS[variant]
+    for variant, (step_on, velocity_on) in VARIANTS.items():
         placement = _placement(preset, afc, "landing" if step_on else "takeoff")
         for width in widths:
             terrain = scenario.fig5(width, placement=placement).terrain
             cases.append((dict(preset=preset, variant=variant, width=width),
-                          _strategy_walk(terrain, step_on, velocity_on, afc, preset)))
+                          strategy_walk(terrain, afc, preset, step_on, velocity_on)))
     return cases
 
 
@@ -182,7 +187,7 @@ def fig6_cases(afc: AFCParams = POTHOLE_AFC, damping_unit: str = "printed", pres
         for controller, anchor, on in (("with", "landing", 1.0), ("without", "takeoff", 0.0)):
             sc = scenario.preset(name, damping_unit=damping_unit, placement=_placement(preset, afc, anchor))
             cases[controller].append((dict(preset=preset, tables=name, controller=controller, stop=int(sc.stop)),
-                                      _strategy_walk(sc.terrain, on, on, afc, preset)))
+                                      strategy_walk(sc.terrain, afc, preset, on, on)))
     return cases
 
 
@@ -228,7 +233,7 @@ def kappa_cases(kappa: float = KAPPA, afc: AFCParams = POTHOLE_AFC, margin: floa
             placement = _placement(preset, afc, "landing" if on else "takeoff", margin)
             sc = scenario.flat_with_potholes([KAPPA_STEP], [width], stiffness=k, damping=c, placement=placement)
             cases.append((dict(preset=preset, material=material, variant=variant, width=round(width, 4)),
-                          _strategy_walk(sc.terrain, on, on, afc, preset)))
+                          strategy_walk(sc.terrain, afc, preset, on, on)))
     return cases
 
 

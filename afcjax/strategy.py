@@ -31,11 +31,17 @@ Per cycle n, with X the stance foot's x at the start of the cycle (m):
 - desired-velocity substrategy on (eq. 6, AFC base only): u_fd(i+1) =
   u_fd(i+2) = u_f(i), the measured end velocity of the span cycle, and
   u_fd(i+3) = (u_f(i+2) + u_fd) / 2; the nominal u_fd otherwise;
-- every other cycle: nominal L_Sd, and the base policy's x_fc and u_fd;
+- every other cycle: nominal L_Sd (with ``realign``, the step to the planned
+  foothold (n + 1) L_Sd), and the base policy's x_fc and u_fd;
 - with ``hold_lambda`` = 1, lambda is not identified on an adjustment or span
   cycle (a different gait, not the ground's dissipation): the AFC keeps the
-  last lambda and eq. (2) resumes on the recovery cycle. Default 0: eq. (2)
-  on every cycle, as the paper writes it.
+  last lambda and eq. (2) resumes on the recovery cycle.
+
+The field defaults of ``StrategyParams`` are the improved controller
+(``hold_lambda``, ``realign``, ``brake_x_min``, ``span_x_max``, ``velocity_cap``,
+``give_up``); ``StrategyParams.paper`` is the paper-faithful reading (eq. (2)
+on every cycle, L_Sd from wherever the foot is, eq. (6) as printed, the AFC's
+x_fc range and give-up rule). docs/potholes.md section 2 compares them.
 
 A pothole at span step 2 has its adjustment cycle at cycle 0, whose command
 is the nominal start; the step-length substrategy cannot act on it.

@@ -29,9 +29,8 @@ from afcjax import scenario, tables, terrain_gen
 from afcjax import status as st
 from afcjax.afc import AFCParams
 from afcjax.batch import simulate_batch, stack
-from afcjax.params import RobotParams
-from afcjax.strategy import VARIANTS, PotholeStrategy, pothole_gait, preset_params
-from afcjax.walk import WalkParams
+from afcjax.reproduce import pothole_placement, strategy_walk
+from afcjax.strategy import VARIANTS, PotholeStrategy
 from analysis.stats import wilson_interval
 
 SPEEDS = (0.45, 0.6, 0.75)  # m/s
@@ -39,38 +38,24 @@ WIDE = tuple(round(0.19 + 0.01 * i, 2) for i in range(13))  # m, 0.19 ... 0.31
 FIG5 = WIDE[:9]  # 0.19 ... 0.27
 POTHOLE_SPEED = 0.45  # m/s, u_fd of the grid and the Monte Carlo (as ``afcjax reproduce``)
 MC_DIST = terrain_gen.TerrainDistribution(stiffness=(3e4, 6.9e5), damping=(35.0, 5.12e4))
-# The improved preset with one departure put back to the paper's reading (field overrides; the gait switch
-# is handled by ``_gait_preset``): name -> overrides
+MC_CYCLES = MC_DIST.last_step + 8  # the series' potholes lie up to step 37; the walk goes 8 steps beyond
+# The improved preset with one departure put back to the paper's reading:
+# name -> (field overrides, preset whose gait and placement the walks use)
 ABLATIONS = {
-    "improved": {},
-    "lambda on every cycle": dict(hold_lambda=0.0),
-    "no realignment": dict(realign=0.0),
-    "eq. 6 unbounded": dict(velocity_cap=10.0),
-    "AFC's x_fc floor (0.03 m)": dict(brake_x_min=0.03),
-    "span x_fc <= 0.16 m": dict(span_x_max=0.16),
-    "give up after 3 no-root cycles": dict(give_up=1.0),
-    "fixed L_Sd = 0.18 m": dict(),
-    "+ vault guard (0.2 m/s)": dict(vault_guard=1.0),
+    "improved": ({}, "improved"),
+    "lambda on every cycle": (dict(hold_lambda=0.0), "improved"),
+    "no realignment": (dict(realign=0.0), "improved"),
+    "eq. 6 unbounded": (dict(velocity_cap=10.0), "improved"),
+    "AFC's x_fc floor (0.03 m)": (dict(brake_x_min=0.03), "improved"),
+    "span x_fc <= 0.16 m": (dict(span_x_max=0.16), "improved"),
+    "give up after 3 no-root cycles": (dict(give_up=1.0), "improved"),
+    "fixed L_Sd = 0.18 m": ({}, "paper"),
+    "+ vault guard (0.2 m/s)": (dict(vault_guard=1.0), "improved"),
 }
 
 
 def _log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
-
-
-def _walk(terrain, u_fd: float, preset: str, step_on: float = 1.0, velocity_on: float = 1.0, gait_preset=None,
-          **overrides) -> WalkParams:
-    policy = preset_params(preset, AFCParams(desired_speed=u_fd), step_length_control=step_on,
-                           velocity_control=velocity_on, **overrides)
-    return WalkParams(RobotParams(), terrain, pothole_gait(u_fd, gait_preset or preset), policy).validate()
-
-
-def _placement(u_fd: float, preset: str, anchor: str = "landing") -> scenario.Placement:
-    return scenario.Placement.for_robot(gait=pothole_gait(u_fd, preset), anchor=anchor)
-
-
-def _gait_preset(name: str) -> str:
-    return "paper" if name == "fixed L_Sd = 0.18 m" else "improved"
 
 
 def run(cases, cycles: int, label: str) -> pd.DataFrame:
@@ -94,44 +79,46 @@ def run(cases, cycles: int, label: str) -> pd.DataFrame:
 def fig5_study() -> pd.DataFrame:
     cases = []
     for u in SPEEDS:
+        afc = AFCParams(desired_speed=u)
         for width in WIDE:
-            paper = scenario.fig5(width, placement=_placement(u, "paper")).terrain
-            cases.append((dict(controller="paper", u_fd=u, width=width), _walk(paper, u, "paper")))
-            for name, overrides in ABLATIONS.items():
-                gp = _gait_preset(name)
-                terrain = scenario.fig5(width, placement=_placement(u, gp)).terrain
+            paper = scenario.fig5(width, placement=pothole_placement(u, "paper", "landing")).terrain
+            cases.append((dict(controller="paper", u_fd=u, width=width), strategy_walk(paper, afc, "paper")))
+            for name, (overrides, gait_preset) in ABLATIONS.items():
+                terrain = scenario.fig5(width, placement=pothole_placement(u, gait_preset, "landing")).terrain
                 cases.append((dict(controller=name, u_fd=u, width=width),
-                              _walk(terrain, u, "improved", gait_preset=gp, **overrides)))
+                              strategy_walk(terrain, afc, "improved", gait_preset=gait_preset, **overrides)))
     return run(cases, 20, "Fig. 5 ground, presets and ablations")
 
 
 def grid_study() -> pd.DataFrame:
     k_values = tables.interpret(3)["stiffness"].to_numpy()
     c_values = tables.interpret(4)["damping"].to_numpy()
+    afc = AFCParams(desired_speed=POTHOLE_SPEED)
     cases = []
     for variant in ("both", "step length", "velocity"):
         step_on, velocity_on = VARIANTS[variant]
-        placement = _placement(POTHOLE_SPEED, "improved", "landing" if step_on else "takeoff")
+        placement = pothole_placement(POTHOLE_SPEED, "improved", "landing" if step_on else "takeoff")
         for k in k_values:
             for c in c_values:
                 for width in FIG5:
                     terrain = scenario.fig5(width, placement=placement, stiffness=float(k), damping=float(c)).terrain
                     cases.append((dict(variant=variant, k=float(k), c=float(c), width=width),
-                                  _walk(terrain, POTHOLE_SPEED, "improved", step_on, velocity_on)))
+                                  strategy_walk(terrain, afc, "improved", step_on, velocity_on)))
     return run(cases, 20, "Table 3 x 4 grid x widths")
 
 
 def mc_study(n: int, seed0: int = 20261214) -> pd.DataFrame:
+    afc = AFCParams(desired_speed=POTHOLE_SPEED)
     cases = []
     for preset in ("improved", "paper"):
-        placement = _placement(POTHOLE_SPEED, preset)
+        placement = pothole_placement(POTHOLE_SPEED, preset, "landing")
         for seed in range(seed0, seed0 + n):
             sc = terrain_gen.random_scenario(seed, MC_DIST, placement=placement)
             widths = np.asarray(sc.pothole_width)
             count = int((np.asarray(sc.pothole_step) != scenario.NO_POTHOLE).sum())
             cases.append((dict(controller=preset, seed=seed, potholes=count, widest=float(widths.max())),
-                          _walk(sc.terrain, POTHOLE_SPEED, preset)))
-    return run(cases, MC_DIST.last_step + 8, f"Monte Carlo, {n} series x 2 presets")
+                          strategy_walk(sc.terrain, afc, preset)))
+    return run(cases, MC_CYCLES, f"Monte Carlo, {n} series x 2 presets")
 
 
 def _cell(row) -> str:
@@ -164,8 +151,10 @@ def report(fig5: pd.DataFrame, grid: pd.DataFrame | None, mc: pd.DataFrame | Non
         lines += ["", "Whole strategy, walks per width: " + ", ".join(
             f"{w:.2f}: {int(s.completed.sum())}/{len(s)}" for w, s in both.groupby("width")) + ".", ""]
     if mc is not None:
-        lines += [f"## 3. Monte Carlo: random series (45 steps, 4-8 potholes of 0.19-0.25 m, k on [3e4, 6.9e5] N/m, "
-                  "c on [35, 5.12e4] N*s/m, log-uniform), u_fd = 0.45 m/s", "",
+        d = MC_DIST
+        lines += [f"## 3. Monte Carlo: random series ({MC_CYCLES} steps, {d.n_potholes[0]}-{d.n_potholes[1]} potholes "
+                  f"of {d.width[0]:g}-{d.width[1]:g} m, k on [{d.stiffness[0]:g}, {d.stiffness[1]:g}] N/m, c on "
+                  f"[{d.damping[0]:g}, {d.damping[1]:g}] N*s/m, log-uniform), u_fd = {POTHOLE_SPEED} m/s", "",
                   "| controller | completed | P | Wilson 95 % | no-root cycles (mean) |", "|---|---|---|---|---|"]
         for name, sub in mc.groupby("controller", sort=False):
             k, n = int(sub.completed.sum()), len(sub)
