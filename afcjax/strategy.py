@@ -33,13 +33,19 @@ Per cycle n, with X the stance foot's x at the start of the cycle (m):
   u_fd(i+3) = (u_f(i+2) + u_fd) / 2; the nominal u_fd otherwise;
 - every other cycle: nominal L_Sd (with ``realign``, the step to the planned
   foothold (n + 1) L_Sd), and the base policy's x_fc and u_fd;
+- adjustment cycle, ``adjust_com_fraction`` < 1: x_fc at most that fraction of its step, so the
+  span cycle starts with the CoM behind the take-off foot and its long swing has time;
+- ``crossing`` = 1: from ``slow_before`` cycles before a span cycle to ``slow_after`` cycles after
+  it, u_fd is at most ``crossing_speed`` (the LIP walk on the plan step that passes its feet at
+  ``vault_speed``): faster walks slow down to cross;
+- ``vault_guard`` = 1: x_fc at least ``vault_floor`` (the cycle after the next one passes its foot);
 - with ``hold_lambda`` = 1, lambda is not identified on an adjustment or span
   cycle (a different gait, not the ground's dissipation): the AFC keeps the
   last lambda and eq. (2) resumes on the recovery cycle.
 
 The field defaults of ``StrategyParams`` are the improved controller
 (``hold_lambda``, ``realign``, ``brake_x_min``, ``span_x_max``, ``velocity_cap``,
-``give_up``); ``StrategyParams.paper`` is the paper-faithful reading (eq. (2)
+``give_up``, ``adjust_com_fraction``, ``vault_guard``, ``crossing``); ``StrategyParams.paper`` is the paper-faithful reading (eq. (2)
 on every cycle, L_Sd from wherever the foot is, eq. (6) as printed, the AFC's
 x_fc range and give-up rule). docs/potholes.md section 2 compares them.
 
@@ -76,12 +82,16 @@ class StrategyParams:
     span_landing: how far past the far edge the span step aims (m); more than ``margin`` because
     the swing foot lags its target and must not come down inside the pothole.
     span_com_fraction: least x_fc in the span cycle, as a fraction of the span (dimensionless).
+    adjust_com_fraction: largest x_fc in the adjustment cycle, as a fraction of its step (dimensionless;
+    >= 1 leaves the AFC's bound): a lower x_fc starts the span cycle with the CoM further behind the
+    take-off foot, so the span's long swing has more CoM travel, and time, to cover its distance.
     hold_lambda: 1.0 = keep the last lambda through adjustment and span cycles, 0.0 = identify it on
     every cycle (the paper).
     vault_guard: 1.0 = bound x_fc from below so that the cycle after the next one can carry the CoM over
     its foot (``vault_floor``: the inverted-pendulum energy bound, two cycles ahead), 0.0 = off (the
     paper's one-cycle law).
-    vault_speed: the least CoM speed over the foot (m/s) the bound keeps in that cycle.
+    vault_speed: the least CoM speed over the foot (m/s) that the bound keeps in that cycle and that the
+    crossing speed is computed for.
     loss_rate: weight (0-1] of the newest normal cycle in the running estimate of the per-cycle
     orbital-energy loss that the bound uses (dimensionless).
     realign: 1.0 = a normal cycle steps to its planned foothold (n + 1) L_Sd (``gait.step_length``),
@@ -90,9 +100,14 @@ class StrategyParams:
     realign_limit: largest change (m) of a realigning step from L_Sd.
     span_x_max: largest x_fc (m) of a span cycle (the AFC's final_x_max bounds every other cycle);
     a wide span needs the CoM about half-way over it, beyond final_x_max.
-    velocity_cap: eq. (6) raises u_fd after a span to at most the nominal u_fd plus this (m/s).
+    velocity_cap: eq. (6) raises u_fd after a span to at most the nominal u_fd plus this (m/s; 0 = eq. (6)
+    can only lower u_fd, when the span ends slower than the nominal u_fd).
     brake_x_min: least commanded x_fc (m) of every other cycle, instead of the AFC's final_x_min: a
     shorter x_fc brakes harder but starts the next cycle further behind its foot.
+    crossing: 1.0 = near a pothole, from ``slow_before`` cycles before its span cycle to ``slow_after``
+    cycles after it, u_fd is at most the crossing speed ``crossing_speed`` (the slowest walk on the plan
+    step that passes over its feet at ``vault_speed``), so a faster walk slows down to cross; 0.0 = off.
+    slow_before, slow_after: cycles (counts, compared with the cycle index).
     give_up: 1.0 = end the walk with POLICY_FAILURE after ``afc.max_unreachable`` cycles in a row
     without a real x_fc (the AFC's rule); 0.0 = never: such a cycle takes the nearest feasible x_fc
     (``Command.no_root``) and the walk ends only when the robot physically falls.
@@ -107,42 +122,51 @@ class StrategyParams:
     margin: Any = 0.01
     span_landing: Any = 0.03
     span_com_fraction: Any = 0.5
+    adjust_com_fraction: Any = 0.6
     hold_lambda: Any = 1.0
-    vault_guard: Any = 0.0
-    vault_speed: Any = 0.2
+    vault_guard: Any = 1.0
+    vault_speed: Any = 0.3
     loss_rate: Any = 0.5
     realign: Any = 1.0
     realign_limit: Any = 0.05
     span_x_max: Any = 0.22
-    velocity_cap: Any = 0.1
+    velocity_cap: Any = 0.0
     brake_x_min: Any = 0.07
     give_up: Any = 0.0
+    crossing: Any = 1.0
+    slow_before: Any = 3.0
+    slow_after: Any = 4.0
 
     @classmethod
     def paper(cls, afc: AFCParams = AFCParams(), **overrides) -> "StrategyParams":
         """The paper-faithful reading: lambda identified on every cycle, the one-cycle law (no vault
         guard), nominal L_Sd from wherever the foot is, eq. (6) unbounded, the AFC's own x_fc range
-        (span cycles too) and its give-up rule. Keywords override fields."""
+        (span and adjustment cycles too), its give-up rule and no slow-down to cross. Keywords override fields."""
         fields = dict(hold_lambda=0.0, vault_guard=0.0, realign=0.0, span_x_max=afc.final_x_max,
-                      velocity_cap=10.0, brake_x_min=afc.final_x_min, give_up=1.0)
+                      velocity_cap=10.0, brake_x_min=afc.final_x_min, give_up=1.0, adjust_com_fraction=10.0,
+                      crossing=0.0)
         fields.update(overrides)
         return cls(afc, **fields)
 
     def validate(self) -> "StrategyParams":
         self.afc.validate()
-        for name in ("step_length_control", "velocity_control", "hold_lambda", "vault_guard", "realign", "give_up"):
+        for name in ("step_length_control", "velocity_control", "hold_lambda", "vault_guard", "realign", "give_up",
+                     "crossing"):
             value = getattr(self, name)
             if is_concrete(value) and not jnp.all((jnp.asarray(value) == 0) | (jnp.asarray(value) == 1)):
                 raise ParameterError(f"strategy.{name} must be 0 (off) or 1 (on); got {value}")
         check_range("strategy.margin", self.margin, 0.0, 0.1, unit="m", lo_open=True)
         check_range("strategy.span_landing", self.span_landing, 0.0, 0.1, unit="m", lo_open=True)
         check_range("strategy.span_com_fraction", self.span_com_fraction, 0.0, 1.0)
+        check_range("strategy.adjust_com_fraction", self.adjust_com_fraction, 0.0, 10.0, lo_open=True)
         check_range("strategy.vault_speed", self.vault_speed, 0.0, 2.0, unit="m/s")
         check_range("strategy.loss_rate", self.loss_rate, 0.0, 1.0, lo_open=True)
         check_range("strategy.realign_limit", self.realign_limit, 0.0, 0.1, unit="m")
         check_range("strategy.span_x_max", self.span_x_max, 0.0, 0.5, unit="m", lo_open=True)
         check_range("strategy.velocity_cap", self.velocity_cap, 0.0, 10.0, unit="m/s")
         check_range("strategy.brake_x_min", self.brake_x_min, 0.0, 0.5, unit="m")
+        check_range("strategy.slow_before", self.slow_before, 0.0, 10.0)
+        check_range("strategy.slow_after", self.slow_after, 0.0, 10.0)
         return self
 
 
@@ -196,6 +220,13 @@ def orbital_energy(u, x, y, g):
     speed sqrt of it there.
     """
     return u**2 - (g / y) * x**2
+
+
+def crossing_speed(step_length, height, vault_speed, g):
+    """Slowest end velocity u_f (m/s) of a symmetric LIP gait of step ``step_length`` (m) at CoM height ``height``
+    (m) whose CoM passes over each foot at ``vault_speed`` (m/s): u_f^2 = v^2 + (g / y) (L_S / 2)^2
+    (``orbital_energy`` at x = L_S / 2). 0.54 m/s for 0.18 m steps at 0.4 m with v = 0.3 m/s."""
+    return jnp.sqrt(vault_speed**2 + (g / height) * (0.5 * step_length) ** 2)
 
 
 def vault_floor(energy, loss, step_length, y, vault_speed, g):
@@ -266,6 +297,11 @@ class PotholeStrategy:
         on = p.velocity_control > 0.5
         desired = jnp.where(on & ((after == 1) | (after == 2)), span_speed,
                             jnp.where(on & (after == 3), 0.5 * (record.u_f + u_nominal), u_nominal))
+        # slowing down to cross: cycles to the next span cycle (>= 0) or since the last one
+        to_span = jnp.min(jnp.where(steps - 1 >= n, steps - 1 - n, 10**6))
+        near = (to_span <= p.slow_before) | (after <= p.slow_after)
+        slow = crossing_speed(nominal, gait.com_height, p.vault_speed, params.robot.gravity)
+        desired = jnp.where(near & (p.crossing > 0.5), jnp.minimum(desired, slow), desired)
 
         # the over-the-foot bound two cycles ahead, with the loss estimated on normal cycles only
         g = params.robot.gravity
@@ -276,12 +312,14 @@ class PotholeStrategy:
         vault = vault_floor(energy, loss, step_length, record.y_f, p.vault_speed, g)
         floor = jnp.where(p.vault_guard > 0.5, jnp.maximum(floor, vault), floor)
 
+        upper = jnp.where(is_span, p.span_x_max,
+                          jnp.where(is_adjustment, jnp.minimum(p.afc.final_x_max, p.adjust_com_fraction * step_length),
+                                    p.afc.final_x_max))
         if self.base == "afc":
             command, afc_state = self.afc.control(p.afc, state.afc, record, step_length, desired, floor,
                                                   hold_lambda=finished_was_special & (p.hold_lambda > 0.5),
                                                   g=g, give_up=p.give_up > 0.5,
-                                                  final_x_bounds=(p.brake_x_min,
-                                                                  jnp.where(is_span, p.span_x_max, p.afc.final_x_max)))
+                                                  final_x_bounds=(jnp.minimum(p.brake_x_min, upper), upper))
         else:
             command = Command(
                 step_length=step_length,

@@ -45,12 +45,15 @@ ABLATIONS = {
     "improved": ({}, "improved"),
     "lambda on every cycle": (dict(hold_lambda=0.0), "improved"),
     "no realignment": (dict(realign=0.0), "improved"),
+    "no vault guard": (dict(vault_guard=0.0), "improved"),
+    "adjustment x_fc unbounded": (dict(adjust_com_fraction=10.0), "improved"),
+    "no slow-down to cross": (dict(crossing=0.0), "improved"),
+    "eq. 6 boost + 0.1 m/s": (dict(velocity_cap=0.1), "improved"),
     "eq. 6 unbounded": (dict(velocity_cap=10.0), "improved"),
     "AFC's x_fc floor (0.03 m)": (dict(brake_x_min=0.03), "improved"),
     "span x_fc <= 0.16 m": (dict(span_x_max=0.16), "improved"),
     "give up after 3 no-root cycles": (dict(give_up=1.0), "improved"),
     "fixed L_Sd = 0.18 m": ({}, "paper"),
-    "+ vault guard (0.2 m/s)": (dict(vault_guard=1.0), "improved"),
 }
 
 
@@ -76,18 +79,24 @@ def run(cases, cycles: int, label: str) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def fig5_study() -> pd.DataFrame:
+def fig5_ground_cases(*controllers: str):
+    """(label, WalkParams) of the whole strategy on the Fig. 5 ground, widths 0.19-0.31 m x ``SPEEDS``, for each
+    named controller ("paper" or a key of ``ABLATIONS``; all of them when none is named)."""
     cases = []
     for u in SPEEDS:
         afc = AFCParams(desired_speed=u)
-        for width in WIDE:
-            paper = scenario.fig5(width, placement=pothole_placement(u, "paper", "landing")).terrain
-            cases.append((dict(controller="paper", u_fd=u, width=width), strategy_walk(paper, afc, "paper")))
-            for name, (overrides, gait_preset) in ABLATIONS.items():
+        for name in controllers or ("paper",) + tuple(ABLATIONS):
+            overrides, gait_preset = ABLATIONS.get(name, ({}, "paper"))
+            preset = "paper" if name == "paper" else "improved"
+            for width in WIDE:
                 terrain = scenario.fig5(width, placement=pothole_placement(u, gait_preset, "landing")).terrain
                 cases.append((dict(controller=name, u_fd=u, width=width),
-                              strategy_walk(terrain, afc, "improved", gait_preset=gait_preset, **overrides)))
-    return run(cases, 20, "Fig. 5 ground, presets and ablations")
+                              strategy_walk(terrain, afc, preset, gait_preset=gait_preset, **overrides)))
+    return cases
+
+
+def fig5_study() -> pd.DataFrame:
+    return run(fig5_ground_cases(), 20, "Fig. 5 ground, presets and ablations")
 
 
 def grid_study() -> pd.DataFrame:

@@ -6,26 +6,31 @@ import pytest
 import afcjax
 from afcjax import scenario
 from afcjax import status as st
-from afcjax.strategy import PotholeStrategy, StrategyParams, orbital_energy, pothole_gait, preset_params, vault_floor
+from afcjax.strategy import (PotholeStrategy, StrategyParams, crossing_speed, orbital_energy, pothole_gait,
+                             preset_params, vault_floor)
 
 WIDTH = 0.20  # m
 SPAN = scenario.FIG5_STEP  # span step P: the span cycle is P - 1 (0-based), the adjustment cycle P - 2
 U_FD = 0.45
 
 
-def _walk(step_on, velocity_on, preset="paper"):
+FAST = 0.6  # m/s: above the crossing speed of the 0.18 m plan step
+
+
+def _walk(step_on, velocity_on, preset="paper", u_fd=U_FD):
     anchor = "landing" if step_on else "takeoff"
     terrain = scenario.fig5(WIDTH, placement=scenario.Placement(anchor=anchor)).terrain
-    policy = preset_params(preset, afcjax.AFCParams(desired_speed=U_FD), step_length_control=step_on,
+    policy = preset_params(preset, afcjax.AFCParams(desired_speed=u_fd), step_length_control=step_on,
                            velocity_control=velocity_on)
-    return afcjax.WalkParams(afcjax.RobotParams(), terrain, pothole_gait(U_FD, preset), policy)
+    return afcjax.WalkParams(afcjax.RobotParams(), terrain, pothole_gait(u_fd, preset), policy)
 
 
 @pytest.fixture(scope="module")
 def result():
-    """Walks 0, 1: the paper preset with both substrategies and with none; 2: the improved preset, both.
-    One batch: the presets differ in leaves only."""
-    params = afcjax.stack([_walk(1.0, 1.0), _walk(0.0, 0.0), _walk(1.0, 1.0, "improved")])
+    """Walks 0, 1: the paper preset with both substrategies and with none; 2: the improved preset, both;
+    3: the improved preset at u_fd = FAST. One batch: the presets differ in leaves only."""
+    params = afcjax.stack([_walk(1.0, 1.0), _walk(0.0, 0.0), _walk(1.0, 1.0, "improved"),
+                           _walk(1.0, 1.0, "improved", FAST)])
     return afcjax.simulate_batch(params, PotholeStrategy(), max_cycles=12, max_time=8.0)
 
 
@@ -55,11 +60,36 @@ def test_improved_preset_realigns_and_bounds_eq6(result):
     np.testing.assert_allclose(lam[i + 1], lam[i - 1], rtol=1e-6)  # nor from the span cycle
 
 
+def test_improved_preset_bounds_the_adjustment_and_slows_down_to_cross(result):
+    """The adjustment cycle's x_fc is at most adjust_com_fraction of its step; at u_fd = FAST the walk aims at
+    the crossing speed from slow_before cycles before the span cycle to slow_after cycles after it, and at
+    FAST elsewhere; at U_FD (below the crossing speed) u_fd never exceeds U_FD but in eq. (6)'s i + 3."""
+    p = preset_params("improved")
+    L, x_fc = np.asarray(result.records.step_length[2]), np.asarray(result.records.x_fc[2])
+    assert x_fc[SPAN - 2] <= float(p.adjust_com_fraction) * L[SPAN - 2] + 1e-6
+    assert int(result.status[3]) == st.COMPLETED
+    u_fd = np.asarray(result.records.u_fd[3])
+    span = SPAN - 1
+    near = np.zeros(len(u_fd), bool)
+    near[span - int(p.slow_before): span + int(p.slow_after) + 1] = True
+    slow = float(crossing_speed(0.18, afcjax.GaitParams().com_height, p.vault_speed, 9.81))
+    assert U_FD < slow < FAST
+    eq6 = np.zeros(len(u_fd), bool)
+    eq6[span + 1: span + 4] = True  # eq. (6) may lower u_fd further there (it never raises it: velocity_cap = 0)
+    np.testing.assert_allclose(u_fd[1:][(near & ~eq6)[1:]], slow, rtol=1e-5)  # cycle 0 is the nominal start
+    assert np.all(u_fd[eq6] <= slow + 1e-6)
+    np.testing.assert_allclose(u_fd[~near], FAST, rtol=1e-6)
+    slow_walk = np.asarray(result.records.u_fd[2])[: int(result.cycles[2])]
+    slow_walk = np.delete(slow_walk, span + 3)  # eq. (6)'s (u_f(i+2) + u_fd) / 2 may exceed u_fd
+    assert np.all(slow_walk <= U_FD + 1e-6)
+
+
 def test_presets_differ_in_leaves_only():
     paper, improved = preset_params("paper"), preset_params("improved")
     assert jax.tree.structure(paper) == jax.tree.structure(improved)
     assert float(paper.hold_lambda) == 0.0 and float(paper.give_up) == 1.0 and float(paper.realign) == 0.0
     assert float(paper.brake_x_min) == float(afcjax.AFCParams().final_x_min)
+    assert float(paper.crossing) == 0.0 and float(paper.vault_guard) == 0.0 and float(paper.adjust_com_fraction) >= 1
     assert float(pothole_gait(0.45).step_length) == pytest.approx(0.18)
     assert float(pothole_gait(0.75).step_length) == pytest.approx(0.225)
     assert float(pothole_gait(0.75, "paper").step_length) == pytest.approx(0.18)
@@ -76,6 +106,8 @@ def test_vault_floor_is_the_lip_energy_bound():
     e_next = u_f2 - g / y * (L - x) ** 2  # start of the one after it
     assert e_next - loss == pytest.approx(v**2, rel=1e-9)
     assert float(orbital_energy(0.5, 0.1, 0.4, g)) == pytest.approx(0.25 - g / 0.4 * 0.01)
+    u = float(crossing_speed(L, y, v, g))  # passes each foot of a symmetric gait at v
+    assert float(orbital_energy(u, L / 2, y, g)) == pytest.approx(v**2, rel=1e-6)
 
 
 def test_step_lengths_follow_eq5(result):
