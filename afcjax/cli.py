@@ -268,13 +268,14 @@ def _cmd_mjx_check(args) -> int:
 def _add_reproduce(sub) -> None:
     p = sub.add_parser(
         "reproduce",
-        help="reproduce a paper experiment (fig5, fig6, kappa): data, figures, summary",
+        help="reproduce a paper experiment (fig5, fig6, kappa, experiment): data, figures, summary",
         description="Run one of the paper's pothole experiments in one batched call and write CSV data, PNG "
         "figures and a markdown summary into --out (docs/potholes.md describes the set-ups).",
     )
-    p.add_argument("target", choices=("fig5", "fig6", "kappa"),
+    p.add_argument("target", choices=("fig5", "fig6", "kappa", "experiment"),
                    help="fig5: widths 0.19-0.27 m x four strategy variants; fig6: Tables 5+6+7 and 5+8+9 with and "
-                   "without the controller; kappa: the physical-experiment case (kappa = 0.32) on Table 2 materials")
+                   "without the controller; kappa: the physical-experiment case (kappa = 0.32) on Table 2 materials; experiment: "
+                   "that pothole on a mixed pavement of both materials, three runs, Figs. 8-10's quantities")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (created)")
     p.add_argument("--u-fd", type=float, default=None, help="AFC nominal desired velocity (m/s), default 0.45")
     p.add_argument("--preset", choices=("improved", "paper"), default="improved",
@@ -296,8 +297,10 @@ def _cmd_reproduce(args) -> int:
         walks = reproduce.reproduce_fig5(args.out, afc=afc, preset=args.preset)
     elif args.target == "fig6":
         walks = reproduce.reproduce_fig6(args.out, afc=afc, damping_unit=args.damping_unit, preset=args.preset)
-    else:
+    elif args.target == "kappa":
         walks = reproduce.reproduce_kappa(args.out, afc=afc, preset=args.preset)
+    else:
+        walks = reproduce.reproduce_experiment(args.out, afc=afc, preset=args.preset)
     with open(f"{args.out}/{args.target}.md") as fh:
         print(fh.read())
     print(f"{int(walks.completed.sum())}/{len(walks)} walks completed; files in {args.out}")

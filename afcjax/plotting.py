@@ -196,3 +196,38 @@ def plot_fig6(per_cycle, walks, pothole_steps, path: str) -> None:
     fig.tight_layout()
     save_atomic(fig, path)
     plt.close(fig)
+
+
+def plot_experiment(per_cycle, walks, path: str, span_cycle: int, title: str = "") -> None:
+    """Figs. 8-10 layout for the experiment analogue: per cycle (1-based) u_fc, v_sc, the CoM relative to the
+    stance foot (x_i behind it at the start, x_f ahead at the end) and L_S, one line per run; the adjustment,
+    span and recovery cycles shaded; the stance foot's material as marker fill (filled: board, open: PVC)."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
+    panels = (("u_f", "u_fc: end velocity (m/s)"), ("v_sc", "v_sc: lowest speed (m/s)"),
+              ("x_f", "x_f (solid), x_i (dashed) (m)"), ("step_length", "step length L_S (m)"))
+    for ax, (field, label) in zip(axes, panels):
+        for offset, name in ((-1, "adjustment"), (0, "span"), (1, "recovery")):
+            ax.axvspan(span_cycle + offset - 0.5, span_cycle + offset + 0.5, color=f"{0.8 + 0.05 * offset}",
+                       label=f"{name} cycle" if field == "u_f" else None)
+        for k, run in enumerate(dict.fromkeys(walks.run)):
+            sub = per_cycle[per_cycle.run == run]
+            walk = walks[walks.run == run].iloc[0]
+            color = f"C{k}"
+            ax.plot(sub.cycle, sub[field], "-", color=color, lw=1.2,
+                    label=f"{run} ({walk.status}, {walk.cycles} cycles)" if field == "u_f" else None)
+            board = sub.material == "poplar board"
+            ax.plot(sub.cycle[board], sub[field][board], "o", color=color, ms=4)
+            ax.plot(sub.cycle[~board], sub[field][~board], "o", mfc="white", color=color, ms=4)
+            if field == "x_f":
+                ax.plot(sub.cycle, sub.x_i, "--", color=color, lw=1.0)
+            if not walk.completed and len(sub):
+                ax.plot(sub.cycle.iloc[-1], sub[field].iloc[-1], "x", color="red", ms=9, mew=2)
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7, loc="lower left", ncol=2, framealpha=0.9)
+    axes[-1].set_xlabel("cycle (1-based; markers: filled = stance foot on poplar board, open = on PVC)")
+    axes[0].set_title(title, fontsize=9)
+    fig.tight_layout()
+    save_atomic(fig, path)
+    plt.close(fig)

@@ -26,6 +26,11 @@ calls them. Set-ups (docs/potholes.md):
   span L_S(i) = (1 + kappa) L_Sd, adjustment L_S(i-1) = (1 - kappa) L_Sd, i.e.
   a pothole of width (1 + kappa) L_Sd - 2 margin, on the two Table 2
   materials, AFC with no substrategy (span steps only) and with the whole strategy.
+- experiment (section 4.3, Figs. 7-10): the same kappa = 0.32 virtual pothole on a
+  mixed pavement of the two Table 2 materials, three runs (three pavement
+  layouts, ``EXPERIMENT_LAYOUTS``), whole strategy; per cycle u_fc (u_f), v_sc
+  (the lowest horizontal CoM speed of the cycle, measured on the trajectory),
+  the CoM's position relative to the stance foot (x_i, x_f) and the step length.
 """
 from __future__ import annotations
 
@@ -52,6 +57,14 @@ KAPPA = 0.32
 KAPPA_GROUNDS = {"PVC": (9.7e4, 115.0), "poplar board": (69e4, 35.0)}  # Table 2: (k in N/m, c in N*s/m)
 KAPPA_STEP = 6
 KAPPA_CYCLES = 16
+# Three runs of the physical-experiment analogue: ground material (a KAPPA_GROUNDS key) from each footstep on.
+EXPERIMENT_LAYOUTS = {
+    "run 1: board, PVC from step 4, board from step 9": ((1, 4, 9), ("poplar board", "PVC", "poplar board")),
+    "run 2: PVC, board from step 4, PVC from step 9": ((1, 4, 9), ("PVC", "poplar board", "PVC")),
+    "run 3: board and PVC every 2 steps": ((1, 3, 5, 7, 9, 11, 13, 15),
+                                            ("poplar board", "PVC") * 4),
+}
+EXPERIMENT_CYCLES = 16
 POTHOLE_SPEED = 0.45  # m/s, the AFC's u_fd in the pothole experiments (docs/potholes.md section 2: chosen when
 # the AFC held 5 % on every continuous ground only for [0.45, 0.60] m/s, so the boost after a span stayed
 # controllable; kept, with the fixed L_Sd, so the reproductions stay comparable)
@@ -253,4 +266,84 @@ def reproduce_kappa(out_dir: str, kappa: float = KAPPA, cycles: int = KAPPA_CYCL
              "1 cm margins). Figure: kappa.png.", "", "| material | variant | status | cycles |", "|---|---|---|---|"]
     lines += [f"| {r.material} | {r.variant} | {r.status} | {r.cycles} |" for r in walks.itertuples()]
     _write_text(os.path.join(out_dir, "kappa.md"), "\n".join(lines) + "\n")
+    return walks
+
+
+# ----------------------------------------------------------------------------------------------- experiment
+
+
+def experiment_cases(kappa: float = KAPPA, afc: AFCParams = POTHOLE_AFC, margin: float = 0.01,
+                     preset: str = "improved"):
+    """(label, WalkParams) of the three runs: ``EXPERIMENT_LAYOUTS`` pavements with a kappa virtual pothole
+    (width (1 + kappa) L_Sd - 2 margin) at span step ``KAPPA_STEP``, whole strategy of ``preset``."""
+    nominal = float(pothole_gait(float(np.asarray(afc.desired_speed)), preset).step_length)
+    width = (1.0 + kappa) * nominal - 2.0 * margin
+    placement = _placement(preset, afc, "landing", margin)
+    cases = []
+    for run, (starts, materials) in EXPERIMENT_LAYOUTS.items():
+        k, c = zip(*(KAPPA_GROUNDS[m] for m in materials))
+        sc = scenario.build_scenario(starts, k, c, [KAPPA_STEP], [width], placement=placement)
+        cases.append((dict(preset=preset, run=run, width=round(width, 4)), strategy_walk(sc.terrain, afc, preset)))
+    return cases
+
+
+def lowest_speeds(robot: RobotParams, trajectory, touchdown_times, cycles: int) -> np.ndarray:
+    """v_sc per cycle (m/s): the lowest horizontal CoM speed between consecutive touchdowns (cycle 0 from t = 0),
+    from a sampled trajectory (t (S,), q (S, 6), qd (S, 6)) of one walk; NaN for cycles without samples."""
+    import jax
+
+    from afcjax import kinematics as kin
+
+    t, q, qd = (np.asarray(a) for a in trajectory)
+    com_rate = jax.vmap(lambda qq, vv: jax.jvp(lambda x: kin.com_position(robot, x), (qq,), (vv,))[1])
+    u = np.asarray(com_rate(q, qd))[:, 0]
+    bounds = np.concatenate([[0.0], np.asarray(touchdown_times)[:cycles]])
+    out = np.full(cycles, np.nan)
+    for n in range(cycles):
+        inside = (t > bounds[n]) & (t <= bounds[n + 1])
+        if inside.any():
+            out[n] = u[inside].min()
+    return out
+
+
+def reproduce_experiment(out_dir: str, kappa: float = KAPPA, cycles: int = EXPERIMENT_CYCLES,
+                         afc: AFCParams = POTHOLE_AFC, preset: str = "improved") -> pd.DataFrame:
+    """Section 4.3's experiment analogue (three runs); per-walk table; writes experiment.png, experiment.md and
+    the CSVs (the per-cycle table gains v_sc and the stance foot's material)."""
+    from afcjax import plotting
+
+    t0 = time.time()
+    cases = experiment_cases(kappa, afc, preset=preset)
+    result = simulate_batch(stack([p for _, p in cases]), PotholeStrategy(), max_cycles=cycles,
+                            max_time=0.6 * cycles + 2.0, trajectory_every=20)
+    walks, rows = [], []
+    for j, (label, params) in enumerate(cases):
+        n, code = int(result.cycles[j]), int(result.status[j])
+        walks.append(dict(label, status=st.name(code), cycles=n, completed=code == st.COMPLETED,
+                          fall_cycle=np.nan if code == st.COMPLETED else n + 1, time_s=float(result.time[j])))
+        one = [np.asarray(a)[j] for a in result.trajectory]
+        v_sc = lowest_speeds(params.robot, one, np.asarray(result.records.t)[j], n)
+        starts, materials = EXPERIMENT_LAYOUTS[label["run"]]
+        for i in range(n):
+            row = dict(label, cycle=i + 1, v_sc=v_sc[i],
+                       material=materials[int(np.searchsorted(starts, i, side="right")) - 1 if i >= starts[0] else 0])
+            row.update({name: float(np.asarray(getattr(result.records, name))[j, i])
+                        for name in CycleRecord._fields if name != "status"})
+            rows.append(row)
+    walks, per_cycle = pd.DataFrame(walks), pd.DataFrame(rows)
+    _save(out_dir, "experiment", walks, per_cycle)
+    plotting.plot_experiment(per_cycle, walks, os.path.join(out_dir, "experiment.png"), span_cycle=KAPPA_STEP,
+                             title=f"kappa = {kappa} virtual pothole (W = {walks.width.iloc[0]:.3f} m) on a mixed "
+                             f"pavement, u_fd = {float(np.asarray(afc.desired_speed)):.2f} m/s, preset {preset!r}")
+    lines = [f"# Physical-experiment analogue: kappa = {kappa} on a mixed pavement ({cycles} cycles, preset {preset!r}, "
+             f"{time.time() - t0:.0f} s)", "",
+             f"Pothole of width {walks.width.iloc[0]:.3f} m at span step {KAPPA_STEP}; poplar board "
+             f"{KAPPA_GROUNDS['poplar board']} and PVC {KAPPA_GROUNDS['PVC']} (k N/m, c N*s/m). v_sc: the lowest "
+             "horizontal CoM speed of the cycle. Figure: experiment.png (u_fc, v_sc, x_i and x_f, L_S per cycle).", "",
+             "| run | status | cycles | min v_sc (m/s) | u_fc range (m/s) |", "|---|---|---|---|---|"]
+    for r in walks.itertuples():
+        sub = per_cycle[per_cycle.run == r.run]
+        lines.append(f"| {r.run} | {r.status} | {r.cycles} | {sub.v_sc.min():.3f} | "
+                     f"{sub.u_f.min():.3f}-{sub.u_f.max():.3f} |")
+    _write_text(os.path.join(out_dir, "experiment.md"), "\n".join(lines) + "\n")
     return walks
