@@ -94,6 +94,9 @@ class StrategyParams:
     crossing speed is computed for.
     loss_rate: weight (0-1] of the newest normal cycle in the running estimate of the per-cycle
     orbital-energy loss that the bound uses (dimensionless).
+    loss_floor: least per-cycle loss (m^2/s^2) the bound assumes: the estimate is often negative (the stance
+    leg and the swing reaction add energy on some cycles), and a bound that counts on a gain lets the AFC
+    brake into a stall.
     realign: 1.0 = a normal cycle steps to its planned foothold (n + 1) L_Sd (``gait.step_length``),
     so footholds return to the plan the potholes were placed on after a span; 0.0 = nominal L_Sd from
     wherever the foot is (the paper).
@@ -127,6 +130,7 @@ class StrategyParams:
     vault_guard: Any = 1.0
     vault_speed: Any = 0.3
     loss_rate: Any = 0.5
+    loss_floor: Any = -0.06
     realign: Any = 1.0
     realign_limit: Any = 0.05
     span_x_max: Any = 0.22
@@ -161,6 +165,7 @@ class StrategyParams:
         check_range("strategy.adjust_com_fraction", self.adjust_com_fraction, 0.0, 10.0, lo_open=True)
         check_range("strategy.vault_speed", self.vault_speed, 0.0, 2.0, unit="m/s")
         check_range("strategy.loss_rate", self.loss_rate, 0.0, 1.0, lo_open=True)
+        check_range("strategy.loss_floor", self.loss_floor, -10.0, 10.0, unit="m^2/s^2")
         check_range("strategy.realign_limit", self.realign_limit, 0.0, 0.1, unit="m")
         check_range("strategy.span_x_max", self.span_x_max, 0.0, 0.5, unit="m", lo_open=True)
         check_range("strategy.velocity_cap", self.velocity_cap, 0.0, 10.0, unit="m/s")
@@ -309,7 +314,7 @@ class PotholeStrategy:
                          - orbital_energy(record.u_f, record.x_f, record.y_f, g))
         loss = jnp.where(finished_was_special, state.loss, state.loss + p.loss_rate * (measured_loss - state.loss))
         energy = orbital_energy(record.u_f, record.step_length - record.x_f, record.y_f, g)
-        vault = vault_floor(energy, loss, step_length, record.y_f, p.vault_speed, g)
+        vault = vault_floor(energy, jnp.maximum(loss, p.loss_floor), step_length, record.y_f, p.vault_speed, g)
         floor = jnp.where(p.vault_guard > 0.5, jnp.maximum(floor, vault), floor)
 
         upper = jnp.where(is_span, p.span_x_max,

@@ -46,6 +46,7 @@ ABLATIONS = {
     "lambda on every cycle": (dict(hold_lambda=0.0), "improved"),
     "no realignment": (dict(realign=0.0), "improved"),
     "no vault guard": (dict(vault_guard=0.0), "improved"),
+    "vault guard without loss floor": (dict(loss_floor=-10.0), "improved"),
     "adjustment x_fc unbounded": (dict(adjust_com_fraction=10.0), "improved"),
     "no slow-down to cross": (dict(crossing=0.0), "improved"),
     "eq. 6 boost + 0.1 m/s": (dict(velocity_cap=0.1), "improved"),
