@@ -280,8 +280,8 @@ def _add_reproduce(sub) -> None:
     p.add_argument("--u-fd", type=float, default=None, help="AFC nominal desired velocity (m/s), default 0.45")
     p.add_argument("--preset", choices=("improved", "paper"), default="improved",
                    help="pothole controller: improved (default; lambda held through special cycles, footholds "
-                   "realigned, braking and eq. 6 bounded, no give-up) or paper (the paper-faithful reading); "
-                   "docs/potholes.md section 2")
+                   "realigned, over-the-foot floor on x_fc, slow-down to the crossing speed, braking and eq. 6 "
+                   "bounded, no give-up) or paper (the paper-faithful reading); docs/potholes.md section 2")
     p.add_argument("--damping-unit", choices=("printed", "slip"), default="printed",
                    help="fig6: Tables 6 and 8 damping in 1e5 N*s/m as printed, or 1e3 (unit slip)")
     p.set_defaults(func=_cmd_reproduce)

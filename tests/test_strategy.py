@@ -17,9 +17,10 @@ U_FD = 0.45
 FAST = 0.6  # m/s: above the crossing speed of the 0.18 m plan step
 
 
-def _walk(step_on, velocity_on, preset="paper", u_fd=U_FD):
+def _walk(step_on, velocity_on, preset="paper", u_fd=U_FD, width=WIDTH):
     anchor = "landing" if step_on else "takeoff"
-    terrain = scenario.fig5(WIDTH, placement=scenario.Placement(anchor=anchor)).terrain
+    placement = scenario.Placement.for_robot(gait=pothole_gait(u_fd, preset), anchor=anchor)
+    terrain = scenario.fig5(width, placement=placement).terrain
     policy = preset_params(preset, afcjax.AFCParams(desired_speed=u_fd), step_length_control=step_on,
                            velocity_control=velocity_on)
     return afcjax.WalkParams(afcjax.RobotParams(), terrain, pothole_gait(u_fd, preset), policy)
@@ -28,9 +29,10 @@ def _walk(step_on, velocity_on, preset="paper", u_fd=U_FD):
 @pytest.fixture(scope="module")
 def result():
     """Walks 0, 1: the paper preset with both substrategies and with none; 2: the improved preset, both;
-    3: the improved preset at u_fd = FAST. One batch: the presets differ in leaves only."""
+    3: the improved preset at u_fd = FAST; 4: the improved preset at 0.75 m/s over a 0.30 m pothole. One batch:
+    the presets differ in leaves only."""
     params = afcjax.stack([_walk(1.0, 1.0), _walk(0.0, 0.0), _walk(1.0, 1.0, "improved"),
-                           _walk(1.0, 1.0, "improved", FAST)])
+                           _walk(1.0, 1.0, "improved", FAST), _walk(1.0, 1.0, "improved", 0.75, 0.30)])
     return afcjax.simulate_batch(params, PotholeStrategy(), max_cycles=12, max_time=8.0)
 
 
@@ -40,6 +42,12 @@ def test_whole_strategy_crosses_and_no_strategy_falls(result):
     assert int(result.status[0]) == st.COMPLETED
     assert int(result.status[2]) == st.COMPLETED
     assert int(result.status[1]) == st.STALL and SPAN <= int(result.cycles[1]) < 12
+
+
+def test_improved_preset_strides_over_a_wide_pothole_at_speed(result):
+    """Measured (docs/pothole-presets.md): at 0.75 m/s the improved preset walks a 0.30 m pothole, 6 cycles past
+    the recovery cycle; without the loss floor of its vault bound it stalled 5 cycles after the span (session 6)."""
+    assert int(result.status[4]) == st.COMPLETED
 
 
 def test_improved_preset_realigns_and_bounds_eq6(result):
