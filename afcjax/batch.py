@@ -16,6 +16,7 @@ import numpy as np
 
 from afcjax.config import SimConfig
 from afcjax.policy import FixedGait
+from afcjax.validation import ParameterError, check_range
 from afcjax.walk import WalkParams, WalkResult, walk
 
 _STATIC = ("policy", "cfg", "max_cycles", "max_time", "trajectory_every")
@@ -91,7 +92,25 @@ def simulate_batch(
     return _run(_walk_many, params, policy, cfg, max_cycles, max_time, trajectory_every, validate)
 
 
+MAX_CYCLES_LIMIT = 100_000  # cycles: the record buffers are (max_cycles,) per walk
+MAX_TIME_LIMIT = 1e5  # s
+
+
+def _is_count(value) -> bool:
+    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+
+
+def check_run_settings(max_cycles, max_time, trajectory_every) -> None:
+    """Reject run settings that cannot make a walk (static arguments, checked before compiling)."""
+    if not _is_count(max_cycles) or not 1 <= max_cycles <= MAX_CYCLES_LIMIT:
+        raise ParameterError(f"max_cycles must be an integer in [1, {MAX_CYCLES_LIMIT}]; got {max_cycles!r}")
+    if not _is_count(trajectory_every) or trajectory_every < 0:
+        raise ParameterError(f"trajectory_every must be an integer >= 0 (0 = no trajectory); got {trajectory_every!r}")
+    check_range("max_time", max_time, 0.0, MAX_TIME_LIMIT, unit="s", lo_open=True)
+
+
 def _run(jitted, params, policy, cfg, max_cycles, max_time, trajectory_every, validate) -> WalkResult:
+    check_run_settings(max_cycles, max_time, trajectory_every)
     if validate:
         params.validate()
     return jitted(params, policy, cfg, max_cycles, float(max_time), trajectory_every)

@@ -19,7 +19,12 @@ EXIT_BAD_INPUT = 2
 
 
 class _Parser(argparse.ArgumentParser):
-    """ArgumentParser whose errors name the option and exit with code 2."""
+    """ArgumentParser whose errors name the option and exit with code 2; options must be spelled out
+    (no abbreviations: a typo such as ``--stiffnes`` is an error, not ``--stiffness``)."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str):  # pragma: no cover - argparse calls sys.exit
         self.print_usage(sys.stderr)

@@ -66,6 +66,13 @@ class Terrain:
 
     def validate(self) -> "Terrain":
         check_choice("terrain.basis", self.basis, BASES)
+        for group in (("unit_start", "unit_stiffness", "unit_damping"), ("pothole_start", "pothole_end", "pothole_step")):
+            shapes = {name: np.shape(getattr(self, name)) for name in group}
+            if len(set(shapes.values())) > 1:
+                raise ParameterError(f"terrain.{', terrain.'.join(group)} must have one shape (one entry per "
+                                     f"{group[0].split('_')[0]}); got " + ", ".join(f"{k} {v}" for k, v in shapes.items()))
+        for name in ("unit_start", "pothole_start", "pothole_end"):  # padding is +-_PAD, finite
+            check_range(f"terrain.{name}", getattr(self, name), -10 * _PAD, 10 * _PAD, unit="m or steps")
         check_range("terrain.unit_stiffness", self.unit_stiffness, 0.0, 1e9, unit="N/m", lo_open=True)
         check_range("terrain.unit_damping", self.unit_damping, 0.0, 1e8, unit="N*s/m")
         check_range("terrain.friction", self.friction, 0.0, 10.0)

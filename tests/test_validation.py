@@ -23,6 +23,11 @@ from afcjax.cli import main
         (lambda: afcjax.SimConfig(dt=-1e-4), "config.dt"),
         (lambda: afcjax.ground([0.0], [1e5], [10.0], potholes=[(1.0, 0.3), (1.2, 0.3)]), "overlap"),
         (lambda: afcjax.ground([0.0, 1.0], [1e5], [10.0]), "unit_start, stiffness and damping"),
+        # issue 13 items 5 and 6: non-finite positions and mismatched shapes
+        (lambda: afcjax.ground([0.0], [1e5], [10.0], potholes=[(float("nan"), 0.2)]).validate(), "terrain.pothole_start"),
+        (lambda: afcjax.flat_ground(48e4, 100.0).replace(unit_start=np.array([np.inf])).validate(), "terrain.unit_start"),
+        (lambda: afcjax.flat_ground(48e4, 100.0).replace(unit_stiffness=np.array([1e5, 2e5])).validate(),
+         "terrain.unit_start, terrain.unit_stiffness, terrain.unit_damping must have one shape"),
     ],
 )
 def test_bad_parameters_name_the_field(make, field):
@@ -69,6 +74,9 @@ def test_batched_validation_names_the_bad_element():
         ["walk", "--strategy", "velocity", "--pothole", "0.2@6"],  # eq. 6 needs the AFC
         ["walk", "--terrain", "table5-6-7", "--pothole", "0.2@6"],
         ["walk", "--terrain", "table9"],
+        ["walk", "--pothole", "nan:0.2"],  # issue 13 item 5: walked as if there were no pothole
+        ["walk", "--pothole", "inf:0.2"],
+        ["walk", "--stiffnes", "1e5"],  # issue 13 item 11: abbreviations are not accepted
     ],
 )
 def test_cli_bad_input_exits_2_and_writes_nothing(argv, tmp_path, capsys):
@@ -98,3 +106,15 @@ def test_cli_walk_json_and_plot(tmp_path):
 def test_cli_help_lists_commands():
     proc = subprocess.run([sys.executable, "-m", "afcjax.cli", "--help"], capture_output=True, text=True, check=True)
     assert "walk" in proc.stdout
+
+
+@pytest.mark.parametrize("settings, field", [
+    (dict(max_cycles=0), "max_cycles"), (dict(max_cycles=2.5), "max_cycles"), (dict(max_cycles=True), "max_cycles"),
+    (dict(max_time=0.0), "max_time"), (dict(max_time=float("nan")), "max_time"),
+    (dict(trajectory_every=-1), "trajectory_every"),
+])
+def test_run_settings_are_checked_in_the_python_api(settings, field):
+    """Issue 13 item 11: max_cycles / max_time / trajectory_every are rejected before compiling, field named."""
+    params = afcjax.WalkParams(afcjax.RobotParams(), afcjax.flat_ground(48e4, 100.0), afcjax.GaitParams())
+    with pytest.raises(afcjax.ParameterError, match=field):
+        afcjax.simulate(params, **settings)
