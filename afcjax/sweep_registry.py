@@ -35,9 +35,11 @@ placement anchor that goes with the step-length substrategy.
 
 Register more with ``register_terrain(name, fn)`` / ``register_controller(name,
 Controller(...))`` in the module that defines them, and list that module in
-``PLUGIN_MODULES`` so the sweep imports it before looking names up. A spec
-may also name any importable function as ``"package.module:function"``
-(builders) without registering it.
+``PLUGIN_MODULES`` so the sweep imports it before looking names up; an installed
+package adds builders through the entry-point group ``afcjax.terrain_builders``
+(``name = "package.module:function"`` in its metadata). A spec names builders only
+from these: never an arbitrary importable function, so a spec file cannot run code
+that nobody installed as a builder.
 """
 from __future__ import annotations
 
@@ -195,20 +197,22 @@ def _load_plugins() -> None:
         importlib.import_module(module)
 
 
+ENTRY_POINT_GROUP = "afcjax.terrain_builders"
+
+
 def terrain_builder(name: str) -> Callable[..., Terrain]:
-    """The builder registered as ``name``, or the function ``"module:function"``."""
+    """The builder registered as ``name`` (``register_terrain`` or the ``ENTRY_POINT_GROUP`` entry points)."""
     _load_plugins()
     if name in TERRAIN_BUILDERS:
         return TERRAIN_BUILDERS[name]
-    if ":" in name:
-        module, _, attr = name.partition(":")
-        try:
-            return getattr(importlib.import_module(module), attr)
-        except (ImportError, AttributeError) as exc:
-            raise ParameterError(f"terrain.builder {name!r} cannot be imported: {exc}") from None
+    from importlib.metadata import entry_points
+
+    found = [ep for ep in entry_points(group=ENTRY_POINT_GROUP) if ep.name == name]
+    if found:
+        return found[0].load()
     raise ParameterError(
-        f"terrain.builder {name!r} is not registered; known: {', '.join(sorted(TERRAIN_BUILDERS))} "
-        "(or give 'module:function')"
+        f"terrain.builder {name!r} is not registered; known: {', '.join(sorted(TERRAIN_BUILDERS))} (more through "
+        f"register_terrain or the entry-point group {ENTRY_POINT_GROUP!r})"
     )
 
 

@@ -7,7 +7,7 @@ A spec (docs/sweeps.md has the full schema) has the sections
   ``seed`` (random draws);
 - ``[controller]``: ``name`` (``afcjax.sweep_registry``), ``options`` (static
   constructor arguments), ``params`` (its parameter leaves);
-- ``[terrain]``: ``builder`` (registry name or ``module:function``) and ``args``;
+- ``[terrain]``: ``builder`` (a registered name, ``afcjax.sweep_registry``) and ``args``;
 - ``[params]``: fixed values by dotted path into ``WalkParams``;
 - ``[[axes]]``: groups of axes, ``mode = "product"`` (default) or ``"zip"``,
   every other key a path with a value list or generator. Groups combine as

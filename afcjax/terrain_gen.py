@@ -100,6 +100,8 @@ def random_scenario(
 ) -> Scenario:
     """One random ``Scenario`` from ``np.random.default_rng(seed)`` (module docstring for the draws);
     other keywords as ``build_scenario``."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ParameterError(f"seed must be a non-negative integer; got {seed!r}")
     dist.validate(placement, n_units, n_potholes)
     rng = np.random.default_rng(seed)
     u = int(rng.integers(dist.n_units[0], dist.n_units[1] + 1))

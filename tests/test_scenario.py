@@ -132,6 +132,13 @@ def test_generator_is_deterministic_per_seed_and_differs_across_seeds():
     assert _leaves_equal(jax.tree.map(lambda x: x[1], batch), tg.random_scenario(7))
 
 
+@pytest.mark.parametrize("seed", [-5, 1.5, "7", True])
+def test_generator_seed_must_be_a_non_negative_integer(seed):
+    """Issue 13 item 11: seeds -5 and 1.5 were numpy tracebacks."""
+    with pytest.raises(afcjax.ParameterError, match="seed must be a non-negative integer"):
+        tg.random_scenario(seed)
+
+
 def test_generated_scenarios_respect_the_ranges_and_the_pothole_rules():
     d = tg.TerrainDistribution()
     batch = tg.random_scenarios(range(200), d)

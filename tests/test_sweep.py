@@ -22,6 +22,7 @@ from afcjax import cli
 from afcjax import sweep_registry as registry
 from afcjax import sweep_run, sweep_spec, sweep_store
 from afcjax.sweep_spec import SpecError
+from afcjax.validation import ParameterError
 from afcjax.walk import WalkResult
 from analysis import maps, stats
 
@@ -241,9 +242,22 @@ def test_registered_and_imported_builders(monkeypatch):
     spec = _parse("[terrain]\nbuilder = 'soft'\nargs = { damping = 50.0 }\n")
     _, params = sweep_spec.WalkBuilder(spec)({})
     assert float(params.terrain.unit_stiffness[0]) == 1e4
-    spec = _parse("[terrain]\nbuilder = 'afcjax.terrain:flat'\nargs = { stiffness = 2e4, damping = 5.0 }\n")
+    # an installed package's entry point (group afcjax.terrain_builders) is a builder too
+    import importlib.metadata
+
+    ep = importlib.metadata.EntryPoint(name="ep_flat", value="afcjax.terrain:flat", group=registry.ENTRY_POINT_GROUP)
+    monkeypatch.setattr(importlib.metadata, "entry_points",
+                        lambda group=None: [ep] if group == registry.ENTRY_POINT_GROUP else [])
+    spec = _parse("[terrain]\nbuilder = 'ep_flat'\nargs = { stiffness = 2e4, damping = 5.0 }\n")
     _, params = sweep_spec.WalkBuilder(spec)({})
     assert float(params.terrain.unit_damping[0]) == 5.0
+
+
+@pytest.mark.parametrize("name", ["os:system", "afcjax.terrain:flat"])
+def test_a_spec_cannot_name_an_arbitrary_function(name):
+    """Issue 13 item 11: builder = "os:system" ran any code; builders come from the registry or entry points."""
+    with pytest.raises(ParameterError, match="is not registered"):
+        registry.terrain_builder(name)
 
 
 def test_cli_reports_spec_errors_with_exit_2(tmp_path, capsys):
