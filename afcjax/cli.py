@@ -5,7 +5,9 @@ Exit codes: 0 success, 2 bad input (nothing is written), 1 other failure.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import os
 import sys
 from typing import Sequence
 
@@ -259,13 +261,30 @@ def _add_mjx_check(sub) -> None:
     p.set_defaults(func=_cmd_mjx_check)
 
 
-def _cmd_mjx_check(args) -> int:
+@contextlib.contextmanager
+def stdout_to_stderr():
+    """Send everything written to stdout inside the block, by Python or by C code on file descriptor 1, to
+    stderr: machine-readable output stays clean whatever a dependency prints (MJX's "Failed to import warp")."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    os.dup2(2, 1)
     try:
-        from afcjax import mjx as mjx_checks
-    except ImportError as exc:
-        print(f"afcjax mjx-check: MuJoCo is not installed ({exc}); pip install 'afcjax[mjx]'", file=sys.stderr)
-        return 1
-    rows = mjx_checks.run_checks(quick=args.quick)
+        with contextlib.redirect_stdout(sys.stderr):
+            yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
+def _cmd_mjx_check(args) -> int:
+    with stdout_to_stderr():
+        try:
+            from afcjax import mjx as mjx_checks
+        except ImportError as exc:
+            print(f"afcjax mjx-check: MuJoCo is not installed ({exc}); pip install 'afcjax[mjx]'", file=sys.stderr)
+            return 1
+        rows = mjx_checks.run_checks(quick=args.quick)
     print(mjx_checks.format_json(rows) if args.json else mjx_checks.format_table(rows))
     return 0 if all(r["passed"] for r in rows) else 1
 

@@ -118,3 +118,13 @@ def test_run_settings_are_checked_in_the_python_api(settings, field):
     params = afcjax.WalkParams(afcjax.RobotParams(), afcjax.flat_ground(48e4, 100.0), afcjax.GaitParams())
     with pytest.raises(afcjax.ParameterError, match=field):
         afcjax.simulate(params, **settings)
+
+
+def test_machine_readable_output_is_clean_whatever_a_dependency_prints():
+    """Issue 13 item 14: MJX's import printed "Failed to import warp" on stdout before mjx-check's JSON. Inside
+    ``stdout_to_stderr`` Python prints and C writes to file descriptor 1 both go to stderr."""
+    code = ("import os, sys\nfrom afcjax.cli import stdout_to_stderr\nwith stdout_to_stderr():\n"
+            "    print('python noise')\n    os.write(1, b'c noise\\n')\nprint('{\"clean\": 1}')\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert json.loads(out.stdout) == {"clean": 1}
+    assert "python noise" in out.stderr and "c noise" in out.stderr
