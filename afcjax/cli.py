@@ -15,7 +15,7 @@ import numpy as np
 
 from afcjax import sweep_cli
 from afcjax.strategy import VARIANTS
-from afcjax.validation import ParameterError
+from afcjax.validation import ParameterError, check_writable
 
 EXIT_BAD_INPUT = 2
 
@@ -188,6 +188,8 @@ def _cmd_walk(args) -> int:
         raise ParameterError(f"--cycles must be in [1, 10000]; got {args.cycles}")
     if args.plot and not args.plot.lower().endswith(".png"):
         raise ParameterError(f"--plot must name a .png file; got {args.plot!r}")
+    if args.plot:
+        check_writable("--plot", args.plot)
     max_time = args.max_time if args.max_time is not None else 0.5 * args.cycles + 2.0
     if not 0 < max_time <= 3600:
         raise ParameterError(f"--max-time must be in (0, 3600] s; got {max_time}")
@@ -209,16 +211,16 @@ def _cmd_walk(args) -> int:
             "time_s": float(result.time),
             "max_penetration_m": float(result.max_penetration),
         }
+        if args.json:  # the results first: a failing plot must not lose them
+            print(json.dumps({"summary": summary, "cycles": rows}, indent=1), flush=True)
+        else:
+            print(_table(rows))
+            print(f"status: {summary['status']}, cycles: {summary['cycles']}, time: {summary['time_s']:.3f} s, "
+                  f"max penetration: {summary['max_penetration_m'] * 1e3:.2f} mm", flush=True)
         if args.plot:
             from afcjax.plotting import plot_walk
 
             plot_walk(result, params, args.plot)
-    if args.json:
-        print(json.dumps({"summary": summary, "cycles": rows}, indent=1))
-    else:
-        print(_table(rows))
-        print(f"status: {summary['status']}, cycles: {summary['cycles']}, time: {summary['time_s']:.3f} s, "
-              f"max penetration: {summary['max_penetration_m'] * 1e3:.2f} mm")
     return 0
 
 
@@ -317,6 +319,7 @@ def _cmd_reproduce(args) -> int:
 
     afc = reproduce.POTHOLE_AFC if args.u_fd is None else AFCParams(desired_speed=args.u_fd)
     afc.validate()
+    check_writable("--out", args.out, folder=True)
     if args.target == "fig5":
         walks = reproduce.reproduce_fig5(args.out, afc=afc, preset=args.preset)
     elif args.target == "fig6":

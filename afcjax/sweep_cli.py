@@ -8,7 +8,7 @@ from __future__ import annotations
 import os
 import sys
 
-from afcjax.validation import ParameterError
+from afcjax.validation import ParameterError, check_writable
 
 
 def add_parsers(sub) -> None:
@@ -59,6 +59,7 @@ def _cmd_sweep(args) -> int:
         raise ParameterError(f"--max-walks must be >= 1; got {args.max_walks}")
     if args.jobs < 1:
         raise ParameterError(f"--jobs must be >= 1; got {args.jobs}")
+    check_writable("--out", args.out, folder=True)
     spec = sweep_spec.load(args.spec)
     manifest = sweep_run.run_sweep(
         spec, args.out, chunk_size=args.chunk_size, max_walks=args.max_walks, resume=args.resume, jobs=args.jobs
@@ -83,6 +84,8 @@ def _cmd_map(args) -> int:
     table_path = args.table or os.path.splitext(args.out)[0] + ".csv"
     if not table_path.lower().endswith((".csv", ".md")):
         raise ParameterError(f"--table must name a .csv or .md file; got {table_path!r}")
+    check_writable("--out", args.out)
+    check_writable("--table", table_path)
     summary = maps.stability_map(
         args.dir, x=args.x, y=args.y, facet=args.facet, metric=args.metric, bins=args.bins,
         out=args.out, annotate_ci=args.ci,

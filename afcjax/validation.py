@@ -7,6 +7,7 @@ boundary, where user input is converted, never in the traced hot path.
 from __future__ import annotations
 
 import math
+import os
 from typing import Any
 
 import jax
@@ -64,3 +65,25 @@ def _show(arr: np.ndarray, bad: np.ndarray | None = None) -> str:
     idx = np.argwhere(mask)[:3]
     shown = ", ".join(f"[{','.join(map(str, i))}]={float(arr[tuple(i)]):g}" for i in idx)
     return f"{shown} (array of shape {arr.shape})"
+
+
+def check_writable(option: str, path: str, *, folder: bool = False) -> None:
+    """Raise ``ParameterError`` unless ``path`` can be written: a file's folder must exist and be writable; a
+    folder (``folder=True``) may be created, so its nearest existing ancestor must be a writable folder.
+    Checked before any work, so a walk or a sweep never ends in a write error."""
+    target = os.path.abspath(path)
+    if folder:
+        if os.path.exists(target) and not os.path.isdir(target):
+            raise ParameterError(f"{option} {path!r} exists and is not a folder")
+        while not os.path.exists(target):
+            target = os.path.dirname(target)
+        if not os.path.isdir(target):
+            raise ParameterError(f"{option} {path!r}: {target!r} is not a folder")
+    else:
+        if os.path.isdir(target):
+            raise ParameterError(f"{option} {path!r} is a folder, not a file")
+        target = os.path.dirname(target)
+        if not os.path.isdir(target):
+            raise ParameterError(f"{option} {path!r}: the folder {target!r} does not exist")
+    if not os.access(target, os.W_OK):
+        raise ParameterError(f"{option} {path!r}: the folder {target!r} is not writable")

@@ -128,3 +128,17 @@ def test_machine_readable_output_is_clean_whatever_a_dependency_prints():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert json.loads(out.stdout) == {"clean": 1}
     assert "python noise" in out.stderr and "c noise" in out.stderr
+
+
+@pytest.mark.parametrize("argv", [
+    ["walk", "--cycles", "2", "--plot", "{tmp}/missing/walk.png"],
+    ["reproduce", "fig5", "--out", "{tmp}/a-file/out"],
+    ["map", "{tmp}", "--x", "width", "--y", "k", "--out", "{tmp}/missing/map.png"],
+])
+def test_outputs_are_checked_writable_before_any_work(argv, tmp_path, capsys):
+    """Issue 13 item 10: a plot or map into a folder that cannot take it was a traceback after the walk."""
+    (tmp_path / "a-file").write_text("not a folder")
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "error" in err and ("does not exist" in err or "not a folder" in err or "not writable" in err)
