@@ -177,6 +177,9 @@ def _spans(spec: Spec, n: int, jobs: int):
         return list(pool.map(_build_span, *zip(*[(spec, lo, hi) for lo, hi in bounds])))
 
 
+MAX_WALKS = 1_000_000  # walks a spec may plan without --max-walks (checked before planning)
+
+
 def make_plan(spec: Spec, chunk_size: int, max_walks: int | None = None, jobs: int = 1) -> Plan:
     """Build and validate every walk (``SpecError`` naming the walk and field), group and chunk them.
 
@@ -187,6 +190,9 @@ def make_plan(spec: Spec, chunk_size: int, max_walks: int | None = None, jobs: i
         raise SpecError(f"--chunk-size must be >= 1; got {chunk_size}")
     if jobs < 1:
         raise SpecError(f"--jobs must be >= 1; got {jobs}")
+    if max_walks is None and spec.n_walks > MAX_WALKS:
+        raise SpecError(f"the spec has {spec.n_walks} walks, more than {MAX_WALKS} without --max-walks; pass "
+                        "--max-walks N to run the first N")
     n = spec.n_walks if max_walks is None else min(spec.n_walks, max_walks)
     if n < 1:
         raise SpecError(f"--max-walks must be >= 1; got {max_walks}")

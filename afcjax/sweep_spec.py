@@ -46,6 +46,8 @@ from afcjax.strategy import StrategyParams
 from afcjax.validation import ParameterError
 from afcjax.walk import WalkParams
 
+MAX_AXIS_VALUES = 1_000_000  # values of one axis (a generator's num, a range's length)
+
 
 class SpecError(ParameterError):
     """A sweep spec is malformed; the message names the key and the problem."""
@@ -319,6 +321,8 @@ def _axis(path: str, value: Any, where: str, seed: int) -> Axis:
     if kind == "range":
         if not (isinstance(bounds, list) and len(bounds) in (2, 3) and all(isinstance(b, int) for b in bounds)):
             raise SpecError(f"{where}: range must be [start, stop] or [start, stop, step] integers; got {bounds!r}")
+        if len(range(*bounds)) > MAX_AXIS_VALUES:
+            raise SpecError(f"{where}: range {bounds} has {len(range(*bounds))} values, more than {MAX_AXIS_VALUES}")
         values = tuple(range(*bounds))
         if not values:
             raise SpecError(f"{where}: range {bounds} is empty")
@@ -326,8 +330,8 @@ def _axis(path: str, value: Any, where: str, seed: int) -> Axis:
     if not (isinstance(bounds, list) and len(bounds) == 2 and all(_is_number(b) for b in bounds)):
         raise SpecError(f"{where}: {kind} must be [low, high] numbers; got {bounds!r}")
     num = value.get("num")
-    if isinstance(num, bool) or not isinstance(num, int) or num < 1:
-        raise SpecError(f"{where}: {kind} needs an integer num >= 1; got {num!r}")
+    if isinstance(num, bool) or not isinstance(num, int) or not 1 <= num <= MAX_AXIS_VALUES:
+        raise SpecError(f"{where}: {kind} needs an integer num in [1, {MAX_AXIS_VALUES}]; got {num!r}")
     lo, hi = (float(b) for b in bounds)
     if kind in LOG_KINDS and not (lo > 0 and hi > 0):
         raise SpecError(f"{where}: {kind} bounds must be > 0; got {bounds!r}")

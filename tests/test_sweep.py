@@ -398,3 +398,17 @@ def test_map_writes_png_and_summary(tiny, tmp_path, capsys):
     out = capsys.readouterr().out
     assert "| terrain.args.potholes | terrain.damping | terrain.stiffness | n | successes | p | ci_low | ci_high |" in out
     assert cli.main(["map", tiny["ref"], "--x", "nope", "--y", "c", "--out", png]) == 2
+
+
+def test_sweep_size_is_limited_before_planning():
+    """Issue 13 item 7: a 1e9-walk spec planned silently for minutes and num = 1e9 was a MemoryError."""
+    with pytest.raises(SpecError, match=r"num in \[1, 1000000\]"):
+        _parse('[[axes]]\n"gait.clearance" = { linspace = [0.01, 0.05], num = 1000000000 }\n')
+    with pytest.raises(SpecError, match="more than 1000000"):
+        _parse('[[axes]]\n"terrain.args.seed" = { range = [0, 1000000000] }\n')
+    big = _parse('[[axes]]\nmode = "product"\n"gait.clearance" = { linspace = [0.01, 0.05], num = 2000 }\n'
+                 '"gait.final_com_x" = { linspace = [0.08, 0.11], num = 1000 }\n')
+    assert big.n_walks == 2_000_000
+    with pytest.raises(SpecError, match="pass --max-walks"):  # refused before building any walk
+        sweep_run.make_plan(big, chunk_size=10)
+    assert sweep_run.make_plan(big, chunk_size=10, max_walks=3).n_walks == 3
