@@ -441,7 +441,13 @@ def default_chunk_size(n_walks: int) -> int:
 def _settings(spec: Spec, out_dir: str, chunk_size, max_walks, resume: bool):
     """(manifest or None, chunk_size, max_walks) after the resume checks."""
     existing = store.read_manifest(out_dir)
+    if existing is None and resume and not os.path.isdir(out_dir):
+        raise SpecError(f"nothing to resume: {out_dir!r} does not exist (drop --resume to start the sweep)")
     if existing is None:
+        stale = store.chunk_files(out_dir)
+        if stale:  # the documented reader, pyarrow.parquet.read_table(DIR/results), would mix them in
+            raise SpecError(f"{out_dir!r} holds {len(stale)} result chunk(s) but no manifest.json (a foreign or "
+                            f"damaged sweep); remove {os.path.join(out_dir, store.RESULTS)!r} or use a new --out")
         n = spec.n_walks if max_walks is None else min(spec.n_walks, max_walks)
         return None, chunk_size or default_chunk_size(n), max_walks
     if not resume:

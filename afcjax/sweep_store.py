@@ -75,6 +75,11 @@ def write_chunk(out_dir: str, chunk: int, table: pa.Table) -> None:
     atomic_write(chunk_path(out_dir, chunk), lambda tmp: pq.write_table(table, tmp))
 
 
+def chunk_files(out_dir: str) -> list[str]:
+    """The chunk files present in ``DIR/results`` (listed in a manifest or not), sorted."""
+    return sorted(glob.glob(os.path.join(out_dir, RESULTS, "chunk-*.parquet")))
+
+
 def remove_temporaries(out_dir: str) -> None:
     """Delete temporaries left by a killed writer (only ``.``-prefixed ``.tmp-`` names)."""
     for folder in (out_dir, os.path.join(out_dir, RESULTS)):

@@ -387,6 +387,21 @@ def test_resume_refuses_a_changed_spec(tiny, capsys):
     assert cli.main(["sweep", tiny["spec"], "--out", tiny["ref"], "--resume", "--chunk-size", "8"]) == 2
 
 
+def test_fresh_run_refuses_unlisted_chunks_and_resume_needs_a_sweep(tiny, tmp_path, capsys):
+    """Issue 13 item 3: chunks without a manifest were left beside a fresh run, so the documented reader
+    (pyarrow.parquet.read_table(DIR/results)) returned 40 rows for 25 walks; item 11: --resume into a missing
+    folder started afresh."""
+    import shutil
+
+    foreign = tmp_path / "foreign"
+    shutil.copytree(os.path.join(tiny["ref"], sweep_store.RESULTS), foreign / sweep_store.RESULTS)
+    assert cli.main(["sweep", tiny["spec"], "--out", str(foreign)]) == 2
+    assert "but no manifest.json" in capsys.readouterr().err
+    assert cli.main(["sweep", tiny["spec"], "--out", str(tmp_path / "missing"), "--resume"]) == 2
+    assert "nothing to resume" in capsys.readouterr().err
+    assert not (tmp_path / "missing").exists()
+
+
 def test_map_writes_png_and_summary(tiny, tmp_path, capsys):
     png = str(tmp_path / "map.png")
     assert cli.main(["map", tiny["ref"], "--x", "k", "--y", "c", "--facet", "potholes", "--ci", "--out", png]) == 0
