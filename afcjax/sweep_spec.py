@@ -181,12 +181,12 @@ def parse(data: dict, folder: str | None = None) -> Spec:
     if not isinstance(axes, list) or not all(isinstance(g, dict) for g in axes):
         raise SpecError("axes must be an array of tables ([[axes]])")
     groups = tuple(_group(g, f"axes[{i}]", seed) for i, g in enumerate(axes))
-    seen: dict[str, str] = {p: "params" for p in params}
+    seen: dict[str, tuple[str, str]] = {}  # canonical path (ALIASES resolved) -> (where it is set, the name used)
+    for path in params:
+        _claim(seen, path, "params")
     for i, group in enumerate(groups):
         for axis in group.axes:
-            if axis.path in seen:
-                raise SpecError(f"axes[{i}] key {axis.path!r}: already set in {seen[axis.path]}")
-            seen[axis.path] = f"axes[{i}]"
+            _claim(seen, axis.path, f"axes[{i}]")
     if "strategy" in seen:
         _check_strategy(seen, terrain, controller, groups, params)
     return Spec(
@@ -199,7 +199,7 @@ def parse(data: dict, folder: str | None = None) -> Spec:
 
 def _check_strategy(seen: dict, terrain: dict, controller: dict, groups: tuple, params: dict) -> None:
     """A ``strategy`` key owns the substrategy leaves and the placement anchor: nothing else may set them."""
-    where = seen["strategy"]
+    where = seen["strategy"][0]
     if where == "params":
         _call(registry.strategy_setting, {"name": params["strategy"]}, "params key 'strategy'")
     if "anchor" in terrain["args"]:
@@ -207,7 +207,7 @@ def _check_strategy(seen: dict, terrain: dict, controller: dict, groups: tuple, 
     entries = [controller] + [e for g in groups for a in g.axes if a.path == "controller" for e in a.values]
     for path in registry.STRATEGY_PATHS:
         if path in seen:
-            raise SpecError(f"{seen[path]} key {path!r}: set by the 'strategy' key in {where}")
+            raise SpecError(f"{seen[path][0]} key {path!r}: set by the 'strategy' key in {where}")
         leaf = path.removeprefix("policy.")
         for entry in entries:
             if leaf in entry["params"]:
@@ -265,15 +265,30 @@ def _controller_entry(where: str, value: Any) -> dict:
     return entry
 
 
+def _claim(seen: dict, path: str, where: str) -> None:
+    """Record that ``where`` sets ``path``; a path set twice, under any of its names (``ALIASES``), is an error."""
+    canonical = ALIASES.get(path, path)
+    if canonical in seen:
+        first_where, first_path = seen[canonical]
+        name = repr(path) if path == first_path else f"{path!r} (the same field as {first_path!r})"
+        raise SpecError(f"{where} key {name}: already set in {first_where}")
+    seen[canonical] = (where, path)
+
+
 def _flatten(table: dict, where: str, prefix: str = "") -> dict[str, Any]:
-    """Nested tables to dotted paths; a table holding a generator key is a value, not a level."""
+    """Nested tables to dotted paths; a table holding a generator key is a value, not a level. A path given
+    twice (a dotted key and a nested table) is an error."""
     out: dict[str, Any] = {}
     for key, value in table.items():
         path = f"{prefix}{key}"
         if isinstance(value, dict) and not any(g in value for g in GENERATORS):
-            out.update(_flatten(value, where, path + "."))
+            items = _flatten(value, where, path + ".").items()
         else:
-            out[path] = value
+            items = [(path, value)]
+        for p, v in items:
+            if p in out:
+                raise SpecError(f"{where} key {p!r}: given twice (as a dotted key and in a nested table)")
+            out[p] = v
     return out
 
 

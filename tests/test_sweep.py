@@ -5,6 +5,7 @@ JIT budget: every run uses one tiny spec (3 cycles); the in-process runs compile
 persistent compilation cache.
 """
 import json
+import re
 import os
 import signal
 import subprocess
@@ -427,3 +428,16 @@ def test_sweep_size_is_limited_before_planning():
     with pytest.raises(SpecError, match="pass --max-walks"):  # refused before building any walk
         sweep_run.make_plan(big, chunk_size=10)
     assert sweep_run.make_plan(big, chunk_size=10, max_walks=3).n_walks == 3
+
+
+@pytest.mark.parametrize("text, message", [
+    # issue 13 item 1: one field under two names, in two groups (the rows reported a stiffness not simulated)
+    ('[[axes]]\n"terrain.stiffness" = [3e4, 6e4]\n[[axes]]\n"terrain.unit_stiffness" = [1e5, 2e5]\n',
+     "the same field as 'terrain.stiffness'"),
+    ('[params]\n"terrain.unit_damping" = 5.0\n[[axes]]\n"terrain.damping" = [1.0, 2.0]\n', "already set in params"),
+    # issue 13 item 2: a nested table and a dotted key for one path in one group (one axis was dropped)
+    ('[[axes]]\n"gait.clearance" = [0.03, 0.04]\ngait = { clearance = [0.05, 0.06] }\n', "given twice"),
+])
+def test_a_path_is_set_once_under_any_name(text, message):
+    with pytest.raises(SpecError, match=re.escape(message)):
+        _parse(text)
