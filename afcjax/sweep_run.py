@@ -19,6 +19,7 @@ import dataclasses
 import json
 import multiprocessing
 import os
+import shutil
 import platform
 import subprocess
 import sys
@@ -441,8 +442,6 @@ def default_chunk_size(n_walks: int) -> int:
 def _settings(spec: Spec, out_dir: str, chunk_size, max_walks, resume: bool):
     """(manifest or None, chunk_size, max_walks) after the resume checks."""
     existing = store.read_manifest(out_dir)
-    if existing is None and resume and not os.path.isdir(out_dir):
-        raise SpecError(f"nothing to resume: {out_dir!r} does not exist (drop --resume to start the sweep)")
     if existing is None:
         stale = store.chunk_files(out_dir)
         if stale:  # the documented reader, pyarrow.parquet.read_table(DIR/results), would mix them in
@@ -480,6 +479,26 @@ def run_sweep(
     devices) runs before the first simulation and raises ``SpecError``.
     ``jobs``: processes that build the walks (``make_plan``); rows do not depend on it.
     """
+    created = not os.path.isdir(out_dir)
+    if created and resume:
+        raise SpecError(f"nothing to resume: {out_dir!r} does not exist (drop --resume to start the sweep)")
+    os.makedirs(out_dir, exist_ok=True)
+    holder = store.acquire_lock(out_dir)  # one sweep per folder: a second start or --resume waits for none
+    if holder is not None:
+        raise SpecError(f"{out_dir!r} is in use by a running sweep (pid {holder}, {store.LOCK}); wait for it or "
+                        "use another --out")
+    try:
+        return _run_locked(spec, out_dir, chunk_size, max_walks, resume, jobs, progress)
+    except BaseException:
+        if created and store.read_manifest(out_dir) is None:  # refused before any result: leave nothing behind
+            store.release_lock(out_dir)
+            shutil.rmtree(out_dir, ignore_errors=True)
+        raise
+    finally:
+        store.release_lock(out_dir)
+
+
+def _run_locked(spec, out_dir, chunk_size, max_walks, resume, jobs, progress) -> dict[str, Any]:
     with _precision(spec):
         manifest, chunk_size, max_walks = _settings(spec, out_dir, chunk_size, max_walks, resume)
         sharding = _sharding()
@@ -497,7 +516,6 @@ def run_sweep(
                             for name, (_, unit, meaning) in (GROUND_COLUMNS | OUTCOMES).items()},
                 "completed": [], "sessions": [], "complete": False,
             }
-        os.makedirs(out_dir, exist_ok=True)
         store.remove_temporaries(out_dir)
         completed = set(manifest["completed"])
         todo = [c for c in plan.chunks if c.index not in completed]

@@ -75,6 +75,49 @@ def write_chunk(out_dir: str, chunk: int, table: pa.Table) -> None:
     atomic_write(chunk_path(out_dir, chunk), lambda tmp: pq.write_table(table, tmp))
 
 
+LOCK = ".lock"  # DIR/.lock holds the pid of the process running the sweep
+
+
+def acquire_lock(out_dir: str) -> int | None:
+    """Take ``DIR/.lock`` for this process: None when taken, else the pid of the live process holding it. A lock
+    whose process is gone (killed) is stale and taken over."""
+    path = os.path.join(out_dir, LOCK)
+    for _ in range(2):
+        try:
+            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            try:
+                with open(path) as fh:
+                    holder = int(fh.read().strip() or 0)
+            except (OSError, ValueError):
+                holder = 0
+            if holder > 0 and holder != os.getpid() and _alive(holder):
+                return holder
+            os.unlink(path)  # stale: its writer died
+            continue
+        with os.fdopen(fd, "w") as fh:
+            fh.write(str(os.getpid()))
+        return None
+    raise OSError(f"could not take the lock {path!r}")
+
+
+def release_lock(out_dir: str) -> None:
+    try:
+        os.unlink(os.path.join(out_dir, LOCK))
+    except FileNotFoundError:
+        pass
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # exists, another user's
+        return True
+    return True
+
+
 def chunk_files(out_dir: str) -> list[str]:
     """The chunk files present in ``DIR/results`` (listed in a manifest or not), sorted."""
     return sorted(glob.glob(os.path.join(out_dir, RESULTS, "chunk-*.parquet")))

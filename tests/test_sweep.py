@@ -403,6 +403,25 @@ def test_fresh_run_refuses_unlisted_chunks_and_resume_needs_a_sweep(tiny, tmp_pa
     assert not (tmp_path / "missing").exists()
 
 
+def test_one_sweep_per_folder_and_a_dead_holder_is_taken_over(tiny, tmp_path, capsys):
+    """Issue 13 item 9: two sweeps into one folder both ran, and --resume during a live run was accepted."""
+    import shutil
+
+    out = tmp_path / "locked"
+    shutil.copytree(tiny["ref"], out)
+    holder = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        (out / sweep_store.LOCK).write_text(str(holder.pid))
+        assert cli.main(["sweep", tiny["spec"], "--out", str(out), "--resume"]) == 2
+        assert f"in use by a running sweep (pid {holder.pid}" in capsys.readouterr().err
+    finally:
+        holder.kill()
+        holder.wait()
+    assert cli.main(["sweep", tiny["spec"], "--out", str(out), "--resume"]) == 0  # its holder died: stale
+    assert not (out / sweep_store.LOCK).exists()
+    assert _rows(str(out)).equals(_rows(tiny["ref"]))
+
+
 def test_map_writes_png_and_summary(tiny, tmp_path, capsys):
     png = str(tmp_path / "map.png")
     assert cli.main(["map", tiny["ref"], "--x", "k", "--y", "c", "--facet", "potholes", "--ci", "--out", png]) == 0
