@@ -517,14 +517,21 @@ def _run_locked(spec, out_dir, chunk_size, max_walks, resume, jobs, progress) ->
                 "completed": [], "sessions": [], "complete": False,
             }
         store.remove_temporaries(out_dir)
-        completed = set(manifest["completed"])
+        damaged = set(store.damaged_chunks(out_dir, manifest))
+        if damaged:
+            progress.write(f"recomputing {len(damaged)} missing or damaged chunk(s): {sorted(damaged)}\n")
+        completed = set(manifest["completed"]) - damaged
+        checksums = manifest.setdefault("checksums", {} if not manifest["completed"] else
+                                        {str(c): store.file_digest(store.chunk_path(out_dir, c)) for c in completed})
+        manifest["completed"] = sorted(completed)
         todo = [c for c in plan.chunks if c.index not in completed]
         manifest["sessions"].append({"device": metadata["device"], "chunks_todo": len(todo), "plan_s": plan_s})
         store.write_manifest(out_dir, manifest)
         cfg = SimConfig(dt=spec.dt, contact_model=spec.contact_model)
         bar = Progress(plan.n_walks, done=plan.n_walks - sum(len(c.walks) for c in todo), stream=progress)
         for chunk in todo:
-            store.write_chunk(out_dir, chunk.index, run_chunk(plan, chunk, cfg, sharding, metadata))
+            checksums[str(chunk.index)] = store.write_chunk(out_dir, chunk.index,
+                                                           run_chunk(plan, chunk, cfg, sharding, metadata))
             completed.add(chunk.index)
             manifest["completed"] = sorted(completed)
             store.write_manifest(out_dir, manifest)

@@ -8,11 +8,15 @@ and the folder fsynced, so a kill at any moment leaves either the old or the
 new complete file. A chunk counts as done only once the manifest lists it;
 a chunk file without a manifest entry (killed between the two writes) is
 recomputed and replaced on resume. Readers (pyarrow datasets) skip names
-starting with ``.``, so leftover temporaries never show up as rows.
+starting with ``.``, so leftover temporaries never show up as rows. The manifest
+records each chunk file's SHA-256 (``checksums``): a damaged, truncated or
+swapped chunk is never read (``read_results`` raises ``DamagedSweep``) and is
+recomputed on resume (``damaged_chunks``).
 """
 from __future__ import annotations
 
 import glob
+import hashlib
 import json
 import os
 from typing import Callable
@@ -20,10 +24,16 @@ from typing import Callable
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from afcjax.validation import ParameterError
+
 MANIFEST = "manifest.json"
 RESULTS = "results"
 FORMAT = 1
 METADATA_KEY = b"afcjax.sweep"
+
+
+class DamagedSweep(ParameterError):
+    """A sweep folder's manifest or a chunk file is damaged (the message names it and the remedy)."""
 
 
 def chunk_path(out_dir: str, chunk: int) -> str:
@@ -63,16 +73,55 @@ def write_manifest(out_dir: str, manifest: dict) -> None:
 
 
 def read_manifest(out_dir: str) -> dict | None:
-    """The manifest of the sweep in ``out_dir``, or None if there is none."""
+    """The manifest of the sweep in ``out_dir``, or None if there is none; ``DamagedSweep`` if unreadable."""
     path = os.path.join(out_dir, MANIFEST)
     if not os.path.exists(path):
         return None
-    with open(path) as f:
-        return json.load(f)
+    try:
+        with open(path) as f:
+            manifest = json.load(f)
+        if not isinstance(manifest, dict) or not isinstance(manifest.get("completed"), list):
+            raise ValueError("not a sweep manifest")
+    except (OSError, ValueError) as exc:
+        raise DamagedSweep(f"{path!r} is damaged ({exc}); its chunks cannot be trusted without it: remove "
+                           f"{out_dir!r} (or move it away) and run the sweep again") from None
+    return manifest
 
 
-def write_chunk(out_dir: str, chunk: int, table: pa.Table) -> None:
-    atomic_write(chunk_path(out_dir, chunk), lambda tmp: pq.write_table(table, tmp))
+def file_digest(path: str) -> str:
+    """SHA-256 of a file's bytes (hex)."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def damaged_chunks(out_dir: str, manifest: dict) -> list[int]:
+    """Completed chunks whose file is missing or whose bytes differ from the manifest's checksum (manifests
+    written before checksums: whose file is not a readable Parquet file)."""
+    sums = manifest.get("checksums")
+    bad = []
+    for c in manifest["completed"]:
+        path = chunk_path(out_dir, c)
+        if not os.path.exists(path):
+            bad.append(c)
+        elif sums is not None:
+            if sums.get(str(c)) != file_digest(path):
+                bad.append(c)
+        else:
+            try:
+                pq.read_metadata(path)
+            except Exception:  # noqa: BLE001 - any parse failure means the file is damaged
+                bad.append(c)
+    return bad
+
+
+def write_chunk(out_dir: str, chunk: int, table: pa.Table) -> str:
+    """Write one chunk atomically; returns its SHA-256 for the manifest."""
+    path = chunk_path(out_dir, chunk)
+    atomic_write(path, lambda tmp: pq.write_table(table, tmp))
+    return file_digest(path)
 
 
 LOCK = ".lock"  # DIR/.lock holds the pid of the process running the sweep
@@ -135,6 +184,10 @@ def read_results(out_dir: str) -> pa.Table:
     manifest = read_manifest(out_dir)
     if manifest is None:
         raise FileNotFoundError(f"no sweep manifest in {out_dir!r}")
+    bad = damaged_chunks(out_dir, manifest)
+    if bad:
+        raise DamagedSweep(f"sweep in {out_dir!r}: chunk(s) {bad} are missing or damaged (checksum); "
+                           "`afcjax sweep SPEC --out DIR --resume` recomputes them")
     tables = [pq.read_table(chunk_path(out_dir, c)) for c in sorted(manifest["completed"])]
     if not tables:
         raise FileNotFoundError(f"sweep in {out_dir!r} has no completed chunk yet")

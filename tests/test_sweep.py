@@ -422,6 +422,56 @@ def test_one_sweep_per_folder_and_a_dead_holder_is_taken_over(tiny, tmp_path, ca
     assert _rows(str(out)).equals(_rows(tiny["ref"]))
 
 
+def _damage(path, how):
+    data = path.read_bytes()
+    if how == "truncate":
+        path.write_bytes(data[: len(data) // 2])
+    elif how == "empty":
+        path.write_bytes(b"")
+    elif how == "bit":
+        i = len(data) // 2
+        path.write_bytes(data[:i] + bytes([data[i] ^ 0x10]) + data[i + 1:])
+
+
+@pytest.mark.parametrize("damage, n_damaged", [("truncate, empty, swap", 4), ("bit", 1), ("delete", 1)])
+def test_damaged_chunks_are_never_read_and_resume_recomputes_them(tiny, tmp_path, damage, n_damaged):
+    """Issue 13 item 4: a truncated, zero-byte or swapped chunk made --resume a traceback every time, and a single
+    flipped bit was read back silently. The manifest's checksums catch all of them."""
+    import shutil
+
+    out = tmp_path / "damaged"
+    shutil.copytree(tiny["ref"], out)
+    chunk = lambda i: out / sweep_store.RESULTS / f"chunk-{i:06d}.parquet"  # noqa: E731
+    if damage == "truncate, empty, swap":
+        _damage(chunk(0), "truncate")
+        _damage(chunk(1), "empty")
+        a, b = chunk(2).read_bytes(), chunk(3).read_bytes()
+        chunk(2).write_bytes(b)
+        chunk(3).write_bytes(a)
+    elif damage == "bit":
+        _damage(chunk(1), "bit")
+    else:
+        chunk(3).unlink()
+    with pytest.raises(sweep_store.DamagedSweep, match="damaged .checksum.*recomputes them"):
+        sweep_store.read_results(str(out))
+    proc = _sweep_process(tiny["spec"], str(out), tiny["cache"], "--resume")  # the reference's devices
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+    assert f"recomputing {n_damaged} missing or damaged chunk(s)" in err
+    assert sweep_store.read_manifest(str(out))["sessions"][-1]["chunks_todo"] == n_damaged  # those, no more
+    assert _rows(str(out)).equals(_rows(tiny["ref"]))
+
+
+def test_a_damaged_manifest_is_an_error_not_a_traceback(tiny, tmp_path, capsys):
+    import shutil
+
+    out = tmp_path / "manifest"
+    shutil.copytree(tiny["ref"], out)
+    _damage(out / sweep_store.MANIFEST, "truncate")
+    assert cli.main(["sweep", tiny["spec"], "--out", str(out), "--resume"]) == 2
+    assert "manifest.json' is damaged" in capsys.readouterr().err
+
+
 def test_map_writes_png_and_summary(tiny, tmp_path, capsys):
     png = str(tmp_path / "map.png")
     assert cli.main(["map", tiny["ref"], "--x", "k", "--y", "c", "--facet", "potholes", "--ci", "--out", png]) == 0
