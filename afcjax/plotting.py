@@ -203,7 +203,7 @@ def plot_experiment(per_cycle, walks, path: str, span_cycle: int, title: str = "
     stance foot (x_i behind it at the start, x_f ahead at the end) and L_S, one line per run; the adjustment,
     span and recovery cycles shaded; the stance foot's material as marker fill (filled: board, open: PVC)."""
     plt = _pyplot()
-    fig, axes = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
+    fig, axes = plt.subplots(4, 1, figsize=(9, 10.8), sharex=True)
     panels = (("u_f", "u_fc: end velocity (m/s)"), ("v_sc", "v_sc: lowest speed (m/s)"),
               ("x_f", "x_f (solid), x_i (dashed) (m)"), ("step_length", "step length L_S (m)"))
     for ax, (field, label) in zip(axes, panels):
@@ -225,9 +225,9 @@ def plot_experiment(per_cycle, walks, path: str, span_cycle: int, title: str = "
                 ax.plot(sub.cycle.iloc[-1], sub[field].iloc[-1], "x", color="red", ms=9, mew=2)
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7, loc="lower left", ncol=2, framealpha=0.9)
-    axes[-1].set_xlabel("cycle (1-based; markers: filled = stance foot on poplar board, open = on PVC)")
-    axes[0].set_title(title, fontsize=9)
-    fig.tight_layout()
+    axes[0].legend(fontsize=7, loc="lower left", bbox_to_anchor=(0.0, 1.02), ncol=2, frameon=False)
+    axes[-1].set_xlabel("cycle (1-based; markers: filled = stance foot on poplar board, open = on PVC; red x: fall)")
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout(rect=(0, 0, 1, 0.97))
     save_atomic(fig, path)
     plt.close(fig)
