@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import sys
 
 import numpy as np
 import pandas as pd
@@ -121,6 +122,11 @@ def aggregate(df: pd.DataFrame, manifest: dict, x: str, y: str, facet: str | Non
     """Group rows into (facet, y, x) cells; probability + Wilson interval for a boolean metric, else mean/std."""
     x, y, metric = resolve(df, x), resolve(df, y), resolve(df, metric)
     facet = resolve(df, facet) if facet else None
+    named = [("--x", x), ("--y", y)] + ([("--facet", facet)] if facet else [])
+    for i, (opt_a, col_a) in enumerate(named):
+        for opt_b, col_b in named[i + 1:]:
+            if col_a == col_b:
+                raise ParameterError(f"{opt_a} and {opt_b} name the same column {col_a!r}; give two different axes")
     cx, cy = cells(df, x, manifest, bins), cells(df, y, manifest, bins)
     probability = pd.api.types.is_bool_dtype(df[metric])
     if not probability and not pd.api.types.is_numeric_dtype(df[metric]):
@@ -217,6 +223,10 @@ def stability_map(out_dir: str, *, x: str, y: str, facet: str | None = None, met
                   bins: int = 6, out: str, annotate_ci: bool = False) -> Summary:
     """Load ``out_dir``, aggregate, write the heatmap PNG to ``out``; returns the summary."""
     df, manifest = load(out_dir)
+    if not manifest.get("complete"):
+        total = manifest.get("metadata", {}).get("n_walks", "?")
+        print(f"warning: the sweep in {out_dir!r} is not complete ({len(df)} of {total} walks); the map shows "
+              "those only (`afcjax sweep SPEC --out DIR --resume` finishes it)", file=sys.stderr)
     summary = aggregate(df, manifest, x, y, facet, metric, bins)
     plot(summary, out, annotate_ci)
     return summary

@@ -472,6 +472,23 @@ def test_a_damaged_manifest_is_an_error_not_a_traceback(tiny, tmp_path, capsys):
     assert "manifest.json' is damaged" in capsys.readouterr().err
 
 
+def test_map_refuses_one_column_twice_and_warns_on_an_incomplete_sweep(tiny, tmp_path, capsys):
+    """Issue 13 item 11: `map --x k --y k` was a traceback; a map of a sweep 15/25 done gave no warning."""
+    import json
+    import shutil
+
+    png = str(tmp_path / "map.png")
+    assert cli.main(["map", tiny["ref"], "--x", "k", "--y", "terrain.stiffness", "--out", png]) == 2
+    assert "name the same column" in capsys.readouterr().err
+    part = tmp_path / "part"
+    shutil.copytree(tiny["ref"], part)
+    manifest = json.loads((part / sweep_store.MANIFEST).read_text())
+    manifest.update(completed=manifest["completed"][:3], complete=False)
+    (part / sweep_store.MANIFEST).write_text(json.dumps(manifest))
+    assert cli.main(["map", str(part), "--x", "k", "--y", "c", "--out", png]) == 0
+    assert "is not complete (12 of 16 walks)" in capsys.readouterr().err
+
+
 def test_map_writes_png_and_summary(tiny, tmp_path, capsys):
     png = str(tmp_path / "map.png")
     assert cli.main(["map", tiny["ref"], "--x", "k", "--y", "c", "--facet", "potholes", "--ci", "--out", png]) == 0
