@@ -146,9 +146,22 @@ def _build_span(spec: Spec, lo: int, hi: int) -> dict[Any, tuple[list[int], Any]
     return out
 
 
-def _worker_init(precision: str) -> None:
-    """Planning worker: build at the sweep's precision (JAX_PLATFORMS=cpu keeps it off the accelerator)."""
+def _worker_init(precision: str, parent: int) -> None:
+    """Planning worker: build at the sweep's precision (JAX_PLATFORMS=cpu keeps it off the accelerator), and
+    die with the sweep process ``parent`` (Linux: the kernel sends SIGKILL when it dies, even by kill -9)."""
+    _die_with_parent(parent)
     jax.config.update("jax_enable_x64", precision == "float64")
+
+
+def _die_with_parent(parent: int) -> None:
+    if sys.platform.startswith("linux"):
+        import ctypes
+        import signal
+
+        PR_SET_PDEATHSIG = 1
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+    if os.getppid() != parent:  # it died before the line above took effect
+        os._exit(1)
 
 
 @contextlib.contextmanager
@@ -172,7 +185,7 @@ def _spans(spec: Spec, n: int, jobs: int):
         return (_build_span(spec, lo, hi) for lo, hi in bounds)
     pool = concurrent.futures.ProcessPoolExecutor(
         min(jobs, len(bounds)), mp_context=multiprocessing.get_context("spawn"),
-        initializer=_worker_init, initargs=(spec.precision,),
+        initializer=_worker_init, initargs=(spec.precision, os.getpid()),
     )
     with _cpu_children(), pool:  # workers spawn on submission, inside the context
         return list(pool.map(_build_span, *zip(*[(spec, lo, hi) for lo, hi in bounds])))

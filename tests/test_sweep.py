@@ -527,3 +527,46 @@ def test_sweep_size_is_limited_before_planning():
 def test_a_path_is_set_once_under_any_name(text, message):
     with pytest.raises(SpecError, match=re.escape(message)):
         _parse(text)
+
+
+def _proc_children(parent: int, marker: str) -> list[int]:
+    """Live children of ``parent`` whose command line contains ``marker`` (Linux /proc)."""
+    found = []
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            stat = open(f"/proc/{entry}/stat").read().rsplit(")", 1)[1].split()
+            cmdline = open(f"/proc/{entry}/cmdline").read()
+        except OSError:
+            continue
+        if int(stat[1]) == parent and marker in cmdline and stat[0] != "Z":
+            found.append(int(entry))
+    return found
+
+
+def _running(pid: int) -> bool:
+    try:
+        return open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the parent-death signal is a Linux facility")
+def test_planning_workers_die_with_a_killed_sweep(tmp_path):
+    """Issue 13 item 8: kill -9 of a --jobs 2 sweep during planning left its two workers (400 MB each) running."""
+    spec = _write(tmp_path, '[sweep]\nmax_cycles = 2\n[terrain]\nbuilder = "random"\nargs = { seed = 0 }\n'
+                            '[[axes]]\n"terrain.args.seed" = { range = [0, 8000] }\n')
+    proc = subprocess.Popen([sys.executable, "-m", "afcjax.cli", "sweep", spec, "--out", str(tmp_path / "out"),
+                             "--jobs", "2"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    workers, deadline = [], time.time() + 120
+    while not workers and time.time() < deadline and proc.poll() is None:
+        workers = _proc_children(proc.pid, "spawn_main")
+        time.sleep(0.1)
+    assert workers, "no planning worker was seen"
+    proc.kill()
+    proc.wait()
+    deadline = time.time() + 30
+    while any(_running(w) for w in workers) and time.time() < deadline:
+        time.sleep(0.1)
+    assert not any(_running(w) for w in workers)
