@@ -381,6 +381,48 @@ def test_resume_after_sigkill_mid_run_matches_uninterrupted(tiny):
     assert not [f for f in os.listdir(os.path.join(run, "results")) if f.startswith(".")]
 
 
+@pytest.mark.slow
+def test_fault_injection_kill_at_random_moments_then_resume(tiny):
+    """Issue 13's fault-injection suite: 20 sweeps killed (SIGKILL) at random moments, from process start to the
+    end of the run; each resumed dataset equals the uninterrupted run, walk by walk, with no duplicate."""
+    ref = _rows(tiny["ref"])
+    t0 = time.monotonic()
+    timed = _sweep_process(tiny["spec"], str(tiny["root"] / "timed"), tiny["cache"])
+    assert timed.wait(timeout=300) == 0
+    duration = time.monotonic() - t0
+    rng = np.random.default_rng(13)
+    stages = []
+    for k in range(20):
+        run = str(tiny["root"] / f"fault-{k}")
+        proc = _sweep_process(tiny["spec"], run, tiny["cache"])
+        time.sleep(rng.uniform(0.0, 1.1 * duration))
+        proc.kill()
+        proc.communicate()
+        manifest = sweep_store.read_manifest(run) if os.path.isdir(run) else None
+        stages.append("none" if manifest is None else "complete" if manifest["complete"] else
+                      f"{len(manifest['completed'])}/4")
+        resumed = _sweep_process(tiny["spec"], run, tiny["cache"], *(("--resume",) if os.path.isdir(run) else ()))
+        _, err = resumed.communicate(timeout=300)
+        assert resumed.returncode == 0, (k, stages[-1], err)
+        rows = _rows(run)
+        assert rows["walk_index"].is_unique, k
+        pd.testing.assert_frame_equal(rows, ref)
+    assert len(set(stages)) >= 3, stages  # the kills landed at different stages of the run
+
+
+def test_concurrent_starts_into_one_folder_run_once(tiny):
+    """Issue 13: two sweeps started at once into one folder both computed everything and one's manifest record
+    was lost; now one runs and the other is refused (exit 2) by the folder's lock or the finished manifest."""
+    run = str(tiny["root"] / "concurrent")
+    procs = [_sweep_process(tiny["spec"], run, tiny["cache"]) for _ in range(2)]
+    results = [(p.wait(timeout=300), p.stderr.read()) for p in procs]
+    assert sorted(code for code, _ in results) == [0, 2], results
+    refused = next(err for code, err in results if code == 2)
+    assert "in use by a running sweep" in refused or "already holds a sweep" in refused
+    assert len(sweep_store.read_manifest(run)["sessions"]) == 1
+    pd.testing.assert_frame_equal(_rows(run), _rows(tiny["ref"]))
+
+
 def test_resume_refuses_a_changed_spec(tiny, capsys):
     changed = _write(tiny["root"], TINY.replace("max_time = 4.0", "max_time = 4.5"), "changed.toml")
     assert cli.main(["sweep", changed, "--out", tiny["ref"], "--resume"]) == 2
