@@ -71,11 +71,13 @@ POTHOLE_SPEED = 0.45  # m/s, the AFC's u_fd in the pothole experiments (docs/pot
 POTHOLE_AFC = AFCParams(desired_speed=POTHOLE_SPEED)
 
 
-def run_cases(cases: list[tuple[dict, WalkParams]], policy, cycles: int):
+def run_cases(cases: list[tuple[dict, WalkParams]], policy, cycles: int, trajectory_every: int = 0):
     """Simulate ``cases`` (label dict, WalkParams) in one batch with ``policy``: (per-walk table, per-cycle
-    table, WalkResult). Label keys become the leading columns of both tables."""
+    table, WalkResult, with a trajectory sampled every ``trajectory_every`` steps when > 0). Label keys become
+    the leading columns of both tables."""
     labels = [label for label, _ in cases]
-    result = simulate_batch(stack([p for _, p in cases]), policy, max_cycles=cycles, max_time=0.6 * cycles + 2.0)
+    result = simulate_batch(stack([p for _, p in cases]), policy, max_cycles=cycles, max_time=0.6 * cycles + 2.0,
+                            trajectory_every=trajectory_every)
     walks, rows = [], []
     rec = {name: np.asarray(getattr(result.records, name)) for name in CycleRecord._fields}
     for j, label in enumerate(labels):
@@ -314,23 +316,15 @@ def reproduce_experiment(out_dir: str, kappa: float = KAPPA, cycles: int = EXPER
 
     t0 = time.time()
     cases = experiment_cases(kappa, afc, preset=preset)
-    result = simulate_batch(stack([p for _, p in cases]), PotholeStrategy(), max_cycles=cycles,
-                            max_time=0.6 * cycles + 2.0, trajectory_every=20)
-    walks, rows = [], []
+    walks, per_cycle, result = run_cases(cases, PotholeStrategy(), cycles, trajectory_every=20)
+    v_sc, material = [], []  # per cycle, in per_cycle's order (walk by walk, cycle by cycle)
     for j, (label, params) in enumerate(cases):
-        n, code = int(result.cycles[j]), int(result.status[j])
-        walks.append(dict(label, status=st.name(code), cycles=n, completed=code == st.COMPLETED,
-                          fall_cycle=np.nan if code == st.COMPLETED else n + 1, time_s=float(result.time[j])))
+        n = int(result.cycles[j])
         one = [np.asarray(a)[j] for a in result.trajectory]
-        v_sc = lowest_speeds(params.robot, one, np.asarray(result.records.t)[j], n)
-        starts, materials = EXPERIMENT_LAYOUTS[label["run"]]
-        for i in range(n):
-            row = dict(label, cycle=i + 1, v_sc=v_sc[i],
-                       material=materials[int(np.searchsorted(starts, i, side="right")) - 1 if i >= starts[0] else 0])
-            row.update({name: float(np.asarray(getattr(result.records, name))[j, i])
-                        for name in CycleRecord._fields if name != "status"})
-            rows.append(row)
-    walks, per_cycle = pd.DataFrame(walks), pd.DataFrame(rows)
+        v_sc.extend(lowest_speeds(params.robot, one, np.asarray(result.records.t)[j], n))
+        starts, materials = EXPERIMENT_LAYOUTS[label["run"]]  # footstep i stands on the last unit started by i
+        material.extend(materials[max(int(np.searchsorted(starts, i, side="right")) - 1, 0)] for i in range(n))
+    per_cycle = per_cycle.assign(v_sc=v_sc, material=material)
     _save(out_dir, "experiment", walks, per_cycle)
     plotting.plot_experiment(per_cycle, walks, os.path.join(out_dir, "experiment.png"), span_cycle=KAPPA_STEP,
                              title=f"kappa = {kappa} virtual pothole (W = {walks.width.iloc[0]:.3f} m) on a mixed "

@@ -45,9 +45,10 @@ Per cycle n, with X the stance foot's x at the start of the cycle (m):
 
 The field defaults of ``StrategyParams`` are the improved controller
 (``hold_lambda``, ``realign``, ``brake_x_min``, ``span_x_max``, ``velocity_cap``,
-``give_up``, ``adjust_com_fraction``, ``vault_guard``, ``crossing``); ``StrategyParams.paper`` is the paper-faithful reading (eq. (2)
-on every cycle, L_Sd from wherever the foot is, eq. (6) as printed, the AFC's
-x_fc range and give-up rule). docs/potholes.md section 2 compares them.
+``give_up``, ``adjust_com_fraction``, ``vault_guard``, ``crossing``);
+``StrategyParams.paper`` is the paper-faithful reading (eq. (2) on every cycle,
+L_Sd from wherever the foot is, eq. (6) as printed, the AFC's x_fc range and
+give-up rule, no slow-down). docs/potholes.md section 2 compares them.
 
 A pothole at span step 2 has its adjustment cycle at cycle 0, whose command
 is the nominal start; the step-length substrategy cannot act on it.
@@ -303,13 +304,13 @@ class PotholeStrategy:
         desired = jnp.where(on & ((after == 1) | (after == 2)), span_speed,
                             jnp.where(on & (after == 3), 0.5 * (record.u_f + u_nominal), u_nominal))
         # slowing down to cross: cycles to the next span cycle (>= 0) or since the last one
+        g = params.robot.gravity
         to_span = jnp.min(jnp.where(steps - 1 >= n, steps - 1 - n, 10**6))
         near = (to_span <= p.slow_before) | (after <= p.slow_after)
-        slow = crossing_speed(nominal, gait.com_height, p.vault_speed, params.robot.gravity)
+        slow = crossing_speed(nominal, gait.com_height, p.vault_speed, g)
         desired = jnp.where(near & (p.crossing > 0.5), jnp.minimum(desired, slow), desired)
 
         # the over-the-foot bound two cycles ahead, with the loss estimated on normal cycles only
-        g = params.robot.gravity
         measured_loss = (orbital_energy(record.u_i, record.x_i, record.y_i, g)
                          - orbital_energy(record.u_f, record.x_f, record.y_f, g))
         loss = jnp.where(finished_was_special, state.loss, state.loss + p.loss_rate * (measured_loss - state.loss))
@@ -317,6 +318,7 @@ class PotholeStrategy:
         vault = vault_floor(energy, jnp.maximum(loss, p.loss_floor), step_length, record.y_f, p.vault_speed, g)
         floor = jnp.where(p.vault_guard > 0.5, jnp.maximum(floor, vault), floor)
 
+        # the command's x_fc range this cycle; the upper bound wins over the floors above
         upper = jnp.where(is_span, p.span_x_max,
                           jnp.where(is_adjustment, jnp.minimum(p.afc.final_x_max, p.adjust_com_fraction * step_length),
                                     p.afc.final_x_max))

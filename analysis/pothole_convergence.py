@@ -24,6 +24,7 @@ from afcjax.batch import simulate_batch, stack
 from afcjax.config import SimConfig, float64
 from afcjax.reproduce import FIG5_CYCLES, fig5_cases, fig6_cases
 from afcjax.strategy import PotholeStrategy
+from analysis.pothole_presets import fig5_ground_cases
 
 SETTINGS = {  # name -> (SimConfig, float64 on)
     "dt 1e-4 s, float32": (SimConfig(dt=1e-4), False),
@@ -39,8 +40,6 @@ def _log(msg: str) -> None:
 
 def case_sets():
     """name -> (policy, cycles, [(label, WalkParams)]); built inside the precision context of the caller."""
-    from analysis.pothole_presets import fig5_ground_cases
-
     fig6 = fig6_cases()
     fig6_cycles = max(label["stop"] for label, _ in fig6["with"])
     return {
@@ -86,8 +85,10 @@ def report(table: pd.DataFrame, command: str, seconds: float) -> str:
             flips.append(f"| {setting} | {s} | {walk} | {other.loc[(s, walk)].status} "
                          f"{other.loc[(s, walk)].fall_cycle:.0f} | {row.status} {row.fall_cycle:.0f} |")
     lines += ["", "Walks that differ (reference status and fall cycle, then this setting's; nan = completed):", ""]
-    lines += ["| setting | walk set | walk | reference | this setting |", "|---|---|---|---|---|"] + flips if flips \
-        else ["None."]
+    if flips:
+        lines += ["| setting | walk set | walk | reference | this setting |", "|---|---|---|---|---|"] + flips
+    else:
+        lines.append("None.")
     return "\n".join(lines) + "\n"
 
 
