@@ -19,9 +19,15 @@ def add_parsers(sub) -> None:
         description="Run every walk of a sweep spec (sweeps/*.toml, docs/sweeps.md) in fixed-size jitted "
         "chunks and write one Parquet row per walk under OUT/results plus OUT/manifest.json.",
     )
-    p.add_argument("spec", metavar="SPEC.toml", help="sweep spec file")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder (manifest.json, results/)")
+    p.add_argument("spec", metavar="SPEC.toml", nargs="?", help="sweep spec file")
+    p.add_argument("--out", metavar="DIR", help="output folder (manifest.json, results/); required with SPEC")
     p.add_argument("--resume", action="store_true", help="continue an interrupted sweep in DIR (same spec)")
+    p.add_argument("--verify", metavar="DIR", default=None,
+                   help="check a sweep folder instead of running one: manifest, every chunk's SHA-256, duplicate "
+                   "rows, stray files; exit status 0 = intact, 1 = damaged (no SPEC)")
+    p.add_argument("--repair", action="store_true",
+                   help="with --verify: recompute missing or damaged chunks and finish the sweep from the spec "
+                   "stored in its manifest, then delete chunk files the manifest does not list")
     p.add_argument("--chunk-size", type=int, default=None, metavar="N",
                    help="walks per compiled call (default: the walks in equal chunks of at most 256)")
     p.add_argument("--max-walks", type=int, default=None, metavar="N", help="run only the first N walks")
@@ -53,6 +59,14 @@ def add_parsers(sub) -> None:
 def _cmd_sweep(args) -> int:
     from afcjax import sweep_run, sweep_spec
 
+    if args.verify is not None:
+        if args.spec is not None or args.out is not None or args.resume:
+            raise ParameterError("--verify DIR checks an existing sweep: give no SPEC, --out or --resume")
+        return _verify(args.verify, args.repair, args.jobs)
+    if args.repair:
+        raise ParameterError("--repair goes with --verify DIR")
+    if args.spec is None or args.out is None:
+        raise ParameterError("a sweep needs SPEC.toml and --out DIR (or --verify DIR to check one)")
     if args.chunk_size is not None and args.chunk_size < 1:
         raise ParameterError(f"--chunk-size must be >= 1; got {args.chunk_size}")
     if args.max_walks is not None and args.max_walks < 1:
@@ -72,6 +86,35 @@ def _cmd_sweep(args) -> int:
         f"results in {os.path.join(args.out, 'results')}"
     )
     return 0
+
+
+def _verify(out_dir: str, repair: bool, jobs: int) -> int:
+    """``afcjax sweep --verify DIR [--repair]``: print the folder's health; 0 if intact (after the repair)."""
+    from afcjax import sweep_run, sweep_spec
+    from afcjax import sweep_store as store
+
+    if not os.path.isdir(out_dir):
+        raise ParameterError(f"--verify: {out_dir!r} is not a folder")
+    health = store.verify(out_dir)
+    print("\n".join(health.lines()))
+    if not repair:
+        return 0 if health.intact else 1
+    if health.manifest != "ok":
+        raise ParameterError(f"cannot repair {out_dir!r} without a readable manifest.json: rerun its spec into a new "
+                             "--out")
+    manifest = store.read_manifest(out_dir)
+    if "spec_folder" not in manifest:  # written with sorted keys, which can reorder a group's axes (walk order)
+        raise ParameterError(f"{out_dir!r} was written before --repair existed and its stored spec may list axes "
+                             "out of order; repair it with `afcjax sweep SPEC --out DIR --resume`")
+    spec = sweep_spec.parse(manifest["spec"], folder=manifest["spec_folder"])
+    if health.damaged or not health.complete:
+        sweep_run.run_sweep(spec, out_dir, resume=True, jobs=jobs)
+    removed = store.remove_unlisted(out_dir)
+    if removed:
+        print(f"deleted {len(removed)} chunk file(s) the manifest does not list")
+    health = store.verify(out_dir)
+    print("after the repair:\n" + "\n".join(health.lines()))
+    return 0 if health.intact else 1
 
 
 def _cmd_map(args) -> int:

@@ -523,7 +523,8 @@ def _run_locked(spec, out_dir, chunk_size, max_walks, resume, jobs, progress) ->
         metadata = sweep_metadata(plan, max_walks)
         if manifest is None:
             manifest = {
-                "format": store.FORMAT, "spec_hash": spec.hash, "spec": spec.raw, "metadata": metadata,
+                "format": store.FORMAT, "spec_hash": spec.hash, "spec": spec.raw, "spec_folder": spec.folder,
+                "metadata": metadata,
                 "axes": {a.path: {"kind": a.kind, "scale": a.scale} for a in spec.axes},
                 "columns": {name: {"unit": unit, "meaning": meaning}
                             for name, (_, unit, meaning) in (GROUND_COLUMNS | OUTCOMES).items()},

@@ -15,6 +15,7 @@ recomputed on resume (``damaged_chunks``).
 """
 from __future__ import annotations
 
+import dataclasses
 import glob
 import hashlib
 import json
@@ -67,7 +68,7 @@ def atomic_write(path: str, write: Callable[[str], None]) -> None:
 def write_manifest(out_dir: str, manifest: dict) -> None:
     def write(tmp: str) -> None:
         with open(tmp, "w") as f:
-            json.dump(manifest, f, indent=1, sort_keys=True)
+            json.dump(manifest, f, indent=1)  # key order kept: the stored spec's axis order is its walk order
 
     atomic_write(os.path.join(out_dir, MANIFEST), write)
 
@@ -135,12 +136,8 @@ def acquire_lock(out_dir: str) -> int | None:
         try:
             fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
         except FileExistsError:
-            try:
-                with open(path) as fh:
-                    holder = int(fh.read().strip() or 0)
-            except (OSError, ValueError):
-                holder = 0
-            if holder > 0 and holder != os.getpid() and _alive(holder):
+            holder = lock_holder(out_dir)
+            if holder is not None and holder != os.getpid():
                 return holder
             os.unlink(path)  # stale: its writer died
             continue
@@ -148,6 +145,16 @@ def acquire_lock(out_dir: str) -> int | None:
             fh.write(str(os.getpid()))
         return None
     raise OSError(f"could not take the lock {path!r}")
+
+
+def lock_holder(out_dir: str) -> int | None:
+    """The pid of a live process holding ``DIR/.lock``, else None (no lock, or a stale one)."""
+    try:
+        with open(os.path.join(out_dir, LOCK)) as fh:
+            holder = int(fh.read().strip() or 0)
+    except (OSError, ValueError):
+        return None
+    return holder if holder > 0 and _alive(holder) else None
 
 
 def release_lock(out_dir: str) -> None:
@@ -179,6 +186,86 @@ def remove_temporaries(out_dir: str) -> None:
             os.unlink(path)
 
 
+@dataclasses.dataclass(frozen=True)
+class Health:
+    """What ``verify`` found in a sweep folder (nothing is changed).
+
+    manifest: "ok", "missing" or the reason it cannot be read; n_chunks: the planned chunks (None without a
+    manifest); completed: chunks the manifest lists; damaged: listed chunks whose file is missing or whose
+    bytes differ from the manifest's SHA-256; unlisted: chunk files the manifest does not list (a kill between
+    a chunk and its manifest entry, or a foreign file; never read, recomputed on resume); temporaries: leftover
+    ``.``-prefixed temporaries; lock_pid: pid of a live sweep holding ``DIR/.lock`` (None: free or stale);
+    rows, duplicates: rows of the listed chunks and repeated ``walk_index`` values among them (None when a
+    chunk is damaged); complete: the manifest's flag.
+    """
+
+    manifest: str
+    n_chunks: int | None = None
+    completed: tuple[int, ...] = ()
+    damaged: tuple[int, ...] = ()
+    unlisted: tuple[str, ...] = ()
+    temporaries: tuple[str, ...] = ()
+    lock_pid: int | None = None
+    rows: int | None = None
+    duplicates: int | None = None
+    complete: bool = False
+
+    @property
+    def intact(self) -> bool:
+        """Every listed chunk is present, matches its checksum and its rows are unique."""
+        return self.manifest == "ok" and not self.damaged and self.duplicates == 0
+
+    def lines(self) -> list[str]:
+        """A human-readable report, one finding per line."""
+        if self.manifest != "ok":
+            return [f"manifest: {self.manifest}"]
+        out = [f"manifest: ok, {len(self.completed)} of {self.n_chunks} chunk(s) done"
+               + (" (complete)" if self.complete else " (incomplete: --resume continues it)"),
+               f"damaged or missing chunks: {list(self.damaged) or 'none'}",
+               f"rows: {self.rows if self.rows is not None else '-'}, duplicate walk_index: "
+               f"{self.duplicates if self.duplicates is not None else '-'}"]
+        if self.unlisted:
+            out.append(f"chunk files the manifest does not list (never read): {len(self.unlisted)}")
+        if self.temporaries:
+            out.append(f"leftover temporaries: {len(self.temporaries)}")
+        if self.lock_pid is not None:
+            out.append(f"in use by a running sweep (pid {self.lock_pid})")
+        return out
+
+
+def verify(out_dir: str) -> Health:
+    """Check a sweep folder without changing it: the manifest, every listed chunk's checksum, the rows."""
+    try:
+        manifest = read_manifest(out_dir)
+    except DamagedSweep as exc:
+        return Health(manifest=str(exc))
+    if manifest is None:
+        return Health(manifest="missing")
+    damaged = tuple(damaged_chunks(out_dir, manifest))
+    listed = {os.path.abspath(chunk_path(out_dir, c)) for c in manifest["completed"]}
+    unlisted = tuple(p for p in chunk_files(out_dir) if os.path.abspath(p) not in listed)
+    temporaries = tuple(p for folder in (out_dir, os.path.join(out_dir, RESULTS))
+                        for p in glob.glob(os.path.join(folder, ".*.tmp-*")))
+    rows = duplicates = None
+    if not damaged:
+        index = [i for c in manifest["completed"]
+                 for i in pq.read_table(chunk_path(out_dir, c), columns=["walk_index"])["walk_index"].to_pylist()]
+        rows, duplicates = len(index), len(index) - len(set(index))
+    return Health(manifest="ok", n_chunks=manifest["metadata"]["n_chunks"], completed=tuple(manifest["completed"]),
+                  damaged=damaged, unlisted=unlisted, temporaries=temporaries, lock_pid=lock_holder(out_dir),
+                  rows=rows, duplicates=duplicates, complete=bool(manifest.get("complete")))
+
+
+def remove_unlisted(out_dir: str) -> list[str]:
+    """Delete the chunk files the manifest does not list (``pyarrow.parquet.read_table(DIR/results)`` would read
+    them); returns their paths."""
+    listed = {os.path.abspath(chunk_path(out_dir, c)) for c in read_manifest(out_dir)["completed"]}
+    removed = [p for p in chunk_files(out_dir) if os.path.abspath(p) not in listed]
+    for path in removed:
+        os.unlink(path)
+    return removed
+
+
 def read_results(out_dir: str) -> pa.Table:
     """Every completed chunk's rows as one table, sorted by ``walk_index``."""
     manifest = read_manifest(out_dir)
@@ -191,5 +278,6 @@ def read_results(out_dir: str) -> pa.Table:
     tables = [pq.read_table(chunk_path(out_dir, c)) for c in sorted(manifest["completed"])]
     if not tables:
         raise FileNotFoundError(f"sweep in {out_dir!r} has no completed chunk yet")
-    table = pa.concat_tables(tables)
+    names = tables[0].column_names  # chunks of other sessions may order their columns differently
+    table = pa.concat_tables([t.select(names).replace_schema_metadata(tables[0].schema.metadata) for t in tables])
     return table.sort_by("walk_index")

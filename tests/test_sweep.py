@@ -295,15 +295,20 @@ def test_monte_carlo_draws_are_binned_with_log_edges():
 # --- runs ------------------------------------------------------------------------------------------
 
 
-def _sweep_process(spec_path, out_dir, cache_dir, *extra):
+def _cli_process(cache_dir, *args):
+    """`afcjax ARGS` in a subprocess on the reference's 2 host devices (bit-identical rows)."""
     env = dict(os.environ)
     env.update(
         XLA_FLAGS="--xla_force_host_platform_device_count=2",
         JAX_COMPILATION_CACHE_DIR=cache_dir,
         JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0",
     )
-    cmd = [sys.executable, "-m", "afcjax.cli", "sweep", spec_path, "--out", out_dir, "--chunk-size", "4", *extra]
+    cmd = [sys.executable, "-m", "afcjax.cli", *args]
     return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _sweep_process(spec_path, out_dir, cache_dir, *extra):
+    return _cli_process(cache_dir, "sweep", spec_path, "--out", out_dir, "--chunk-size", "4", *extra)
 
 
 @pytest.fixture(scope="module")
@@ -502,6 +507,44 @@ def test_damaged_chunks_are_never_read_and_resume_recomputes_them(tiny, tmp_path
     assert f"recomputing {n_damaged} missing or damaged chunk(s)" in err
     assert sweep_store.read_manifest(str(out))["sessions"][-1]["chunks_todo"] == n_damaged  # those, no more
     assert _rows(str(out)).equals(_rows(tiny["ref"]))
+
+
+def test_verify_reports_without_changing_and_repair_restores_the_rows(tiny, tmp_path, capsys):
+    """Issue 13: `afcjax sweep --verify DIR` reports a folder's health and changes nothing (exit 1 when damaged);
+    `--repair` recomputes the damaged chunk from the spec stored in the manifest and deletes a stray chunk file
+    that `pyarrow.parquet.read_table(DIR/results)` would have read."""
+    import shutil
+
+    out = tmp_path / "verify"
+    shutil.copytree(tiny["ref"], out)
+    assert cli.main(["sweep", "--verify", str(out)]) == 0
+    report = capsys.readouterr().out
+    assert "4 of 4 chunk(s) done (complete)" in report and "damaged or missing chunks: none" in report
+    assert f"rows: {N_TINY}, duplicate walk_index: 0" in report
+    chunk = lambda i: out / sweep_store.RESULTS / f"chunk-{i:06d}.parquet"  # noqa: E731
+    _damage(chunk(1), "bit")
+    shutil.copy(chunk(0), chunk(7))  # a stray file: not in the manifest, duplicate rows for a plain reader
+    files = {p: p.read_bytes() for p in (out / sweep_store.RESULTS).iterdir()}
+    assert cli.main(["sweep", "--verify", str(out)]) == 1
+    report = capsys.readouterr().out
+    assert "damaged or missing chunks: [1]" in report and "does not list (never read): 1" in report
+    assert {p: p.read_bytes() for p in (out / sweep_store.RESULTS).iterdir()} == files  # nothing changed
+    proc = _cli_process(tiny["cache"], "sweep", "--verify", str(out), "--repair")
+    report, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+    assert "deleted 1 chunk file(s)" in report and report.rstrip().endswith("duplicate walk_index: 0")
+    assert not chunk(7).exists() and _rows(str(out)).equals(_rows(tiny["ref"]))
+    assert len(pq.read_table(str(out / sweep_store.RESULTS))) == N_TINY  # the documented reader agrees
+    manifest = sweep_store.read_manifest(str(out))
+    del manifest["spec_folder"]  # as written before --repair existed: sorted keys, the axis order may be lost
+    sweep_store.write_manifest(str(out), manifest)
+    for argv, message in ((["sweep", "--verify", str(out), "--repair"], "written before --repair existed"),
+                          (["sweep", "--verify", str(out), "--out", str(out)], "give no SPEC, --out or --resume"),
+                          (["sweep", tiny["spec"], "--out", str(out), "--repair"], "--repair goes with --verify"),
+                          (["sweep", tiny["spec"]], "a sweep needs SPEC.toml and --out DIR"),
+                          (["sweep", "--verify", str(tmp_path / "missing")], "is not a folder")):
+        assert cli.main(argv) == 2
+        assert message in capsys.readouterr().err
 
 
 def test_a_damaged_manifest_is_an_error_not_a_traceback(tiny, tmp_path, capsys):
