@@ -18,13 +18,17 @@ At every touchdown, from the cycle that just ended (``CycleRecord``):
 
 Departures from the paper, all measured (docs/model.md section 9): the
 speed-scaled L_S above (at fixed L_S = 0.18 m the CoM cannot vault over the foot
-at 0.34 m/s, and 0.75 m/s holds on 2 of the 27 grounds of docs/afc-grounds.md), and two more:
-lambda is identified on [-3, 1] instead of |lambda| <= 1, because on this plant
+at 0.34 m/s, and 0.75 m/s holds on 2 of the 27 grounds of docs/afc-grounds.md), and three more:
+lambda is identified on [-2, 1] instead of |lambda| <= 1, because on this plant
 (whose stance leg holds the CoM height, unlike the rod) the identified ratio
-sits near -1.1 ... -1.6 and a clip at -1 leaves a 2-6 % speed bias; and the
-update is relaxed (alpha = 0.7), because the deadbeat law (alpha = 1) meets a
-plant whose sensitivity du_f/dx_f differs from the rod model's and oscillates
-into a fall within 10 cycles. The exact roots are the default
+sits near -1.1 ... -1.6 and a clip at -1 leaves a 2-6 % speed bias, while a
+clip at -3 let the lambda of one transient cycle command a braking that
+oscillated for 20 cycles at 0.75 m/s; the update is relaxed (alpha = 0.75),
+because the deadbeat law (alpha = 1) meets a plant whose sensitivity du_f/dx_f
+differs from the rod model's and oscillates into a fall within 10 cycles; and
+x_fc >= 0.31 L_S (``final_x_min_fraction``), so that braking never leaves the
+CoM too far behind the next foot to vault over it (without it, soft grounds
+stalled in the start-up transient at 0.75 m/s). The exact roots are the default
 (``mode="closed"``: closed forms; ``"exact"``: the rod module's bounded Newton
 solves, same roots to 1e-9); ``mode="paper"``'s first-order lambda is biased
 by C lambda^2 at lambda ~ -1.2.
@@ -55,7 +59,10 @@ MODES = ("closed",) + rod.MODES
 class AFCParams:
     """AFC parameters (leaves: sweepable).
 
-    desired_speed: u_fd (m/s); final_x_min/max: admissible x_fc (m); lam_min/max:
+    desired_speed: u_fd (m/s); final_x_min/max: admissible x_fc (m); final_x_min_fraction: the AFC's
+    least x_fc is also at least this fraction of the cycle's L_S (dimensionless; 0 = off): a CoM that
+    brakes to a stop too far short of the next foot starts that cycle too far behind it to vault over
+    (x_i = L_S - x_f), on soft ground at 0.75 m/s the start-up transient stalled so; lam_min/max:
     admissible lambda (dimensionless); relaxation: alpha in (0, 1] of the x_fc update
     (1 = the paper's deadbeat law); max_change: largest x_fc change per cycle (m);
     max_unreachable: cycles in a row without a real x_fc before POLICY_FAILURE (0 = never give up);
@@ -67,9 +74,10 @@ class AFCParams:
     desired_speed: Any = 0.6
     final_x_min: Any = 0.03
     final_x_max: Any = 0.16
-    lam_min: Any = -3.0
+    final_x_min_fraction: Any = 0.31
+    lam_min: Any = -2.0
     lam_max: Any = 1.0
-    relaxation: Any = 0.7
+    relaxation: Any = 0.75
     max_change: Any = 0.5
     max_unreachable: Any = 3
     step_speed: Any = 0.6
@@ -81,6 +89,7 @@ class AFCParams:
         check_range("afc.desired_speed", self.desired_speed, 0.0, 3.0, unit="m/s", lo_open=True)
         check_range("afc.final_x_min", self.final_x_min, 0.0, 0.5, unit="m")
         check_range("afc.final_x_max", self.final_x_max, 0.0, 0.5, unit="m", lo_open=True)
+        check_range("afc.final_x_min_fraction", self.final_x_min_fraction, 0.0, 0.9)
         check_range("afc.lam_min", self.lam_min, -10.0, 1.0)
         check_range("afc.lam_max", self.lam_max, -1.0, 10.0)
         check_range("afc.relaxation", self.relaxation, 0.0, 1.0, lo_open=True)
@@ -179,7 +188,9 @@ class AFC:
             lam = jnp.where(hold_lambda, state.lam, lam)
             lam_status = jnp.where(hold_lambda, rod.STATUS_OK, lam_status)
         x_i_next = record.step_length - record.x_f
-        bounds = dict(x_min=afc.final_x_min, x_max=afc.final_x_max)
+        # the AFC's own x_fc range; a caller's final_x_bounds replaces it (the rod solve keeps final_x_min)
+        x_min = afc.final_x_min if final_x_bounds else jnp.maximum(afc.final_x_min, afc.final_x_min_fraction * step_length)
+        bounds = dict(x_min=x_min, x_max=afc.final_x_max)
         if self.mode == "closed":
             x_star, x_status = rod.touchdown_position_closed_form(
                 lam, record.v_f, record.u_f, x_i_next, record.y_f, desired_speed, g=g, **bounds)
@@ -194,7 +205,7 @@ class AFC:
         unreachable = jnp.where(no_solution, state.unreachable + 1, 0)
         command = Command(
             step_length=step_length,
-            final_com_x=jnp.clip(commanded + offset, *(final_x_bounds or (afc.final_x_min, afc.final_x_max))),
+            final_com_x=jnp.clip(commanded + offset, *(final_x_bounds or (x_min, afc.final_x_max))),
             desired_speed=desired_speed,
             dissipation_ratio=lam,
             status=jnp.where(give_up & (afc.max_unreachable > 0) & (unreachable >= afc.max_unreachable),

@@ -14,6 +14,7 @@ from typing import Sequence
 import numpy as np
 
 from afcjax import sweep_cli
+from afcjax.afc import AFCParams
 from afcjax.strategy import VARIANTS
 from afcjax.validation import ParameterError, check_writable
 
@@ -79,7 +80,8 @@ def _add_walk(sub) -> None:
     c.add_argument("--afc-mode", choices=("closed", "exact", "paper"), default="closed",
                    help="AFC eqs. 2-3: exact roots from closed forms (default), the same by Newton iterations, or "
                    "the paper's first-order steps")
-    c.add_argument("--relaxation", type=float, default=0.7, help="AFC x_fc update relaxation alpha in (0, 1], default 0.7")
+    c.add_argument("--relaxation", type=float, default=float(AFCParams().relaxation),
+                   help=f"AFC x_fc update relaxation alpha in (0, 1], default {float(AFCParams().relaxation):g}")
     c.add_argument("--strategy", choices=tuple(STRATEGIES), default=None,
                    help="pothole strategy over the controller: eq. 5 step length, eq. 6 desired velocity (AFC "
                    "only), both, or none (span steps only); needs potholes given as W@P or a --terrain preset")
@@ -131,7 +133,7 @@ def _terrain_kind(value: str) -> str:
 def _walk_terrain_and_policy(args):
     """(Terrain, policy, policy parameters) from the walk options; ParameterError on bad combinations."""
     from afcjax import scenario
-    from afcjax.afc import AFC, AFCParams
+    from afcjax.afc import AFC
     from afcjax.policy import FixedGait
     from afcjax.strategy import PotholeStrategy, preset_params
     from afcjax.terrain import ground
@@ -315,7 +317,6 @@ def _add_reproduce(sub) -> None:
 
 def _cmd_reproduce(args) -> int:
     from afcjax import reproduce
-    from afcjax.afc import AFCParams
 
     afc = reproduce.POTHOLE_AFC if args.u_fd is None else AFCParams(desired_speed=args.u_fd)
     afc.validate()

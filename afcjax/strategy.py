@@ -86,8 +86,11 @@ class StrategyParams:
     adjust_com_fraction: largest x_fc in the adjustment cycle, as a fraction of its step (dimensionless;
     >= 1 leaves the AFC's bound): a lower x_fc starts the span cycle with the CoM further behind the
     take-off foot, so the span's long swing has more CoM travel, and time, to cover its distance.
-    hold_lambda: 1.0 = keep the last lambda through adjustment and span cycles, 0.0 = identify it on
-    every cycle (the paper).
+    hold_lambda: 1.0 = keep the last lambda through adjustment and span cycles and the ``hold_after``
+    cycles after a span, 0.0 = identify it on every cycle (the paper).
+    hold_after: cycles after a span cycle whose lambda is not identified either (a count): they start far
+    from the normal gait's state, and a lambda identified there (often at its clip) was then held through
+    the next pothole's adjustment and span cycles when two potholes lie 4-5 steps apart.
     vault_guard: 1.0 = bound x_fc from below so that the cycle after the next one can carry the CoM over
     its foot (``vault_floor``: the inverted-pendulum energy bound, two cycles ahead), 0.0 = off (the
     paper's one-cycle law).
@@ -141,6 +144,7 @@ class StrategyParams:
     crossing: Any = 1.0
     slow_before: Any = 3.0
     slow_after: Any = 4.0
+    hold_after: Any = 2.0
 
     @classmethod
     def paper(cls, afc: AFCParams = AFCParams(), **overrides) -> "StrategyParams":
@@ -173,6 +177,7 @@ class StrategyParams:
         check_range("strategy.brake_x_min", self.brake_x_min, 0.0, 0.5, unit="m")
         check_range("strategy.slow_before", self.slow_before, 0.0, 10.0)
         check_range("strategy.slow_after", self.slow_after, 0.0, 10.0)
+        check_range("strategy.hold_after", self.hold_after, 0.0, 10.0)
         return self
 
 
@@ -299,13 +304,14 @@ class PotholeStrategy:
         span_speed = jnp.where(finished_was_span, jnp.minimum(record.u_f, p.afc.desired_speed + p.velocity_cap),
                                state.span_speed)
         after = n - last_span
+        recovering = (after >= 2) & (after - 1 <= p.hold_after)  # the finished cycle is 1 ... hold_after past a span
         u_nominal = jnp.asarray(p.afc.desired_speed)
         on = p.velocity_control > 0.5
         desired = jnp.where(on & ((after == 1) | (after == 2)), span_speed,
                             jnp.where(on & (after == 3), 0.5 * (record.u_f + u_nominal), u_nominal))
         # slowing down to cross: cycles to the next span cycle (>= 0) or since the last one
         g = params.robot.gravity
-        to_span = jnp.min(jnp.where(steps - 1 >= n, steps - 1 - n, 10**6))
+        to_span = jnp.min(jnp.where(steps - 1 >= n, steps - 1 - n, 10**6), initial=10**6)  # no potholes: none ahead
         near = (to_span <= p.slow_before) | (after <= p.slow_after)
         slow = crossing_speed(nominal, gait.com_height, p.vault_speed, g)
         desired = jnp.where(near & (p.crossing > 0.5), jnp.minimum(desired, slow), desired)
@@ -324,7 +330,7 @@ class PotholeStrategy:
                                     p.afc.final_x_max))
         if self.base == "afc":
             command, afc_state = self.afc.control(p.afc, state.afc, record, step_length, desired, floor,
-                                                  hold_lambda=finished_was_special & (p.hold_lambda > 0.5),
+                                                  hold_lambda=(finished_was_special | recovering) & (p.hold_lambda > 0.5),
                                                   g=g, give_up=p.give_up > 0.5,
                                                   final_x_bounds=(jnp.minimum(p.brake_x_min, upper), upper))
         else:

@@ -44,6 +44,7 @@ MC_CYCLES = MC_DIST.last_step + 8  # the series' potholes lie up to step 37; the
 ABLATIONS = {
     "improved": ({}, "improved"),
     "lambda on every cycle": (dict(hold_lambda=0.0), "improved"),
+    "lambda identified right after a span": (dict(hold_after=0.0), "improved"),
     "no realignment": (dict(realign=0.0), "improved"),
     "no vault guard": (dict(vault_guard=0.0), "improved"),
     "vault guard without loss floor": (dict(loss_floor=-10.0), "improved"),

@@ -64,10 +64,12 @@ def test_afc_holds_the_desired_speed_and_fails_cleanly_on_too_soft_ground():
 def test_afc_holds_the_speed_band_on_the_hardest_grounds():
     """Issue #3's band, u_fd = 0.6 m/s -25 % and +25 %, on the grounds with the largest errors in
     docs/afc-grounds.md (k = 3e4, c = 200) and the one that used to collapse (poplar board), starting with
-    the CoM at u_fd as the table does: within 5 % of u_fd from cycle 10 to 25."""
+    the CoM at u_fd as the table does, and the two grounds that stalled at 0.75 m/s in the start-up transient
+    before the AFC's x_fc floor scaled with L_S: within 5 % of u_fd from cycle 10 to 25."""
     from analysis.afc_grounds import matched_initial_speed
 
-    cases = [(3e4, 200.0, 0.45), (3e4, 200.0, 0.75), (69e4, 35.0, 0.45), (69e4, 35.0, 0.75)]
+    cases = [(3e4, 200.0, 0.45), (3e4, 200.0, 0.75), (69e4, 35.0, 0.45), (69e4, 35.0, 0.75),
+             (9.7e4, 115.0, 0.75), (12e4, 200.0, 0.75)]  # PVC and 12e4 / 200 stalled at 0.75 m/s before x_fc >= 0.31 L_S
     walks = []
     for k, c, u in cases:
         afc = AFCParams(desired_speed=u)
@@ -82,3 +84,7 @@ def test_afc_holds_the_speed_band_on_the_hardest_grounds():
     # footholds fall short of the command by the swing's tracking error, a few mm)
     steps = np.asarray(r.records.step_length)[:, 5:25]
     assert np.all(np.abs(steps[[0, 2]] - 0.135) < 0.005) and np.all(np.abs(steps[[1, 3]] - 0.225) < 0.008)
+    # the AFC never commands x_fc below final_x_min_fraction of its step (cycle 0 is the nominal command)
+    fraction = float(AFCParams().final_x_min_fraction)
+    commanded_step = np.array([0.135 if u == 0.45 else 0.225 for _, _, u in cases])[:, None]
+    assert np.all(np.asarray(r.records.x_fc)[:, 1:25] >= fraction * commanded_step - 1e-6)

@@ -66,6 +66,9 @@ def test_improved_preset_realigns_and_bounds_eq6(result):
     lam = np.asarray(result.records.lam[2])  # the command's lambda, identified on the cycle before it
     np.testing.assert_allclose(lam[i], lam[i - 1], rtol=1e-6)  # not learnt from the adjustment cycle
     np.testing.assert_allclose(lam[i + 1], lam[i - 1], rtol=1e-6)  # nor from the span cycle
+    for after in range(1, int(p.hold_after) + 1):  # nor from the hold_after cycles that follow it
+        np.testing.assert_allclose(lam[i + 1 + after], lam[i - 1], rtol=1e-6)
+    assert lam[i + 2 + int(p.hold_after)] != lam[i - 1]  # then it is identified again
 
 
 def test_improved_preset_bounds_the_adjustment_and_slows_down_to_cross(result):
@@ -153,3 +156,13 @@ def test_strategy_parameters_are_validated():
         afcjax.simulate(params, PotholeStrategy(), max_cycles=2, max_time=1.0)
     with pytest.raises(afcjax.ParameterError, match="strategy.base"):
         PotholeStrategy(base="magic")
+
+
+def test_strategy_walks_ground_without_potholes():
+    """A terrain with no potholes (shape (0,) pothole arrays) is a valid input: the improved strategy walks it
+    as a normal AFC walk with the crossing speed never applied (it used to fail in a min over no potholes)."""
+    policy = preset_params("improved", afcjax.AFCParams(desired_speed=FAST))
+    params = afcjax.WalkParams(afcjax.RobotParams(), afcjax.flat_ground(48e4, 3200.0), pothole_gait(FAST), policy)
+    r = afcjax.simulate(params, PotholeStrategy(), max_cycles=8, max_time=6.0)
+    assert int(r.status) == st.COMPLETED
+    np.testing.assert_allclose(np.asarray(r.records.u_fd)[:8], FAST, rtol=1e-6)
