@@ -8,8 +8,16 @@ One step of length dt from (q, qd):
     q+     = q + dt qd+                               (symplectic position update)
 
 First order in dt (measured in tests/test_integrator.py, docs/model.md).
-Springs and gravity are explicit, so with damping off the scheme is
-symplectic Euler and energy shows a bounded O(dt) error instead of a drift.
+Springs and gravity are explicit. With damping and torques off the energy
+error is O(dt) but not bounded in general: the mass matrix is taken at the
+start of the step (a non-separable Hamiltonian, so the scheme is not exactly
+symplectic), and under gravity every step changes the energy by exactly
+-m g^2 dt^2 / 2 (the shadow energy E + m g dt v_y / 2 is what is kept), so a
+free fall loses 0.031 J/s at dt = 1e-4 s, growing with the fall speed (0.25 J
+over 8 s). Without gravity a tumbling robot keeps its energy to 1e-4 over 8 s
+at dt = 4e-4 s, an oscillating error without drift (tests/test_dynamics.py).
+In walking the speeds are bounded and the error is dominated by contact onsets
+between grid points (docs/model.md).
 
 A step is split in ``prepare`` (everything that depends on the state only:
 mass matrix factor, Jacobians, bias forces, ground state) and ``finish``

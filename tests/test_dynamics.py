@@ -80,8 +80,8 @@ def test_total_mass_and_cage_inertia(x64):
     assert np.all(diff == 0.0)  # horizontal-only inertia
 
 
-def _energy_drift(ground, dt, q0, qd0, duration=1.0):
-    robot = afcjax.RobotParams()
+def _energy_series(ground, dt, q0, qd0, duration=1.0, robot=afcjax.RobotParams()):
+    """Total energy (J) at the start of every step of an unactuated run, shape (duration / dt,)."""
     cfg = afcjax.SimConfig(dt=dt)
 
     def body(carry, _):
@@ -90,7 +90,35 @@ def _energy_drift(ground, dt, q0, qd0, duration=1.0):
         return (q1, qd1), dyn.total_energy(robot, q, qd, info.spring_energy)
 
     _, energy = jax.jit(lambda: jax.lax.scan(body, (q0, qd0), None, length=int(round(duration / dt))))()
-    return float(jnp.max(jnp.abs(energy - energy[0])) / energy[0])
+    return np.asarray(energy)
+
+
+def _energy_drift(ground, dt, q0, qd0, duration=1.0):
+    energy = _energy_series(ground, dt, q0, qd0, duration)
+    return float(np.max(np.abs(energy - energy[0])) / energy[0])
+
+
+NO_GROUND = dict(potholes=[(-1e3, 2e3)], friction=0.0, pothole_depth=10.0)  # one pothole over everything
+
+
+def test_free_fall_energy_error_is_symplectic_eulers_offset_not_a_drift(x64):
+    """Issue 13 item 12. Under uniform gravity, semi-implicit Euler changes the energy by exactly -m g^2 dt^2 / 2
+    per step (v+ = v - g dt, y+ = y + dt v+), i.e. the shadow energy E + m g dt v_y / 2 is conserved: the error
+    grows with the fall speed and is O(dt). Without gravity a tumbling robot (M(q) changing) keeps its energy
+    to 1e-4 of 1.4 J over 8 s at dt = 4e-4, an oscillating error, no secular drift from the configuration-dependent
+    mass matrix."""
+    ground = terrain.ground([-1e9], [1.0], [0.0], **NO_GROUND)
+    q0 = jnp.array([0.0, 1.5, 0.15, -0.25, -0.2, -0.05])
+    qd0 = jnp.array([0.3, 0.5, 1.0, -1.0, 0.5, 0.2])
+    robot = afcjax.RobotParams()
+    m, g = float(robot.total_mass), float(robot.gravity)
+    for dt in (1e-4, 5e-5):
+        energy = _energy_series(ground, dt, q0, qd0, 2.0, robot)
+        steps = np.arange(energy.size)
+        # rtol 2 %: the legs' tumbling, coupled to the fall through M(q), adds about 1 % to the offset (measured)
+        np.testing.assert_allclose(energy - energy[0], -0.5 * m * g**2 * dt**2 * steps, rtol=2e-2, atol=1e-9)
+    weightless = _energy_series(ground, 4e-4, q0, qd0, 8.0, afcjax.RobotParams(gravity=0.0))
+    assert np.max(np.abs(weightless - weightless[0])) < 1e-4 * weightless[0]  # measured 7.6e-5, 2.1e-5 at the end
 
 
 def test_energy_conserved_without_ground_damping_or_actuation(x64):

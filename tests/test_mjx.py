@@ -90,6 +90,23 @@ def test_xml_is_self_contained():
     np.testing.assert_array_equal(again.dof_armature, [robot.cage_mass, 0, 0, 0, 0, 0])
 
 
+def test_mjcf_declares_torque_limits_joint_ranges_and_what_its_solref_depends_on():
+    """Issue 13 item 15: ctrlrange = the torque limits our gait saturates at; the joints carry the robot's angle
+    ranges without stops (our model has none, so MuJoCo must not add them); the XML says that its solref holds
+    only for its timestep and the shanks' body_invweight0."""
+    robot = afcjax.uabot()
+    built = mjcf.build(robot, dt=1e-4, stiffness=24e4, damping=0.32e4)
+    m = built.model
+    np.testing.assert_array_equal(m.actuator_ctrllimited, [1, 1, 1])
+    np.testing.assert_allclose(m.actuator_ctrlrange, [[-30, 30]] * 3)
+    knees = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"knee_{s}") for s in "AB"]
+    hips = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"hip_{s}") for s in "AB"]
+    np.testing.assert_allclose(m.jnt_range[knees], [[float(robot.knee_angle_min), float(robot.knee_angle_max)]] * 2)
+    np.testing.assert_allclose(m.jnt_range[hips], [[float(robot.hip_angle_min), float(robot.hip_angle_max)]] * 2)
+    assert not m.jnt_limited.any()
+    assert "timestep = 0.0001 s" in built.xml and f"body_invweight0 = {mjcf._f(built.invweight)} 1/kg" in built.xml
+
+
 def test_solref_gives_our_regulariser():
     """In the engine: R = 1/(dt c), B = 1/dt, K*imp = k/(dt c) for each contact row."""
     robot = afcjax.uabot()

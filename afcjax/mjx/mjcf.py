@@ -23,7 +23,21 @@ equals our -d exactly. Ground geoms have priority 1, so a contact takes their
 solref / solimp / friction (``afcjax.mjx.solref`` computes them).
 
 Actuators: ``hip`` is a motor on a fixed tendon (theta_B - theta_A), ``knee_A``
-and ``knee_B`` motors on the knees, gear 1, unlimited: ctrl = our tau (N*m).
+and ``knee_B`` motors on the knees, gear 1, ctrl = our tau (N*m), with
+``ctrlrange`` = +-robot.hip_torque_max / knee_torque_max, the limits our gait
+controller saturates at (so MuJoCo's clamp never changes a torque we send).
+
+Joint ranges: the hinges carry the robot's angle ranges (hip_angle_min/max for
+the thighs, knee_angle_min/max for the knees, rad) with ``limited="false"``. Our
+JAX model has no joint stops (the ranges only clip the gait's targets), so the
+MJCF must not add them, or the two engines would differ once a knee
+hyperextends; a walk whose knee passes its range is not flagged by either.
+
+The ground's solref / solimp are in MuJoCo's direct (negative) format and
+depend on the time step dt and on the shanks' ``body_invweight0`` (the
+contact-space inverse weight MuJoCo uses as diagApprox; ``afcjax.mjx.solref``):
+they reproduce our Kelvin-Voigt ground only at that dt and for these link
+masses and lengths. The generated XML says so in a comment with both values.
 """
 from __future__ import annotations
 
@@ -102,11 +116,11 @@ def _leg(robot: RobotParams, side: str, condim: int) -> str:
     it, ish = float(robot.thigh_inertia), float(robot.shank_inertia)
     return f"""
       <body name="thigh_{side}">
-        <joint name="hip_{side}" type="hinge" axis="0 -1 0"/>
+        <joint name="hip_{side}" type="hinge" axis="0 -1 0" range="{_vec(robot.hip_angle_min, robot.hip_angle_max)}" limited="false"/>
         <inertial pos="0 0 {_f(-float(robot.thigh_com))}" mass="{_f(robot.thigh_mass)}" diaginertia="{_vec(it, it, EPS_INERTIA)}"/>
         <geom name="thigh_{side}" type="capsule" fromto="0 0 0 0 0 {_f(-l1)}" size="0.01" contype="0" conaffinity="0" group="1"/>
         <body name="shank_{side}" pos="0 0 {_f(-l1)}">
-          <joint name="knee_{side}" type="hinge" axis="0 -1 0"/>
+          <joint name="knee_{side}" type="hinge" axis="0 -1 0" range="{_vec(robot.knee_angle_min, robot.knee_angle_max)}" limited="false"/>
           <inertial pos="0 0 {_f(-float(robot.shank_com))}" mass="{_f(robot.shank_mass)}" diaginertia="{_vec(ish, ish, EPS_INERTIA)}"/>
           <geom name="shank_{side}" type="capsule" fromto="0 0 0 0 0 {_f(-l2)}" size="0.008" contype="0" conaffinity="0" group="1"/>
           <geom name="foot_{side}" type="sphere" pos="0 0 {_f(-l2)}" size="{_f(FOOT_RADIUS)}" contype="1" conaffinity="0" condim="{condim}" priority="0"/>
@@ -131,10 +145,17 @@ def _ground(segments, params, friction: float, condim: int) -> str:
 
 
 def mjcf_xml(robot: RobotParams, ground_params, segments=None, *, dt: float = 1e-4, options: ContactOptions = ContactOptions(),
-             friction: float = 0.8, impratio: float = 1.0) -> str:
-    """MJCF text. ``ground_params``: per ground geom ((solref 2,), (solimp 5,)); ``segments`` as ``ground_segments``."""
+             friction: float = 0.8, impratio: float = 1.0, invweight: float | None = None) -> str:
+    """MJCF text. ``ground_params``: per ground geom ((solref 2,), (solimp 5,)); ``segments`` as ``ground_segments``;
+    ``invweight``: the shanks' body_invweight0 (1/kg) the solref was computed with, for the file's comment."""
     armature = float(robot.cage_mass) if robot.with_cage else 0.0
+    hip_tau, knee_tau = float(robot.hip_torque_max), float(robot.knee_torque_max)
+    weight = "" if invweight is None else f" and the shanks' body_invweight0 = {_f(invweight)} 1/kg"
     return f"""<mujoco model="uabot">
+  <!-- afcjax.mjx.mjcf: the ground's solref/solimp (direct format, {options.form} damper) were computed by
+       afcjax.mjx.solref for timestep = {_f(dt)} s{weight}; they reproduce the Kelvin-Voigt
+       ground only at that timestep and for these link masses. Joint ranges are the robot's angle ranges,
+       not stops (limited="false", as in afcjax); ctrlrange is the torque limit afcjax saturates at. -->
   <compiler angle="radian" inertiafromgeom="false"/>
   <option timestep="{_f(dt)}" gravity="0 0 {_f(-float(robot.gravity))}" integrator="Euler" cone="{options.cone}"
           impratio="{_f(impratio)}" solver="Newton" iterations="100" ls_iterations="50" tolerance="1e-15" jacobian="dense"/>
@@ -152,9 +173,9 @@ def mjcf_xml(robot: RobotParams, ground_params, segments=None, *, dt: float = 1e
     <fixed name="hip"><joint joint="hip_A" coef="-1"/><joint joint="hip_B" coef="1"/></fixed>
   </tendon>
   <actuator>
-    <motor name="hip" tendon="hip" gear="1"/>
-    <motor name="knee_A" joint="knee_A" gear="1"/>
-    <motor name="knee_B" joint="knee_B" gear="1"/>
+    <motor name="hip" tendon="hip" gear="1" ctrllimited="true" ctrlrange="{_vec(-hip_tau, hip_tau)}"/>
+    <motor name="knee_A" joint="knee_A" gear="1" ctrllimited="true" ctrlrange="{_vec(-knee_tau, knee_tau)}"/>
+    <motor name="knee_B" joint="knee_B" gear="1" ctrllimited="true" ctrlrange="{_vec(-knee_tau, knee_tau)}"/>
   </actuator>
 </mujoco>
 """
@@ -199,7 +220,8 @@ def build(robot: RobotParams, terrain: Terrain | None = None, *, dt: float = 1e-
     invweight = float(w[0])
     params = [sr.contact_params(k, c, invweight, dt, options.form) for k, c in units]
     impratio = sr.impratio(units[0][1], c_t) if options.condim > 1 and options.cone == "elliptic" else 1.0
-    xml = mjcf_xml(robot, params, segments, dt=dt, options=options, friction=friction, impratio=impratio)
+    xml = mjcf_xml(robot, params, segments, dt=dt, options=options, friction=friction, impratio=impratio,
+                   invweight=invweight)
     model = mujoco.MjModel.from_xml_string(xml)
     ground = tuple(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"ground_{i}") for i in range(len(units)))
     return Built(model=model, xml=xml, invweight=invweight, ground_geoms=ground, segments=segments)
