@@ -79,6 +79,10 @@ def _cmd_sweep(args) -> int:
         spec, args.out, chunk_size=args.chunk_size, max_walks=args.max_walks, resume=args.resume, jobs=args.jobs
     )
     meta, session = manifest["metadata"], manifest["sessions"][-1]
+    if session["chunks_todo"] == 0:
+        print(f"{spec.name}: already complete, {meta['n_walks']} walks in {meta['n_chunks']} chunks; results in "
+              f"{os.path.join(args.out, 'results')}")
+        return 0
     print(
         f"{spec.name}: {meta['n_walks']} walks in {meta['n_chunks']} chunks of {meta['chunk_size']} "
         f"({meta['n_programs']} program(s)) on {meta['device']['count']} {meta['device']['platform']} device(s); "

@@ -484,14 +484,16 @@ def run_sweep(
     max_walks: int | None = None,
     resume: bool = False,
     jobs: int = 1,
-    progress: TextIO = sys.stderr,
+    progress: TextIO | None = None,
 ) -> dict[str, Any]:
     """Run (or resume) ``spec`` into ``out_dir``; returns the final manifest.
 
     Every check (spec, parameters, resume compatibility, chunk size vs
     devices) runs before the first simulation and raises ``SpecError``.
     ``jobs``: processes that build the walks (``make_plan``); rows do not depend on it.
+    ``progress``: where the progress lines go (default: ``sys.stderr`` at call time).
     """
+    progress = sys.stderr if progress is None else progress
     created = not os.path.isdir(out_dir)
     if created and resume:
         raise SpecError(f"nothing to resume: {out_dir!r} does not exist (drop --resume to start the sweep)")
@@ -542,7 +544,9 @@ def _run_locked(spec, out_dir, chunk_size, max_walks, resume, jobs, progress) ->
         manifest["sessions"].append({"device": metadata["device"], "chunks_todo": len(todo), "plan_s": plan_s})
         store.write_manifest(out_dir, manifest)
         cfg = SimConfig(dt=spec.dt, contact_model=spec.contact_model)
-        bar = Progress(plan.n_walks, done=plan.n_walks - sum(len(c.walks) for c in todo), stream=progress)
+        if not todo:
+            progress.write(f"{out_dir!r} is already complete: {plan.n_walks} walks; nothing to run\n")
+        bar = Progress(plan.n_walks, done=plan.n_walks - sum(len(c.walks) for c in todo), stream=progress) if todo else None
         for chunk in todo:
             checksums[str(chunk.index)] = store.write_chunk(out_dir, chunk.index,
                                                            run_chunk(plan, chunk, cfg, sharding, metadata))
@@ -550,11 +554,12 @@ def _run_locked(spec, out_dir, chunk_size, max_walks, resume, jobs, progress) ->
             manifest["completed"] = sorted(completed)
             store.write_manifest(out_dir, manifest)
             bar.update(len(chunk.walks))
-        bar.close()
+        if bar is not None:
+            bar.close()
         index = np.asarray(store.read_results(out_dir)["walk_index"])
         if not np.array_equal(index, np.arange(plan.n_walks)):
             raise RuntimeError(f"sweep in {out_dir!r} has {index.size} rows, not walks 0..{plan.n_walks - 1} once each")
-        manifest["sessions"][-1].update(wall_s=bar.elapsed, walks_per_s=bar.rate)
+        manifest["sessions"][-1].update(wall_s=bar.elapsed if bar else 0.0, walks_per_s=bar.rate if bar else 0.0)
         manifest["complete"] = True
         store.write_manifest(out_dir, manifest)
     return manifest

@@ -547,6 +547,21 @@ def test_verify_reports_without_changing_and_repair_restores_the_rows(tiny, tmp_
         assert message in capsys.readouterr().err
 
 
+def test_resume_of_a_complete_sweep_says_so(tiny, tmp_path, capsys):
+    """Issue 17: `--resume` on a finished sweep printed "0.00 walks/s ETA ?"; it now says it is complete and
+    runs nothing."""
+    import shutil
+
+    out = tmp_path / "complete"
+    shutil.copytree(tiny["ref"], out)
+    assert cli.main(["sweep", tiny["spec"], "--out", str(out), "--resume"]) == 0
+    captured = capsys.readouterr()
+    assert "is already complete: 16 walks; nothing to run" in captured.err and "ETA" not in captured.err
+    assert "tiny: already complete, 16 walks in 4 chunks" in captured.out
+    assert sweep_store.read_manifest(str(out))["sessions"][-1]["chunks_todo"] == 0
+    assert _rows(str(out)).equals(_rows(tiny["ref"]))
+
+
 def test_a_damaged_manifest_is_an_error_not_a_traceback(tiny, tmp_path, capsys):
     import shutil
 
