@@ -189,7 +189,7 @@ class AFC:
             lam_status = jnp.where(hold_lambda, rod.STATUS_OK, lam_status)
         x_i_next = record.step_length - record.x_f
         # the AFC's own x_fc range; a caller's final_x_bounds replaces it (the rod solve keeps final_x_min)
-        x_min = afc.final_x_min if final_x_bounds else jnp.maximum(afc.final_x_min, afc.final_x_min_fraction * step_length)
+        x_min = afc.final_x_min if final_x_bounds is not None else jnp.maximum(afc.final_x_min, afc.final_x_min_fraction * step_length)
         bounds = dict(x_min=x_min, x_max=afc.final_x_max)
         if self.mode == "closed":
             x_star, x_status = rod.touchdown_position_closed_form(

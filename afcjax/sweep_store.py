@@ -179,11 +179,20 @@ def chunk_files(out_dir: str) -> list[str]:
     return sorted(glob.glob(os.path.join(out_dir, RESULTS, "chunk-*.parquet")))
 
 
+def temporaries(out_dir: str) -> list[str]:
+    """Temporaries left by a killed writer (only ``.``-prefixed ``.tmp-`` names)."""
+    return [p for folder in (out_dir, os.path.join(out_dir, RESULTS)) for p in glob.glob(os.path.join(folder, ".*.tmp-*"))]
+
+
 def remove_temporaries(out_dir: str) -> None:
-    """Delete temporaries left by a killed writer (only ``.``-prefixed ``.tmp-`` names)."""
-    for folder in (out_dir, os.path.join(out_dir, RESULTS)):
-        for path in glob.glob(os.path.join(folder, ".*.tmp-*")):
-            os.unlink(path)
+    for path in temporaries(out_dir):
+        os.unlink(path)
+
+
+def unlisted_chunks(out_dir: str, manifest: dict) -> list[str]:
+    """Chunk files in ``DIR/results`` that ``manifest`` does not list as completed."""
+    listed = {os.path.abspath(chunk_path(out_dir, c)) for c in manifest["completed"]}
+    return [p for p in chunk_files(out_dir) if os.path.abspath(p) not in listed]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -242,25 +251,21 @@ def verify(out_dir: str) -> Health:
     if manifest is None:
         return Health(manifest="missing")
     damaged = tuple(damaged_chunks(out_dir, manifest))
-    listed = {os.path.abspath(chunk_path(out_dir, c)) for c in manifest["completed"]}
-    unlisted = tuple(p for p in chunk_files(out_dir) if os.path.abspath(p) not in listed)
-    temporaries = tuple(p for folder in (out_dir, os.path.join(out_dir, RESULTS))
-                        for p in glob.glob(os.path.join(folder, ".*.tmp-*")))
     rows = duplicates = None
     if not damaged:
         index = [i for c in manifest["completed"]
                  for i in pq.read_table(chunk_path(out_dir, c), columns=["walk_index"])["walk_index"].to_pylist()]
         rows, duplicates = len(index), len(index) - len(set(index))
     return Health(manifest="ok", n_chunks=manifest["metadata"]["n_chunks"], completed=tuple(manifest["completed"]),
-                  damaged=damaged, unlisted=unlisted, temporaries=temporaries, lock_pid=lock_holder(out_dir),
+                  damaged=damaged, unlisted=tuple(unlisted_chunks(out_dir, manifest)),
+                  temporaries=tuple(temporaries(out_dir)), lock_pid=lock_holder(out_dir),
                   rows=rows, duplicates=duplicates, complete=bool(manifest.get("complete")))
 
 
 def remove_unlisted(out_dir: str) -> list[str]:
     """Delete the chunk files the manifest does not list (``pyarrow.parquet.read_table(DIR/results)`` would read
     them); returns their paths."""
-    listed = {os.path.abspath(chunk_path(out_dir, c)) for c in read_manifest(out_dir)["completed"]}
-    removed = [p for p in chunk_files(out_dir) if os.path.abspath(p) not in listed]
+    removed = unlisted_chunks(out_dir, read_manifest(out_dir))
     for path in removed:
         os.unlink(path)
     return removed
