@@ -13,6 +13,7 @@ import jax
 from afcjax.validation import ParameterError, check_choice
 
 CONTACT_MODELS = ("sharp", "smooth")
+CONTACT_ONSETS = ("crossing", "step_start")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -25,16 +26,23 @@ class SimConfig:
     ``contact.contact_impulses``): 1 = stick only, 2 = frictionless pass to
     find the pushing feet, then stick, 3 = also put sliding feet on the
     friction cone inside the solve. smooth_force (N): force scale of the smooth variant's
-    soft clamps.
+    soft clamps. contact_onset (sharp model; see ``contact.contact_impulses``):
+    ``crossing`` = a foot that reaches the surface during the step is in
+    contact for the part of the step after the crossing (its damper acts on
+    the penetration gained after the crossing only); ``step_start`` = contact
+    exists only in steps that begin in penetration, as in MuJoCo (used by the
+    MuJoCo cross-checks, ``afcjax.mjx``).
     """
 
     dt: float = 1e-4
     contact_model: str = "sharp"
     contact_passes: int = 3
     smooth_force: float = 0.5
+    contact_onset: str = "crossing"
 
     def __post_init__(self):
         check_choice("config.contact_model", self.contact_model, CONTACT_MODELS)
+        check_choice("config.contact_onset", self.contact_onset, CONTACT_ONSETS)
         if not (0.0 < self.dt <= 1e-2):
             raise ParameterError(f"config.dt must be in (0, 0.01] s; got {self.dt!r}")
         if self.contact_passes not in (1, 2, 3):

@@ -22,8 +22,28 @@ This is unconditionally stable in c: every (k, c) of Tables 2-8 at dt = 1e-4.
 The active set (which feet push, which slide) is found in
 ``SimConfig.contact_passes`` passes; the smooth variant replaces every switch
 by a logistic blend and the clamps by softplus / tanh.
+
+Contact onset (``SimConfig.contact_onset``). The damper impulse over any
+interval of contact is exactly c times the penetration gained in it, and
+dt c (-w+_n) = d+ - d is that gain over a step that begins in contact. A foot
+that begins the step above the surface (d < 0) but ends it below (d+ > 0)
+gains only d+ after the crossing, so with ``crossing`` onset its damper row
+is a_n = c d (d < 0), G_n = dt c: P_n = c (d - dt w+_n) = c d+, the damper
+impulse of the part of the step after the crossing, without locating the
+crossing time explicitly. Its spring starts from zero at the crossing and,
+being explicit, gives no impulse in that step (an error of at most
+k dt d+ / 2). With this, a damper alone brings a foot of approach speed v0 to
+rest at exactly m_eff v0 / c for any dt (the momentum the dampers remove is c
+times the total penetration); with ``step_start`` onset (MuJoCo's rule) the
+foot first sinks up to dt v0 unresisted, which on (48e4, 51200) at
+dt = 1e-4 was a peak penetration 23 % too deep (docs/mjx-crosscheck.md
+section 5). The candidate feet of a step are those over supported ground
+that begin in penetration or would end in it at the free velocity; the
+frictionless pass keeps those whose normal impulse is positive.
 """
 from __future__ import annotations
+
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -35,6 +55,23 @@ from afcjax.config import SimConfig
 from afcjax.linalg import lu_solve_nopivot
 from afcjax.params import RobotParams
 from afcjax.terrain import Terrain
+
+
+class GroundState(NamedTuple):
+    """Each foot's ground at the start of a step, every field (2,) [foot A, foot B].
+
+    depth: penetration d = -y_foot (m; negative above the surface; the smooth
+    model's softplus of it); support: 1 over supported ground, 0 over a
+    pothole (smooth: a logistic blend); gate: support times (d > 0) (smooth:
+    times a logistic of d); stiffness k (N/m) and damping c (N*s/m) of the
+    unit under the foot.
+    """
+
+    depth: Any
+    support: Any
+    gate: Any
+    stiffness: Any
+    damping: Any
 
 
 def foot_jacobian(robot: RobotParams, q):
@@ -58,8 +95,8 @@ def foot_jacobian(robot: RobotParams, q):
     return jnp.stack(rows)
 
 
-def ground_state(robot: RobotParams, terrain: Terrain, cfg: SimConfig, q, foot_coord):
-    """Per-foot penetration d (2,), contact gate (2,) in [0, 1], stiffness k (2,), damping c (2,).
+def ground_state(robot: RobotParams, terrain: Terrain, cfg: SimConfig, q, foot_coord) -> GroundState:
+    """Each foot's ``GroundState`` at configuration ``q`` (6,).
 
     ``foot_coord`` (2,) is each foot's coordinate for the unit lookup (its x
     position or the index of its footstep, by ``terrain.basis``).
@@ -74,7 +111,7 @@ def ground_state(robot: RobotParams, terrain: Terrain, cfg: SimConfig, q, foot_c
         d = ell * jax.nn.softplus(d / ell)
     else:
         gate = sup * (d > 0).astype(d.dtype)
-    return d, gate, props[0], props[1]
+    return GroundState(d, sup, gate, props[0], props[1])
 
 
 def spring_energy(d, gate, k):
@@ -123,31 +160,44 @@ def _interleave(normal, tangential):
     return jnp.stack([normal[0], tangential[0], normal[1], tangential[1]])
 
 
-def contact_impulses(cfg: SimConfig, terrain: Terrain, W, w_free, d, gate, k, c):
+def contact_impulses(cfg: SimConfig, terrain: Terrain, W, w_free, ground: GroundState):
     """Implicit contact impulses P (4,) in N*s, rows as ``foot_jacobian``.
 
     W: Delassus matrix J M^-1 J^T (4, 4); w_free: contact velocities (4,) the
-    step would give without contact forces; d, gate, k, c: ``ground_state``.
+    step would give without contact forces; ground: ``ground_state``.
 
     Sharp model, ``cfg.contact_passes`` passes: (1) frictionless normal solve,
-    which decides which touching feet push; (2) the pushing feet stick; (3)
+    which decides which candidate feet push; (2) the pushing feet stick; (3)
     feet whose stick impulse leaves the friction cone slide, with
     P_t = +-mu P_n inside the solve. Finally P_n >= 0 and |P_t| <= mu P_n are
-    enforced. Smooth model: one stick solve, then softplus / tanh clamps.
+    enforced. Candidates: feet in penetration, and with ``crossing`` onset
+    also feet over supported ground whose free motion crosses the surface in
+    this step (module docstring). Smooth model: one stick solve, then
+    softplus / tanh clamps.
     """
     dt = cfg.dt
     mu = terrain.friction
+    d, k, c = ground.depth, ground.stiffness, ground.damping
     zero = jnp.zeros_like(d)
-    a = _interleave(dt * gate * k * d, zero)
-    G_normal = _interleave(dt * gate * c, zero)  # frictionless pass: tangential rows idle
-    G_stick = _interleave(dt * gate * c, dt * gate * terrain.tangential_damping)
     if cfg.smooth:
-        P = _solve(W, w_free, a, G_stick)
+        gate = ground.gate
+        a = _interleave(dt * gate * k * d, zero)
+        P = _solve(W, w_free, a, _interleave(dt * gate * c, dt * gate * terrain.tangential_damping))
         scale = dt * cfg.smooth_force
         pn = scale * jax.nn.softplus(P[0::2] / scale)
         cone = mu * pn + dt * 1e-6
         pt = cone * jnp.tanh(P[1::2] / cone)
         return _interleave(pn, pt)
+    if cfg.contact_onset == "crossing":
+        crossing = (d <= 0) & (d - dt * w_free[0::2] > 0)
+        gate = ground.support * ((d > 0) | crossing).astype(d.dtype)
+    else:
+        gate = ground.gate
+    # Spring explicit at the start-of-step penetration; a foot still above the surface carries the
+    # damper offset c d (< 0), so its damper impulse is c times the penetration after the crossing.
+    a = _interleave(gate * (dt * k * jnp.maximum(d, 0.0) + c * jnp.minimum(d, 0.0)), zero)
+    G_normal = _interleave(dt * gate * c, zero)  # frictionless pass: tangential rows idle
+    G_stick = _interleave(dt * gate * c, dt * gate * terrain.tangential_damping)
     active = gate > 0
     if cfg.contact_passes >= 2:
         active = active & (_normal_solve(W, w_free, a, G_normal) > 0)

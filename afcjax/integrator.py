@@ -58,7 +58,7 @@ class Prepared(NamedTuple):
     minv_jt: Any  # (6, 4) M^-1 J^T
     jac: Any  # (4, 6) contact Jacobian
     delassus: Any  # (4, 4) J M^-1 J^T
-    ground: Any  # (d, gate, k, c), each (2,)
+    ground: contact.GroundState
 
 
 def prepare(robot: RobotParams, terrain: Terrain, cfg: SimConfig, q, qd, foot_coord) -> Prepared:
@@ -83,11 +83,11 @@ def finish(terrain: Terrain, cfg: SimConfig, pre: Prepared, tau):
     dt = cfg.dt
     accel = pre.free_accel + arrow_solve(pre.factor, dyn.generalized_actuation(tau))
     v_free = pre.qd + dt * accel
-    d, gate, k, c = pre.ground
-    impulse = contact.contact_impulses(cfg, terrain, pre.delassus, matvec(pre.jac, v_free), d, gate, k, c)
+    g = pre.ground
+    impulse = contact.contact_impulses(cfg, terrain, pre.delassus, matvec(pre.jac, v_free), g)
     qd_next = v_free + matvec(pre.minv_jt, impulse)
     q_next = pre.q + dt * qd_next
-    return q_next, qd_next, StepInfo(impulse / dt, d * (gate > 0), contact.spring_energy(d, gate, k))
+    return q_next, qd_next, StepInfo(impulse / dt, g.depth * (g.gate > 0), contact.spring_energy(g.depth, g.gate, g.stiffness))
 
 
 def step(robot: RobotParams, terrain: Terrain, cfg: SimConfig, q, qd, tau, foot_coord):

@@ -74,3 +74,47 @@ def test_posture_hold_keeps_both_feet_loaded(x64):
 
     _, normal = jax.lax.scan(body, (q0, jnp.zeros(6).at[0].set(0.1)), None, length=1000)
     assert float(jnp.min(normal)) > 1.0
+
+
+def _drop_peak_penetration(grounds, dt, onset):
+    from afcjax.mjx import drop
+    from afcjax.mjx.checks import as_float64
+
+    k, c = (np.array(x) for x in zip(*grounds))
+    series = drop.ours(as_float64(afcjax.uabot()), k, c, int(round(0.08 / dt)), dt, onset=onset)
+    return series.penetration.max(axis=(1, 2))
+
+
+def test_crossing_onset_resolves_the_impact_penetration_at_the_default_step(x64):
+    """Issue 13 item 13: a drop on high-damping ground at dt = 1e-4 sank 50 % too deep because contact began
+    only in the step after the crossing. With the crossing onset (the default) the peak penetration is within
+    5 % of the continuous reference (dt = 1e-6) on the damped corners of Tables 3 x 4; the MuJoCo rule kept
+    for the cross-checks still shows the defect (docs/contact-onset.md has all 25 grounds)."""
+    assert afcjax.SimConfig().contact_onset == "crossing"
+    grounds = [(48e4, 5.12e4), (3e4, 5.12e4), (12e4, 0.32e4), (3e4, 0.02e4)]
+    reference = _drop_peak_penetration(grounds, 1e-6, "crossing")
+    crossing = _drop_peak_penetration(grounds, 1e-4, "crossing")
+    step_start = _drop_peak_penetration(grounds, 1e-4, "step_start")
+    np.testing.assert_array_less(np.abs(crossing / reference - 1), 0.05)
+    assert step_start[0] / reference[0] - 1 > 0.3
+
+
+def _final_state_onset(ground, onset, q0, qd0, n_steps=400):
+    cfg = afcjax.SimConfig(contact_onset=onset)
+
+    def body(carry, _):
+        q1, qd1, _ = integrator.step(ROBOT, ground, cfg, *carry, jnp.zeros(3), jnp.zeros(2))
+        return (q1, qd1), None
+
+    return np.asarray(jnp.concatenate(jax.lax.scan(body, (q0, qd0), None, length=n_steps)[0]))
+
+
+def test_onsets_agree_without_damping(x64):
+    """The onset rule acts through the damper only (a_n = c d for a foot above the surface), so on undamped
+    ground the two onsets give the same steps."""
+    q0 = jnp.array([0.0, 0.6, -0.3, -0.2, 0.25, -0.1])
+    q0 = q0.at[1].add(-jnp.min(afcjax.foot_positions(ROBOT, q0)[:, 1]) + 2e-4)
+    qd0 = jnp.array([0.3, -0.6, 0.5, -0.4, 0.2, 0.1])
+    ground = terrain.flat(48e4, 0.0)
+    finals = [_final_state_onset(ground, onset, q0, qd0) for onset in ("crossing", "step_start")]
+    np.testing.assert_array_equal(finals[0], finals[1])

@@ -25,7 +25,7 @@ from afcjax import dynamics as dyn
 from afcjax import integrator
 from afcjax import kinematics as kin
 from afcjax import terrain as terr
-from afcjax.config import SimConfig, float64
+from afcjax.config import float64
 from afcjax.mjx import drop, mjcf, replay
 from afcjax.mjx.report import row
 from afcjax.params import GaitParams, RobotParams, uabot
@@ -157,7 +157,7 @@ def contact_law_rows(grounds, n_states: int, seed: int = 2):
     rng = np.random.default_rng(seed)
     robot = as_float64(uabot())
     weight = float(robot.total_mass * robot.gravity)
-    cfg = SimConfig()
+    cfg = mjcf.matching_config()
     step = jax.jit(lambda g, q, qd, tau: integrator.step(robot, g, cfg, q, qd, tau, kin.foot_positions(robot, q)[:, 0]))
     states = [_contact_state(rng, robot) for _ in range(n_states)]
     err = {"ours": 0.0, "law": 0.0, "explicit": 0.0}
@@ -273,7 +273,7 @@ def walk_rows(grounds, n_steps: int, dt: float = 1e-4):
     out = []
     for k, c in grounds:
         params = WalkParams(robot, terr.flat(k, c), GaitParams())
-        rec = replay.record_walk(params, n_steps, SimConfig(dt=dt))
+        rec = replay.record_walk(params, n_steps, mjcf.matching_config(dt))
         q_mj, _ = replay.mujoco_replay(params, rec, dt)
         r = replay.compare(robot, rec, q_mj, dt)
         tds = np.nonzero(np.diff(rec.cycle))[0]

@@ -74,10 +74,14 @@ def _com_y(robot, q, qd):
     return pos[1], vel[1]
 
 
-def ours(robot: RobotParams, k, c, n_steps: int, dt: float = 1e-4) -> Series:
-    """Our simulator, vmapped over grounds (k (G,), c (G,)); float64 expected on."""
+def ours(robot: RobotParams, k, c, n_steps: int, dt: float = 1e-4, onset: str = "step_start") -> Series:
+    """Our simulator, vmapped over grounds (k (G,), c (G,)); float64 expected on.
+
+    ``onset``: ``SimConfig.contact_onset``; ``step_start`` (the default here) is MuJoCo's rule, which the
+    cross-check compares against; ``crossing`` is the walking default.
+    """
     q0, qd0 = (jnp.asarray(x) for x in drop_state(robot))
-    cfg = SimConfig(dt=dt)
+    cfg = SimConfig(dt=dt, contact_onset=onset)
 
     base = terr.flat(1e5, 1e3, friction=0.0, tangential_damping=0.0)
 

@@ -46,6 +46,7 @@ import dataclasses
 import mujoco
 import numpy as np
 
+from afcjax.config import SimConfig
 from afcjax.mjx import solref as sr
 from afcjax.params import RobotParams
 from afcjax.terrain import Terrain
@@ -55,6 +56,14 @@ GROUND_EXTENT = 50.0  # m; finite x extent of boxes standing in for infinite uni
 GROUND_THICKNESS = 0.5  # m; box half-height
 EPS_INERTIA = 1e-6  # kg*m^2; out-of-plane inertia that never enters the dynamics
 HIP_INERTIA = 1e-6  # kg*m^2; the hip only translates
+
+def matching_config(dt: float = 1e-4) -> SimConfig:
+    """Our ``SimConfig`` with MuJoCo's contact-onset rule (``contact_onset="step_start"``: a contact exists
+    only in steps that begin in penetration), which the cross-checks need to compare step by step; the
+    default ``crossing`` onset differs from MuJoCo in every step where a foot reaches the ground."""
+    return SimConfig(dt=dt, contact_onset="step_start")
+
+
 Q_TO_QPOS = np.arange(6)  # qpos[i] = SIGN[i] * q[Q_TO_QPOS[i]]
 SIGN = np.ones(6)
 JOINTS = ("x", "y", "hip_A", "knee_A", "hip_B", "knee_B")

@@ -49,7 +49,7 @@ def _phase_at(robot, command, q, stance):
     )
 
 
-def record_walk(params: WalkParams, n_steps: int, cfg: SimConfig = SimConfig()) -> Recording:
+def record_walk(params: WalkParams, n_steps: int, cfg: SimConfig | None = None) -> Recording:
     """Our walk (nominal gait) for ``n_steps`` steps, keeping every step's torques (float64 expected on).
 
     A small loop of its own: ``gait.joint_torques`` with a ``GaitPhase`` built
@@ -58,6 +58,7 @@ def record_walk(params: WalkParams, n_steps: int, cfg: SimConfig = SimConfig()) 
     does not interpolate the event inside the step: any torque sequence will
     do for an open-loop replay, as long as both engines get the same one.
     """
+    cfg = mjcf.matching_config() if cfg is None else cfg
     robot, gait, terrain = params.robot, params.gait, params.terrain
     command = FixedGait().init(params)[0]
     q0, qd0 = initial_state(params, command)
