@@ -15,6 +15,7 @@ import numpy as np
 
 from afcjax import sweep_cli
 from afcjax.afc import AFCParams
+from afcjax.config import CONTACT_MODELS, CONTACT_ONSETS
 from afcjax.strategy import VARIANTS
 from afcjax.validation import ParameterError, check_writable
 
@@ -100,7 +101,13 @@ def _add_walk(sub) -> None:
     s.add_argument("--cycles", type=int, default=30, help="walking cycles to simulate, default 30")
     s.add_argument("--max-time", type=float, default=None, help="simulated time limit (s), default 0.5 s per cycle + 2")
     s.add_argument("--dt", type=float, default=1e-4, help="time step (s), default 1e-4")
-    s.add_argument("--contact-model", choices=("sharp", "smooth"), default="sharp")
+    s.add_argument("--contact-model", choices=CONTACT_MODELS, default="sharp",
+                   help="sharp: Kelvin-Voigt with exact switches (the physics, default); smooth: softened switches "
+                        "for gradients (docs/model.md section 3)")
+    s.add_argument("--contact-onset", choices=CONTACT_ONSETS, default="crossing",
+                   help="crossing: a foot reaching the ground within a step is in contact after the crossing "
+                        "(default); step_start: only in steps that begin in penetration, MuJoCo's rule "
+                        "(docs/model.md section 4)")
     s.add_argument("--float64", action="store_true", help="simulate in float64")
     o = p.add_argument_group("output")
     o.add_argument("--json", action="store_true", help="print JSON instead of a table")
@@ -197,7 +204,7 @@ def _cmd_walk(args) -> int:
         raise ParameterError(f"--max-time must be in (0, 3600] s; got {max_time}")
     ctx = float64() if args.float64 else contextlib.nullcontext()
     with ctx:
-        cfg = SimConfig(dt=args.dt, contact_model=args.contact_model)
+        cfg = SimConfig(dt=args.dt, contact_model=args.contact_model, contact_onset=args.contact_onset)
         terrain, policy, policy_params = _walk_terrain_and_policy(args)
         gait = GaitParams(
             step_length=args.step_length, final_com_x=args.final_com_x, com_height=args.com_height,

@@ -409,7 +409,7 @@ def sweep_metadata(plan: Plan, max_walks: int | None) -> dict[str, Any]:
         "spec_hash": spec.hash, "spec_name": spec.name, "n_walks": plan.n_walks, "max_walks": max_walks,
         "chunk_size": plan.chunk_size, "n_chunks": len(plan.chunks), "n_programs": plan.n_groups,
         "precision": spec.precision, "max_cycles": spec.max_cycles, "max_time": spec.max_time, "dt": spec.dt,
-        "contact_model": spec.contact_model, "versions": _versions(), "device": _device(),
+        "contact_model": spec.contact_model, "contact_onset": spec.contact_onset, "versions": _versions(), "device": _device(),
         "git_revision": _git_revision(), "actuator_work_available": "actuator_work" in WalkResult._fields,
     }
 
@@ -543,7 +543,7 @@ def _run_locked(spec, out_dir, chunk_size, max_walks, resume, jobs, progress) ->
         todo = [c for c in plan.chunks if c.index not in completed]
         manifest["sessions"].append({"device": metadata["device"], "chunks_todo": len(todo), "plan_s": plan_s})
         store.write_manifest(out_dir, manifest)
-        cfg = SimConfig(dt=spec.dt, contact_model=spec.contact_model)
+        cfg = SimConfig(dt=spec.dt, contact_model=spec.contact_model, contact_onset=spec.contact_onset)
         if not todo:
             progress.write(f"{out_dir!r} is already complete: {plan.n_walks} walks; nothing to run\n")
         bar = Progress(plan.n_walks, done=plan.n_walks - sum(len(c.walks) for c in todo), stream=progress) if todo else None

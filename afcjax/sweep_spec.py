@@ -3,7 +3,7 @@
 A spec (docs/sweeps.md has the full schema) has the sections
 
 - ``[sweep]``: ``name``, ``description``, ``max_cycles``, ``max_time`` (s),
-  ``dt`` (s), ``contact_model``, ``precision`` (``float32`` / ``float64``),
+  ``dt`` (s), ``contact_model``, ``contact_onset``, ``precision`` (``float32`` / ``float64``),
   ``seed`` (random draws);
 - ``[controller]``: ``name`` (``afcjax.sweep_registry``), ``options`` (static
   constructor arguments), ``params`` (its parameter leaves);
@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from afcjax import sweep_registry as registry
+from afcjax.config import CONTACT_MODELS, CONTACT_ONSETS
 from afcjax.params import GaitParams, RobotParams
 from afcjax.strategy import StrategyParams
 from afcjax.validation import ParameterError
@@ -62,7 +63,7 @@ LOG_KINDS = ("logspace", "loguniform")
 RANDOM_KINDS = ("uniform", "loguniform")
 
 _SECTIONS = {
-    "sweep": ("name", "description", "max_cycles", "max_time", "dt", "contact_model", "precision", "seed"),
+    "sweep": ("name", "description", "max_cycles", "max_time", "dt", "contact_model", "contact_onset", "precision", "seed"),
     "controller": ("name", "options", "params"),
     "terrain": ("builder", "args"),
     "params": None,
@@ -110,6 +111,7 @@ class Spec:
     max_time: float
     dt: float
     contact_model: str
+    contact_onset: str
     precision: str
     seed: int
     controller: dict
@@ -167,7 +169,8 @@ def parse(data: dict, folder: str | None = None) -> Spec:
     max_cycles = _int(sweep, "sweep.max_cycles", 30, 1, 10000)
     max_time = _float(sweep, "sweep.max_time", 0.5 * max_cycles + 2.0, 0.0, 3600.0)
     dt = _float(sweep, "sweep.dt", 1e-4, 0.0, 1e-2)
-    contact_model = _choice(sweep, "sweep.contact_model", "sharp", ("sharp", "smooth"))
+    contact_model = _choice(sweep, "sweep.contact_model", "sharp", CONTACT_MODELS)
+    contact_onset = _choice(sweep, "sweep.contact_onset", "crossing", CONTACT_ONSETS)
     precision = _choice(sweep, "sweep.precision", "float32", PRECISIONS)
     seed = _int(sweep, "sweep.seed", 0, 0, 2**63 - 1)
     controller = _controller_entry("controller", _table(data, "controller") or {"name": "fixed"})
@@ -191,7 +194,8 @@ def parse(data: dict, folder: str | None = None) -> Spec:
         _check_strategy(seen, terrain, controller, groups, params)
     return Spec(
         name=str(sweep.get("name", "sweep")), description=str(sweep.get("description", "")),
-        max_cycles=max_cycles, max_time=max_time, dt=dt, contact_model=contact_model, precision=precision,
+        max_cycles=max_cycles, max_time=max_time, dt=dt, contact_model=contact_model,
+        contact_onset=contact_onset, precision=precision,
         seed=seed, controller=controller, terrain=terrain, params=params, groups=groups, raw=data,
         hash=spec_hash(data), folder=folder,
     )

@@ -195,6 +195,7 @@ def test_random_draws_are_seeded():
         ("[swep]\nname = 'x'\n", "unknown top-level key 'swep'"),
         ("[sweep]\nmax_cycle = 3\n", "unknown key sweep.max_cycle"),
         ("[sweep]\nmax_cycles = 0\n", "sweep.max_cycles must be an integer in [1, 10000]"),
+        ("[sweep]\ncontact_onset = 'late'\n", "sweep.contact_onset must be one of"),
         ("[controller]\nname = 'nope'\n", "controller 'nope' is not registered"),
         ("[[axes]]\nmode = 'zip'\n'gait.step_length' = [0.17, 0.18]\n'gait.final_com_x' = [0.1]\n",
          "axes[0]: zipped axes must have one length"),

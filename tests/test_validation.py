@@ -20,6 +20,7 @@ from afcjax.cli import main
         (lambda: afcjax.GaitParams(step_length=0.18, final_com_x=0.3).validate(), "gait.final_com_x"),
         (lambda: afcjax.GaitParams(step_length=0.6, final_com_x=0.3).validate(afcjax.RobotParams()), "gait.step_length"),
         (lambda: afcjax.SimConfig(contact_model="rigid"), "config.contact_model"),
+        (lambda: afcjax.SimConfig(contact_onset="late"), "config.contact_onset"),
         (lambda: afcjax.SimConfig(dt=-1e-4), "config.dt"),
         (lambda: afcjax.ground([0.0], [1e5], [10.0], potholes=[(1.0, 0.3), (1.2, 0.3)]), "overlap"),
         (lambda: afcjax.ground([0.0, 1.0], [1e5], [10.0]), "unit_start, stiffness and damping"),
