@@ -16,19 +16,19 @@ Public API (implementation lives in the plain modules behind it):
 float32 by default; ``afcjax.float64()`` (context manager) or
 ``JAX_ENABLE_X64=1`` switch to float64. Importing never changes JAX's config.
 """
-from afcjax import status
-from afcjax.afc import AFC, AFCParams
-from afcjax.batch import broadcast, simulate, simulate_batch, stack, unstack
-from afcjax.config import SimConfig, float64
-from afcjax.dynamics import bias_forces, kinetic_energy, mass_matrix, potential_energy, total_energy
-from afcjax.integrator import step
-from afcjax.kinematics import com_position, foot_positions
-from afcjax.params import GaitParams, RobotParams, uabot
-from afcjax.policy import Command, FixedGait
-from afcjax.terrain import Terrain, ground
-from afcjax.terrain import flat as flat_ground
+from afcjax.control.afc import AFC, AFCParams
+from afcjax.control.policy import Command, FixedGait
+from afcjax.physics.config import SimConfig, float64
+from afcjax.physics.dynamics import bias_forces, kinetic_energy, mass_matrix, potential_energy, total_energy
+from afcjax.physics.integrator import step
+from afcjax.physics.kinematics import com_position, foot_positions
+from afcjax.physics.params import GaitParams, RobotParams, uabot
+from afcjax.physics.terrain import Terrain, ground
+from afcjax.physics.terrain import flat as flat_ground
+from afcjax.sim import status
+from afcjax.sim.batch import broadcast, simulate, simulate_batch, stack, unstack
+from afcjax.sim.walk import CycleRecord, WalkParams, WalkResult, walk
 from afcjax.validation import ParameterError
-from afcjax.walk import CycleRecord, WalkParams, WalkResult, walk
 
 __version__ = "0.1.0"
 

@@ -13,10 +13,10 @@ from typing import Sequence
 
 import numpy as np
 
-from afcjax import sweep_cli
-from afcjax.afc import AFCParams
-from afcjax.config import CONTACT_MODELS, CONTACT_ONSETS
-from afcjax.strategy import VARIANTS
+from afcjax.control.afc import AFCParams
+from afcjax.control.strategy import VARIANTS
+from afcjax.physics.config import CONTACT_MODELS, CONTACT_ONSETS
+from afcjax.sweep import cli as sweep_cli
 from afcjax.validation import ParameterError, check_writable
 
 EXIT_BAD_INPUT = 2
@@ -92,7 +92,7 @@ def _add_walk(sub) -> None:
                    "u_fd (afcjax reproduce scales it with the improved preset)")
     a = p.add_argument_group("gait (nominal; the AFC starts from it)")
     a.add_argument("--step-length", type=float, default=0.18, help="step length L_S (m), default 0.18; with --controller afc the step at u_fd = 0.6 m/s, "
-                   "scaled by u_fd / 0.6 (afcjax.afc.step_length)")
+                   "scaled by u_fd / 0.6 (afcjax.control.afc.step_length)")
     a.add_argument("--final-com-x", type=float, default=0.10, help="CoM x_f ahead of the stance foot at touchdown (m), default 0.10")
     a.add_argument("--com-height", type=float, default=0.40, help="CoM height (m), default 0.40")
     a.add_argument("--clearance", type=float, default=0.04, help="swing-foot clearance (m), default 0.04")
@@ -116,7 +116,7 @@ def _add_walk(sub) -> None:
 
 
 def _presets() -> tuple[str, ...]:
-    from afcjax import scenario
+    from afcjax.paper import scenario
 
     return scenario.list_presets()
 
@@ -139,11 +139,11 @@ def _terrain_kind(value: str) -> str:
 
 def _walk_terrain_and_policy(args):
     """(Terrain, policy, policy parameters) from the walk options; ParameterError on bad combinations."""
-    from afcjax import scenario
-    from afcjax.afc import AFC
-    from afcjax.policy import FixedGait
-    from afcjax.strategy import PotholeStrategy, preset_params
-    from afcjax.terrain import ground
+    from afcjax.control.afc import AFC
+    from afcjax.control.policy import FixedGait
+    from afcjax.control.strategy import PotholeStrategy, preset_params
+    from afcjax.paper import scenario
+    from afcjax.physics.terrain import ground
 
     by_step = [(w, p) for kind, w, p in args.pothole if kind == "step"]
     by_x = [(a, b) for kind, a, b in args.pothole if kind == "x"]
@@ -161,7 +161,7 @@ def _walk_terrain_and_policy(args):
     placement = scenario.Placement(anchor="landing" if step_on else "takeoff")
     friction = 0.8 if args.friction is None else args.friction
     if kind == "file":  # the file's friction, else --friction's; both given is an error (terrain_file)
-        from afcjax import terrain_file
+        from afcjax.paper import terrain_file
 
         given = {} if args.friction is None else {"friction": args.friction}
         terrain = terrain_file.load_scenario(args.terrain, placement=placement, **given).terrain
@@ -187,11 +187,11 @@ def _walk_terrain_and_policy(args):
 def _cmd_walk(args) -> int:
     import contextlib
 
-    from afcjax import status as st
-    from afcjax.batch import simulate
-    from afcjax.config import SimConfig, float64
-    from afcjax.params import GaitParams, RobotParams
-    from afcjax.walk import WalkParams
+    from afcjax.physics.config import SimConfig, float64
+    from afcjax.physics.params import GaitParams, RobotParams
+    from afcjax.sim import status as st
+    from afcjax.sim.batch import simulate
+    from afcjax.sim.walk import WalkParams
 
     if args.cycles < 1 or args.cycles > 10000:
         raise ParameterError(f"--cycles must be in [1, 10000]; got {args.cycles}")
@@ -227,7 +227,7 @@ def _cmd_walk(args) -> int:
             print(f"status: {summary['status']}, cycles: {summary['cycles']}, time: {summary['time_s']:.3f} s, "
                   f"max penetration: {summary['max_penetration_m'] * 1e3:.2f} mm", flush=True)
         if args.plot:
-            from afcjax.plotting import plot_walk
+            from afcjax.io.plotting import plot_walk
 
             plot_walk(result, params, args.plot)
     return 0
@@ -237,7 +237,7 @@ _COLUMNS = ("t", "u_i", "v_i", "x_i", "y_i", "u_f", "v_f", "x_f", "y_f", "step_l
 
 
 def _cycle_rows(result) -> list[dict]:
-    from afcjax import status as st
+    from afcjax.sim import status as st
 
     n = int(result.cycles)
     rec = result.records
@@ -323,7 +323,7 @@ def _add_reproduce(sub) -> None:
 
 
 def _cmd_reproduce(args) -> int:
-    from afcjax import reproduce
+    from afcjax.paper import reproduce
 
     afc = reproduce.POTHOLE_AFC if args.u_fd is None else AFCParams(desired_speed=args.u_fd)
     afc.validate()

@@ -1,6 +1,6 @@
 """Analysis of sweep results (``afcjax sweep`` folders): aggregation, confidence intervals, stability maps.
 
-- ``analysis.stats``: Wilson score intervals for success probabilities;
-- ``analysis.maps``: load a sweep folder, aggregate rows over two axes (and
+- ``afcjax.sweep.stats``: Wilson score intervals for success probabilities;
+- ``afcjax.sweep.maps``: load a sweep folder, aggregate rows over two axes (and
   a facet) into cells, plot heatmaps (``afcjax map``), summary tables.
 """

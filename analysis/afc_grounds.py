@@ -19,9 +19,9 @@ import numpy as np
 import pandas as pd
 
 import afcjax
-from afcjax import rod
-from afcjax import status as st
-from afcjax.walk import initial_state
+from afcjax.control import rod
+from afcjax.sim import status as st
+from afcjax.sim.walk import initial_state
 
 TABLE34 = [(k * 1e4, c * 1e4) for k in (3, 6, 12, 24, 48) for c in (0.02, 0.08, 0.32, 1.28, 5.12)]
 TABLE2 = [("PVC", 9.7e4, 115.0), ("poplar board", 69e4, 35.0)]

@@ -20,10 +20,10 @@ import time
 
 import numpy as np
 
-from afcjax.config import CONTACT_ONSETS, float64
 from afcjax.mjx import drop
 from afcjax.mjx.checks import as_float64
-from afcjax.params import uabot
+from afcjax.physics.config import CONTACT_ONSETS, float64
+from afcjax.physics.params import uabot
 
 DURATION = 0.12  # s; release at 0, impact at 0.045 s, every peak before 0.1 s
 TIME_STEPS = (1e-4, 5e-5, 2e-5, 1e-5)  # s

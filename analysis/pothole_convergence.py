@@ -19,11 +19,11 @@ import time
 import numpy as np
 import pandas as pd
 
-from afcjax import status as st
-from afcjax.batch import simulate_batch, stack
-from afcjax.config import SimConfig, float64
-from afcjax.reproduce import FIG5_CYCLES, fig5_cases, fig6_cases
-from afcjax.strategy import PotholeStrategy
+from afcjax.control.strategy import PotholeStrategy
+from afcjax.paper.reproduce import FIG5_CYCLES, fig5_cases, fig6_cases
+from afcjax.physics.config import SimConfig, float64
+from afcjax.sim import status as st
+from afcjax.sim.batch import simulate_batch, stack
 from analysis.pothole_presets import fig5_ground_cases
 
 SETTINGS = {  # name -> (SimConfig, float64 on)

@@ -9,7 +9,7 @@ Three studies, each one batched call (docs/potholes.md sections 2-4 explain the 
    "improved" and the improved preset with one departure switched back to the paper's reading (ablation).
 2. **Table 3 x 4 grid** (``--grid``): the 25 grounds x the 9 Fig. 5 widths (0.19-0.27 m) at u_fd = 0.45 m/s,
    improved preset, whole strategy, step length only and velocity only.
-3. **Monte Carlo** (``--mc N``): N random series from ``afcjax.terrain_gen`` (45 steps, 4-8 potholes of
+3. **Monte Carlo** (``--mc N``): N random series from ``afcjax.paper.generator`` (45 steps, 4-8 potholes of
    0.19-0.25 m, k log-uniform on [3e4, 6.9e5] N/m and c on [35, 5.12e4] N*s/m, i.e. Tables 2-4's full
    ranges), improved and paper presets at u_fd = 0.45 m/s: completion rate with its Wilson 95 % interval.
 
@@ -25,13 +25,15 @@ import time
 import numpy as np
 import pandas as pd
 
-from afcjax import scenario, tables, terrain_gen
-from afcjax import status as st
-from afcjax.afc import AFCParams
-from afcjax.batch import simulate_batch, stack
-from afcjax.reproduce import pothole_placement, strategy_walk
-from afcjax.strategy import VARIANTS, PotholeStrategy
-from analysis.stats import wilson_interval
+from afcjax.control.afc import AFCParams
+from afcjax.control.strategy import VARIANTS, PotholeStrategy
+from afcjax.paper import generator as terrain_gen
+from afcjax.paper import scenario
+from afcjax.paper import tables
+from afcjax.paper.reproduce import pothole_placement, strategy_walk
+from afcjax.sim import status as st
+from afcjax.sim.batch import simulate_batch, stack
+from afcjax.sweep.stats import wilson_interval
 
 SPEEDS = (0.45, 0.6, 0.75)  # m/s
 WIDE = tuple(round(0.19 + 0.01 * i, 2) for i in range(13))  # m, 0.19 ... 0.31

@@ -24,13 +24,14 @@ import time
 
 import numpy as np
 
-from afcjax import scenario, terrain_gen
-from afcjax import status as st
-from afcjax.afc import AFCParams
-from afcjax.batch import simulate_batch, stack
-from afcjax.params import RobotParams
-from afcjax.strategy import PotholeStrategy, StrategyParams, pothole_gait
-from afcjax.walk import WalkParams
+from afcjax.control.afc import AFCParams
+from afcjax.control.strategy import PotholeStrategy, StrategyParams, pothole_gait
+from afcjax.paper import generator as terrain_gen
+from afcjax.paper import scenario
+from afcjax.physics.params import RobotParams
+from afcjax.sim import status as st
+from afcjax.sim.batch import simulate_batch, stack
+from afcjax.sim.walk import WalkParams
 from analysis.pothole_presets import MC_CYCLES, MC_DIST, WIDE
 
 

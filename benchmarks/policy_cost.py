@@ -21,10 +21,10 @@ import jax
 import jax.numpy as jnp
 
 import afcjax
-from afcjax import gait as gaitlib
-from afcjax import integrator
-from afcjax.strategy import PotholeStrategy, StrategyParams
-from afcjax.walk import init_carry
+from afcjax.control import gait as gaitlib
+from afcjax.control.strategy import PotholeStrategy, StrategyParams
+from afcjax.physics import integrator
+from afcjax.sim.walk import init_carry
 from throughput import best_seconds  # same folder: run as python benchmarks/policy_cost.py
 
 

@@ -10,7 +10,7 @@ loses ~2.7x at batch 1 to that (3.3e3 vs 8.9e3 steps/s on the 2-core CPU).
 - ``physics``: one ``afcjax.step`` per instance per step (closed-form mass matrix and bias forces,
   implicit 3-pass contact solve, joint PD torques holding a posture on compliant ground), no walking
   logic;
-- ``walk``: the full walking loop (gait controller, events, records, status) of ``afcjax.walk``;
+- ``walk``: the full walking loop (gait controller, events, records, status) of ``afcjax.sim.walk``;
 - ``mjx``: ``mujoco.mjx.step`` on the equivalent MJCF biped (``afcjax.mjx.bench``), if ``--mjx``.
 Results are printed as a table with the device and appended as JSON if ``--json`` is given.
 """
@@ -25,8 +25,8 @@ import jax
 import jax.numpy as jnp
 
 import afcjax
-from afcjax import integrator
-from afcjax.walk import initial_state
+from afcjax.physics import integrator
+from afcjax.sim.walk import initial_state
 
 
 def best_seconds(fn, *args, repeats: int) -> float:

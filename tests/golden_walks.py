@@ -14,8 +14,8 @@ import jax
 import numpy as np
 
 import afcjax
-from afcjax import reproduce
-from afcjax.strategy import PotholeStrategy
+from afcjax.control.strategy import PotholeStrategy
+from afcjax.paper import reproduce
 
 PATH = os.path.join(os.path.dirname(__file__), "data", "golden_walks.npz")
 GROUNDS = ((48e4, 100.0), (3e4, 200.0), (12e4, 3200.0))  # Fig. 5's ground and two Table 3 x 4 pairs

@@ -6,8 +6,8 @@ ground is checked so CI stays short.
 import numpy as np
 
 import afcjax
-from afcjax import status as st
-from afcjax.afc import AFC, AFCParams
+from afcjax.control.afc import AFC, AFCParams
+from afcjax.sim import status as st
 
 
 def test_afc_walks_the_nominal_ground_and_records_lambda():

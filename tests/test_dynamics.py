@@ -5,9 +5,10 @@ import numpy as np
 import pytest
 
 import afcjax
-from afcjax import dynamics as dyn
-from afcjax import integrator, terrain
-from afcjax import kinematics as kin
+from afcjax.physics import dynamics as dyn
+from afcjax.physics import integrator
+from afcjax.physics import kinematics as kin
+from afcjax.physics import terrain
 
 
 def _random_states(n, seed=0):

@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 import afcjax
-from afcjax import gait as gaitlib
-from afcjax.walk import init_carry
-from afcjax.policy import FixedGait
+from afcjax.control import gait as gaitlib
+from afcjax.control.policy import FixedGait
+from afcjax.sim.walk import init_carry
 
 
 def _derivatives(f, s):

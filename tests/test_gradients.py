@@ -4,7 +4,7 @@ Objective: mean end-of-cycle CoM velocity u_f over four cycles, so the
 gradient runs through four touchdown events (interpolated event times, legs
 swapped at the event). Smooth contact model (``SimConfig(contact_model="smooth")``).
 The discretised walk has strong curvature in x_f on the 1e-6 m scale (with the
-swing feed-forward of afcjax.gait, a central difference of step 1e-6 m gives -6.9
+swing feed-forward of afcjax.control.gait, a central difference of step 1e-6 m gives -6.9
 where the derivative is 22.5, one of 1e-7 m differs by 0.5 %), so the x_f step is
 1e-7 of the parameter (1e-8 m) and the log k step 1e-6 (float64 resolves both).
 """

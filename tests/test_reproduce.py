@@ -4,7 +4,7 @@ import os
 import numpy as np
 import pandas as pd
 
-from afcjax import reproduce
+from afcjax.paper import reproduce
 
 
 def test_experiment_layouts_mix_both_materials_and_place_the_kappa_pothole():

@@ -1,4 +1,4 @@
-"""Tests of the reduced rod model (afcjax/rod.py): eq. (1)-(3), Appendix A partials, the claims report."""
+"""Tests of the reduced rod model (afcjax/control/rod.py): eq. (1)-(3), Appendix A partials, the claims report."""
 from __future__ import annotations
 
 import jax
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from jax.test_util import check_grads
 
-from afcjax import rod
+from afcjax.control import rod
 
 GRAD_RTOL = 1e-6  # autodiff vs hand-derived partials, float64
 EXACT_TOL = 1e-9  # exact-mode solves vs truth / closed form, float64

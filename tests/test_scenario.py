@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 
 import afcjax
-from afcjax import scenario as sc
-from afcjax import status as st
-from afcjax import terrain_gen as tg
-from afcjax.params import check_reach
+from afcjax.paper import generator as tg
+from afcjax.paper import scenario as sc
+from afcjax.physics.params import check_reach
+from afcjax.sim import status as st
 
 L = 0.18
 M = 0.01  # default margin

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 import afcjax
-from afcjax import scenario
-from afcjax import status as st
-from afcjax.strategy import (PotholeStrategy, StrategyParams, crossing_speed, orbital_energy, pothole_gait,
+from afcjax.paper import scenario
+from afcjax.sim import status as st
+from afcjax.control.strategy import (PotholeStrategy, StrategyParams, crossing_speed, orbital_energy, pothole_gait,
                              preset_params, vault_floor)
 
 WIDTH = 0.20  # m

@@ -20,12 +20,14 @@ import pyarrow.parquet as pq
 import pytest
 
 from afcjax import cli
-from afcjax import sweep_registry as registry
-from afcjax import sweep_run, sweep_spec, sweep_store
-from afcjax.sweep_spec import SpecError
+from afcjax.sim.walk import WalkResult
+from afcjax.sweep import maps, stats
+from afcjax.sweep import registry as registry
+from afcjax.sweep import run as sweep_run
+from afcjax.sweep import spec as sweep_spec
+from afcjax.sweep import store as sweep_store
+from afcjax.sweep.spec import SpecError
 from afcjax.validation import ParameterError
-from afcjax.walk import WalkResult
-from analysis import maps, stats
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -95,8 +97,8 @@ def _leaves_equal(a, b):
 
 
 def test_fig5_spec_builds_the_walks_of_reproduce_with_the_anchor_following_the_strategy():
-    from afcjax import reproduce
-    from afcjax.strategy import PotholeStrategy
+    from afcjax.control.strategy import PotholeStrategy
+    from afcjax.paper import reproduce
 
     spec = sweep_spec.load(os.path.join(ROOT, "sweeps", "fig5.toml"))
     assert spec.n_walks == 36 and spec.max_cycles == 20
@@ -114,7 +116,7 @@ def test_fig5_spec_builds_the_walks_of_reproduce_with_the_anchor_following_the_s
 
 
 def test_fig6_table3x4_and_montecarlo_strategy_specs():
-    from afcjax import scenario
+    from afcjax.paper import scenario
 
     fig6 = sweep_spec.load(os.path.join(ROOT, "sweeps", "fig6.toml"))
     plan = sweep_run.make_plan(fig6, chunk_size=8)
@@ -247,7 +249,7 @@ def test_registered_and_imported_builders(monkeypatch):
     # an installed package's entry point (group afcjax.terrain_builders) is a builder too
     import importlib.metadata
 
-    ep = importlib.metadata.EntryPoint(name="ep_flat", value="afcjax.terrain:flat", group=registry.ENTRY_POINT_GROUP)
+    ep = importlib.metadata.EntryPoint(name="ep_flat", value="afcjax.physics.terrain:flat", group=registry.ENTRY_POINT_GROUP)
     monkeypatch.setattr(importlib.metadata, "entry_points",
                         lambda group=None: [ep] if group == registry.ENTRY_POINT_GROUP else [])
     spec = _parse("[terrain]\nbuilder = 'ep_flat'\nargs = { stiffness = 2e4, damping = 5.0 }\n")
@@ -255,7 +257,7 @@ def test_registered_and_imported_builders(monkeypatch):
     assert float(params.terrain.unit_damping[0]) == 5.0
 
 
-@pytest.mark.parametrize("name", ["os:system", "afcjax.terrain:flat"])
+@pytest.mark.parametrize("name", ["os:system", "afcjax.physics.terrain:flat"])
 def test_a_spec_cannot_name_an_arbitrary_function(name):
     """Issue 13 item 11: builder = "os:system" ran any code; builders come from the registry or entry points."""
     with pytest.raises(ParameterError, match="is not registered"):

@@ -5,7 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from afcjax import tables
+from afcjax.paper import tables
 from afcjax.validation import ParameterError
 
 PAPER = Path(__file__).resolve().parent / "data" / "paper_tables.md"  # the print's table lines, verbatim

@@ -1,4 +1,4 @@
-"""Terrain files (afcjax.terrain_file): the presets round trip in TOML and JSON, bad files name the entry,
+"""Terrain files (afcjax.paper.terrain_file): the presets round trip in TOML and JSON, bad files name the entry,
 the sweep builder ``file`` and ``afcjax walk --terrain FILE`` (one 2-cycle walk)."""
 import json
 import os
@@ -10,9 +10,12 @@ import jax
 import numpy as np
 import pytest
 
-from afcjax import scenario, sweep_registry, sweep_run, sweep_spec
-from afcjax import terrain_file as tf
 from afcjax.cli import main
+from afcjax.paper import scenario
+from afcjax.paper import terrain_file as tf
+from afcjax.sweep import registry as sweep_registry
+from afcjax.sweep import run as sweep_run
+from afcjax.sweep import spec as sweep_spec
 from afcjax.validation import ParameterError
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

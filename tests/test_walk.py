@@ -3,8 +3,8 @@ import jax.numpy as jnp
 import numpy as np
 
 import afcjax
-from afcjax import status as st
-from afcjax.batch import _walk_many
+from afcjax.sim import status as st
+from afcjax.sim.batch import _walk_many
 
 # Every stiffness (N/m) and damping (N*s/m) printed in Tables 2-8 of the paper.
 TABLE_K = [9.7e4, 69e4] + [v * 1e4 for v in (3, 6, 12, 24, 48)] + [

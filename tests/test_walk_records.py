@@ -1,13 +1,10 @@
-"""Cycle records are buffered in the carry and written once per scan chunk (afcjax.walk)."""
-import importlib
-
+"""Cycle records are buffered in the carry and written once per scan chunk (afcjax.sim.walk)."""
 import jax
 import numpy as np
 
 import afcjax
-from afcjax import status as st
-
-walklib = importlib.import_module("afcjax.walk")  # the module (``afcjax.walk`` is also the function)
+from afcjax.sim import status as st
+from afcjax.sim import walk as walklib
 
 
 def _walk(params, slots, monkeypatch, **kwargs):

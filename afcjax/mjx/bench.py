@@ -18,10 +18,10 @@ import jax.numpy as jnp
 import numpy as np
 from mujoco import mjx
 
-from afcjax import terrain as terr
 from afcjax.mjx import drop, mjcf
 from afcjax.mjx import solref as sr
-from afcjax.params import uabot
+from afcjax.physics import terrain as terr
+from afcjax.physics.params import uabot
 
 
 def _standing(robot):

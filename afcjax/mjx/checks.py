@@ -21,15 +21,15 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
-from afcjax import dynamics as dyn
-from afcjax import integrator
-from afcjax import kinematics as kin
-from afcjax import terrain as terr
-from afcjax.config import float64
 from afcjax.mjx import drop, mjcf, replay
 from afcjax.mjx.report import row
-from afcjax.params import GaitParams, RobotParams, uabot
-from afcjax.walk import WalkParams
+from afcjax.physics import dynamics as dyn
+from afcjax.physics import integrator
+from afcjax.physics import kinematics as kin
+from afcjax.physics import terrain as terr
+from afcjax.physics.config import float64
+from afcjax.physics.params import GaitParams, RobotParams, uabot
+from afcjax.sim.walk import WalkParams
 
 TOL_MULTIBODY = 1e-9  # relative
 TOL_KINEMATICS = 1e-12  # m, N*m

@@ -1,7 +1,7 @@
 """Passive drop tests on a sweep of grounds: ours (vmapped) against MJX (vmapped solref).
 
 The robot starts in the walking touchdown posture (both feet level, from
-``afcjax.walk.initial_state``) with its feet ``DROP_HEIGHT`` above the ground
+``afcjax.sim.walk.initial_state``) with its feet ``DROP_HEIGHT`` above the ground
 and at rest, and falls onto a frictionless ground (condim 1). The posture is
 held by PD torques on the actuated coordinates B^T q = [theta_B - theta_A,
 psi_A, psi_B] (gains ``HOLD_KP`` N*m/rad, ``HOLD_KD`` N*m*s/rad), evaluated
@@ -20,16 +20,16 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
-from afcjax import dynamics as dyn
-from afcjax import integrator
-from afcjax import kinematics as kin
-from afcjax import terrain as terr
-from afcjax.config import SimConfig
+from afcjax.control.policy import FixedGait
 from afcjax.mjx import mjcf
 from afcjax.mjx import solref as sr
-from afcjax.params import GaitParams, RobotParams
-from afcjax.policy import FixedGait
-from afcjax.walk import WalkParams, initial_state
+from afcjax.physics import dynamics as dyn
+from afcjax.physics import integrator
+from afcjax.physics import kinematics as kin
+from afcjax.physics import terrain as terr
+from afcjax.physics.config import SimConfig
+from afcjax.physics.params import GaitParams, RobotParams
+from afcjax.sim.walk import WalkParams, initial_state
 
 DROP_HEIGHT = 0.01  # m, feet above the ground at release
 HOLD_KP, HOLD_KD = 300.0, 6.0

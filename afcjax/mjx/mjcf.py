@@ -46,10 +46,10 @@ import dataclasses
 import mujoco
 import numpy as np
 
-from afcjax.config import SimConfig
 from afcjax.mjx import solref as sr
-from afcjax.params import RobotParams
-from afcjax.terrain import Terrain
+from afcjax.physics.config import SimConfig
+from afcjax.physics.params import RobotParams
+from afcjax.physics.terrain import Terrain
 
 FOOT_RADIUS = 1e-5  # m; contact point offset, see docs/mjx-crosscheck.md
 GROUND_EXTENT = 50.0  # m; finite x extent of boxes standing in for infinite units

@@ -15,13 +15,13 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from afcjax import gait as gaitlib
-from afcjax import integrator
-from afcjax import kinematics as kin
-from afcjax.config import SimConfig
+from afcjax.control import gait as gaitlib
+from afcjax.control.policy import FixedGait
 from afcjax.mjx import mjcf
-from afcjax.policy import FixedGait
-from afcjax.walk import WalkParams, initial_state
+from afcjax.physics import integrator
+from afcjax.physics import kinematics as kin
+from afcjax.physics.config import SimConfig
+from afcjax.sim.walk import WalkParams, initial_state
 
 DIVERGENCE = 0.01  # m, CoM distance defining divergence
 

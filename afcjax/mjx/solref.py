@@ -8,7 +8,7 @@ and solref = (-a, -b), solimp = (d, d, width, mid, power) into
     (A + R) f = aref - J qacc_smooth          (active rows; A = J M^-1 J^T)
 
 with Ahat = body_invweight0 of the two bodies (translational; the ground's is
-0), i.e. the constraint's diagApprox. Our step (``afcjax.contact``) solves,
+0), i.e. the constraint's diagApprox. Our step (``afcjax.physics.contact``) solves,
 with P = dt f, G = dt c,
 
     (A + 1/(dt c)) f = -(J qacc_smooth + v / dt) + k (-r) / (dt c)

@@ -5,7 +5,7 @@ into ``out_dir``
 
 - ``<name>_cycles.csv``: one row per walk and cycle (variant columns, then the
   ``CycleRecord`` fields: t, u_i, v_i, x_i, y_i, u_f, v_f, x_f, y_f, step_length,
-  x_fc, u_fd, lam; units as in ``afcjax.walk.CycleRecord``),
+  x_fc, u_fd, lam; units as in ``afcjax.sim.walk.CycleRecord``),
 - ``<name>_walks.csv``: one row per walk (status, cycles completed, fall cycle),
 - PNG figures and ``<name>.md``, a short summary,
 
@@ -17,7 +17,7 @@ calls them. Set-ups (docs/potholes.md):
   length only (eq. 5), desired velocity only (eq. 6), both; AFC base. Potholes
   of variants with the step-length substrategy are placed with
   ``Placement(anchor="landing")``, the others with ``anchor="takeoff"``
-  (afcjax.strategy explains why).
+  (afcjax.control.strategy explains why).
 - Fig. 6 (section 4.2.2): the presets "table5-6-7" and "table5-8-9" walked to
   the end of the pothole series, with the controller (AFC + both
   substrategies) and without it (the fixed gait, which only takes the span
@@ -41,14 +41,14 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
-from afcjax import scenario
-from afcjax import status as st
-from afcjax.afc import AFCParams
-from afcjax.batch import simulate_batch, stack
-from afcjax.params import RobotParams
-from afcjax.strategy import VARIANTS, PotholeStrategy, pothole_gait, preset_params
-from afcjax.sweep_store import atomic_write
-from afcjax.walk import CycleRecord, WalkParams
+from afcjax.control.afc import AFCParams
+from afcjax.control.strategy import VARIANTS, PotholeStrategy, pothole_gait, preset_params
+from afcjax.io.files import atomic_write, write_text
+from afcjax.paper import scenario
+from afcjax.physics.params import RobotParams
+from afcjax.sim import status as st
+from afcjax.sim.batch import simulate_batch, stack
+from afcjax.sim.walk import CycleRecord, WalkParams
 
 FIG5_WIDTHS = tuple(round(0.19 + 0.01 * i, 2) for i in range(9))  # m
 FIG5_CYCLES = 20
@@ -95,14 +95,6 @@ def run_cases(cases: list[tuple[dict, WalkParams]], policy, cycles: int, traject
 def _save(out_dir: str, name: str, walks: pd.DataFrame, cycles: pd.DataFrame) -> None:
     for table, suffix in ((walks, "walks"), (cycles, "cycles")):
         atomic_write(os.path.join(out_dir, f"{name}_{suffix}.csv"), lambda tmp, t=table: t.to_csv(tmp, index=False))
-
-
-def _write_text(path: str, text: str) -> None:
-    def write(tmp):
-        with open(tmp, "w") as fh:
-            fh.write(text)
-
-    atomic_write(path, write)
 
 
 def pothole_placement(u_fd: float, preset: str, anchor: str, margin: float = 0.01) -> scenario.Placement:
@@ -165,7 +157,7 @@ def reproduce_fig5(out_dir: str, widths: Sequence[float] = FIG5_WIDTHS, cycles: 
                    afc: AFCParams = POTHOLE_AFC, preset: str = "improved") -> pd.DataFrame:
     """Fig. 5: variants x widths on k = 48e4, c = 100 with the ``preset`` controller ("improved" or
     "paper"); writes data, figures, fig5.md; per-walk table."""
-    from afcjax import plotting
+    from afcjax.io import plotting
 
     t0 = time.time()
     walks, per_cycle, _ = run_cases(fig5_cases(widths, afc, preset), PotholeStrategy(), cycles)
@@ -187,7 +179,7 @@ def reproduce_fig5(out_dir: str, widths: Sequence[float] = FIG5_WIDTHS, cycles: 
             "walks" if r.completed else f"{r.status} @{int(r.fall_cycle)}" for r in sub.itertuples()) + " |")
     lines += ["", "| paper's claim | ours | holds |", "|---|---|---|"]
     lines += [f"| {c} | {o} | {'yes' if h else 'no'} |" for c, o, h in _paper_claims(walks)]
-    _write_text(os.path.join(out_dir, "fig5.md"), "\n".join(lines) + "\n")
+    write_text(os.path.join(out_dir, "fig5.md"), "\n".join(lines) + "\n")
     return walks
 
 
@@ -209,7 +201,7 @@ def fig6_cases(afc: AFCParams = POTHOLE_AFC, damping_unit: str = "printed", pres
 def reproduce_fig6(out_dir: str, afc: AFCParams = POTHOLE_AFC, damping_unit: str = "printed",
                    preset: str = "improved") -> pd.DataFrame:
     """Fig. 6: both table sets with and without the controller, walked to the Stop step; per-walk table."""
-    from afcjax import plotting
+    from afcjax.io import plotting
 
     t0 = time.time()
     cases = fig6_cases(afc, damping_unit, preset)
@@ -231,7 +223,7 @@ def reproduce_fig6(out_dir: str, afc: AFCParams = POTHOLE_AFC, damping_unit: str
         sub = per_cycle[(per_cycle.tables == r.tables) & (per_cycle.controller == r.controller)]
         lines.append(f"| {r.tables} | {r.controller} | {r.status} | {r.cycles} | "
                      f"{sub.u_f.min() if len(sub) else float('nan'):.3f} |")
-    _write_text(os.path.join(out_dir, "fig6.md"), "\n".join(lines) + "\n")
+    write_text(os.path.join(out_dir, "fig6.md"), "\n".join(lines) + "\n")
     return walks
 
 
@@ -255,7 +247,7 @@ def kappa_cases(kappa: float = KAPPA, afc: AFCParams = POTHOLE_AFC, margin: floa
 def reproduce_kappa(out_dir: str, kappa: float = KAPPA, cycles: int = KAPPA_CYCLES,
                     afc: AFCParams = POTHOLE_AFC, preset: str = "improved") -> pd.DataFrame:
     """The physical-experiment-like case on Table 2 materials; per-walk table; writes kappa.png, kappa.md."""
-    from afcjax import plotting
+    from afcjax.io import plotting
 
     cases = kappa_cases(kappa, afc, preset=preset)
     walks, per_cycle, _ = run_cases(cases, PotholeStrategy(), cycles)
@@ -267,7 +259,7 @@ def reproduce_kappa(out_dir: str, kappa: float = KAPPA, cycles: int = KAPPA_CYCL
              f"Pothole of width {walks.width.iloc[0]:.3f} m at span step {KAPPA_STEP} (span (1 + kappa) L_Sd with "
              "1 cm margins). Figure: kappa.png.", "", "| material | variant | status | cycles |", "|---|---|---|---|"]
     lines += [f"| {r.material} | {r.variant} | {r.status} | {r.cycles} |" for r in walks.itertuples()]
-    _write_text(os.path.join(out_dir, "kappa.md"), "\n".join(lines) + "\n")
+    write_text(os.path.join(out_dir, "kappa.md"), "\n".join(lines) + "\n")
     return walks
 
 
@@ -294,7 +286,7 @@ def lowest_speeds(robot: RobotParams, trajectory, touchdown_times, cycles: int) 
     from a sampled trajectory (t (S,), q (S, 6), qd (S, 6)) of one walk; NaN for cycles without samples."""
     import jax
 
-    from afcjax import kinematics as kin
+    from afcjax.physics import kinematics as kin
 
     t, q, qd = (np.asarray(a) for a in trajectory)
     com_rate = jax.vmap(lambda qq, vv: jax.jvp(lambda x: kin.com_position(robot, x), (qq,), (vv,))[1])
@@ -312,7 +304,7 @@ def reproduce_experiment(out_dir: str, kappa: float = KAPPA, cycles: int = EXPER
                          afc: AFCParams = POTHOLE_AFC, preset: str = "improved") -> pd.DataFrame:
     """Section 4.3's experiment analogue (three runs); per-walk table; writes experiment.png, experiment.md and
     the CSVs (the per-cycle table gains v_sc and the stance foot's material)."""
-    from afcjax import plotting
+    from afcjax.io import plotting
 
     t0 = time.time()
     cases = experiment_cases(kappa, afc, preset=preset)
@@ -339,5 +331,5 @@ def reproduce_experiment(out_dir: str, kappa: float = KAPPA, cycles: int = EXPER
         sub = per_cycle[per_cycle.run == r.run]
         lines.append(f"| {r.run} | {r.status} | {r.cycles} | {sub.v_sc.min():.3f} | "
                      f"{sub.u_f.min():.3f}-{sub.u_f.max():.3f} |")
-    _write_text(os.path.join(out_dir, "experiment.md"), "\n".join(lines) + "\n")
+    write_text(os.path.join(out_dir, "experiment.md"), "\n".join(lines) + "\n")
     return walks

@@ -38,7 +38,7 @@ class Terrain:
     ``pothole_start``, ``pothole_end`` (P,) in m; ``pothole_step`` (P,) int32,
     the span step of each pothole in the foothold plan (the step that lands on
     footstep P, Tables 7 and 9; ``NO_SPAN_STEP`` when not given), which the
-    pothole strategies (``afcjax.strategy``) act on; scalars otherwise.
+    pothole strategies (``afcjax.control.strategy``) act on; scalars otherwise.
     ``friction`` is the Coulomb coefficient, ``tangential_damping`` (N*s/m)
     the viscosity of the regularised (creeping) stick phase, ``pothole_depth``
     (m) how far a foot must sink below the surface to count as fallen in.

@@ -5,9 +5,9 @@ A spec (docs/sweeps.md has the full schema) has the sections
 - ``[sweep]``: ``name``, ``description``, ``max_cycles``, ``max_time`` (s),
   ``dt`` (s), ``contact_model``, ``contact_onset``, ``precision`` (``float32`` / ``float64``),
   ``seed`` (random draws);
-- ``[controller]``: ``name`` (``afcjax.sweep_registry``), ``options`` (static
+- ``[controller]``: ``name`` (``afcjax.sweep.registry``), ``options`` (static
   constructor arguments), ``params`` (its parameter leaves);
-- ``[terrain]``: ``builder`` (a registered name, ``afcjax.sweep_registry``) and ``args``;
+- ``[terrain]``: ``builder`` (a registered name, ``afcjax.sweep.registry``) and ``args``;
 - ``[params]``: fixed values by dotted path into ``WalkParams``;
 - ``[[axes]]``: groups of axes, ``mode = "product"`` (default) or ``"zip"``,
   every other key a path with a value list or generator. Groups combine as
@@ -40,12 +40,12 @@ from typing import Any
 
 import numpy as np
 
-from afcjax import sweep_registry as registry
-from afcjax.config import CONTACT_MODELS, CONTACT_ONSETS
-from afcjax.params import GaitParams, RobotParams
-from afcjax.strategy import StrategyParams
+from afcjax.control.strategy import StrategyParams
+from afcjax.physics.config import CONTACT_MODELS, CONTACT_ONSETS
+from afcjax.physics.params import GaitParams, RobotParams
+from afcjax.sim.walk import WalkParams
+from afcjax.sweep import registry as registry
 from afcjax.validation import ParameterError
-from afcjax.walk import WalkParams
 
 MAX_AXIS_VALUES = 1_000_000  # values of one axis (a generator's num, a range's length)
 

@@ -32,10 +32,10 @@ from typing import Any, Sequence
 import jax.numpy as jnp
 import numpy as np
 
-from afcjax import tables
 from afcjax._struct import pytree_dataclass
-from afcjax.params import GaitParams, RobotParams, hip_above_com
-from afcjax.terrain import NO_SPAN_STEP, Terrain, ground
+from afcjax.paper import tables
+from afcjax.physics.params import GaitParams, RobotParams, hip_above_com
+from afcjax.physics.terrain import NO_SPAN_STEP, Terrain, ground
 from afcjax.validation import ParameterError, check_choice, check_range
 
 N_UNITS = 16  # default padded number of ground units (the Table 5 + 6 union has 15)
@@ -43,7 +43,7 @@ N_POTHOLES = 8  # default padded number of potholes (Tables 7 and 9 have 8)
 NO_POTHOLE = NO_SPAN_STEP  # pothole_step of padding entries: a step no walk reaches
 FIRST_POTHOLE_STEP = 2  # step 1 leaves the initial double support; a span also needs the step before it
 ANCHORS = ("landing", "takeoff")
-REACH_FRACTION = 0.98  # of the straight leg: the bound afcjax.params.check_reach enforces
+REACH_FRACTION = 0.98  # of the straight leg: the bound afcjax.physics.params.check_reach enforces
 FIG5_STIFFNESS = 48e4  # N/m, section 4.2.1
 FIG5_DAMPING = 100.0  # N*s/m, section 4.2.1 ("0.01 x 10^4")
 FIG5_STEP = 6  # span step of the Fig. 5 pothole (our choice: five nominal steps first)
@@ -70,7 +70,7 @@ class Scenario:
 def max_step_length(robot: RobotParams = RobotParams(), gait: GaitParams = GaitParams()) -> float:
     """Longest step (m) the legs reach: both feet down, CoM centred between them at
     ``gait.com_height``, hip ``hip_above_com`` above it, each hip-to-foot distance at most
-    ``REACH_FRACTION`` of the straight leg (the rule of ``afcjax.params.check_reach``).
+    ``REACH_FRACTION`` of the straight leg (the rule of ``afcjax.physics.params.check_reach``).
     UABOT defaults: 0.362 m, about 2 L_S."""
     reach = REACH_FRACTION * float(np.min(robot.leg_length))
     hip_height = float(np.max(gait.com_height + hip_above_com(robot)))

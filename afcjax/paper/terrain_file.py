@@ -61,7 +61,8 @@ import re
 import tomllib
 from typing import Any
 
-from afcjax import scenario, tables
+from afcjax.paper import scenario
+from afcjax.paper import tables
 from afcjax.validation import ParameterError, check_choice, check_range
 
 FORMATS = {".toml": "TOML", ".json": "JSON"}

@@ -18,7 +18,7 @@ def lu_solve_nopivot(a, b):
 
     Valid when every leading principal minor of ``a`` is positive, as for
     ``I + G W`` with G diagonal >= 0 and W symmetric positive semi-definite
-    (the contact systems of ``afcjax.contact``): each minor equals
+    (the contact systems of ``afcjax.physics.contact``): each minor equals
     det(I + G_k^(1/2) W_k G_k^(1/2)) >= 1.
 
     One reciprocal per pivot, reused by the elimination and the back

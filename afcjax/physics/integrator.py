@@ -31,12 +31,12 @@ from typing import Any, NamedTuple
 
 import jax.numpy as jnp
 
-from afcjax import contact
-from afcjax import dynamics as dyn
-from afcjax.config import SimConfig
-from afcjax.linalg import arrow_factor, arrow_solve, matmul, matvec
-from afcjax.params import RobotParams
-from afcjax.terrain import Terrain
+from afcjax.physics import contact
+from afcjax.physics import dynamics as dyn
+from afcjax.physics.config import SimConfig
+from afcjax.physics.linalg import arrow_factor, arrow_solve, matmul, matvec
+from afcjax.physics.params import RobotParams
+from afcjax.physics.terrain import Terrain
 
 
 class StepInfo(NamedTuple):

@@ -1,6 +1,6 @@
 """Batched and single walks: validation at the boundary, then one jitted call.
 
-Functions in ``afcjax.walk`` simulate one walk; here they are ``vmap``ped over
+Functions in ``afcjax.sim.walk`` simulate one walk; here they are ``vmap``ped over
 a leading batch axis of every leaf of ``WalkParams`` (build such trees with
 ``stack`` or ``broadcast``). Swept values are leaves, so a new batch of values
 with the same shapes reuses the compiled program.
@@ -14,10 +14,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from afcjax.config import SimConfig
-from afcjax.policy import FixedGait
+from afcjax.control.policy import FixedGait
+from afcjax.physics.config import SimConfig
+from afcjax.sim.walk import WalkParams, WalkResult, walk
 from afcjax.validation import ParameterError, check_range
-from afcjax.walk import WalkParams, WalkResult, walk
 
 _STATIC = ("policy", "cfg", "max_cycles", "max_time", "trajectory_every")
 
@@ -68,7 +68,7 @@ def simulate(
     trajectory_every: int = 0,
     validate: bool = True,
 ) -> WalkResult:
-    """Validate ``params`` and run one jitted walk (see ``afcjax.walk.walk``)."""
+    """Validate ``params`` and run one jitted walk (see ``afcjax.sim.walk.walk``)."""
     return _run(_walk_one, params, policy, cfg, max_cycles, max_time, trajectory_every, validate)
 
 

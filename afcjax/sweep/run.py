@@ -8,7 +8,7 @@ walk) to ``compiled_size``, so all chunks have one shape and compile once.
 Walks are independent, so rows do not depend on the chunk size or the order
 in which chunks run (bit for bit, see ``compiled_size``; across device
 counts to rounding). ``run_sweep`` executes the chunks not
-yet recorded in the manifest (``afcjax.sweep_store``), sharding each chunk
+yet recorded in the manifest (``afcjax.sweep.store``), sharding each chunk
 over the local devices along a 1-D mesh when there are several.
 """
 from __future__ import annotations
@@ -16,6 +16,7 @@ from __future__ import annotations
 import concurrent.futures
 import contextlib
 import dataclasses
+import importlib.metadata
 import json
 import multiprocessing
 import os
@@ -31,15 +32,15 @@ import jax.numpy as jnp
 import numpy as np
 import pyarrow as pa
 
-from afcjax import status as st
-from afcjax import sweep_registry as registry
-from afcjax import sweep_store as store
-from afcjax.batch import simulate_batch
-from afcjax.config import SimConfig, float64
-from afcjax.progress import Progress
-from afcjax.sweep_spec import Spec, SpecError, WalkBuilder, get_path
+from afcjax.io.progress import Progress
+from afcjax.physics.config import SimConfig, float64
+from afcjax.sim import status as st
+from afcjax.sim.batch import simulate_batch
+from afcjax.sim.walk import WalkResult
+from afcjax.sweep import registry as registry
+from afcjax.sweep import store as store
+from afcjax.sweep.spec import Spec, SpecError, WalkBuilder, get_path
 from afcjax.validation import ParameterError
-from afcjax.walk import WalkResult
 
 DEFAULT_MAX_CHUNK = 256
 PLAN_SPAN = 2048  # walks built per planning task (make_plan)
@@ -80,7 +81,7 @@ GROUND_COLUMNS = {
     "ground.min_stiffness": (pa.float64(), "N/m", "smallest ground-unit stiffness k"),
     "ground.min_damping": (pa.float64(), "N*s/m", "smallest ground-unit damping c"),
 }
-REAL = 1e8  # unit starts and pothole starts below this are real entries; padding sits at 1e9 (afcjax.terrain)
+REAL = 1e8  # unit starts and pothole starts below this are real entries; padding sits at 1e9 (afcjax.physics.terrain)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -379,7 +380,7 @@ def run_chunk(plan: Plan, chunk: Chunk, cfg: SimConfig, sharding, metadata: dict
 
 
 def _git_revision() -> str:
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    root = os.path.dirname(os.path.abspath(__file__))  # git finds the checkout from inside the package
     try:
         out = subprocess.run(["git", "-C", root, "describe", "--always", "--dirty"], capture_output=True, text=True, timeout=10)
     except (OSError, subprocess.TimeoutExpired):
@@ -389,10 +390,9 @@ def _git_revision() -> str:
 
 def _versions() -> dict[str, str]:
     import jaxlib
-    import afcjax
 
     return {
-        "afcjax": afcjax.__version__, "jax": jax.__version__, "jaxlib": jaxlib.__version__,
+        "afcjax": importlib.metadata.version("afcjax"), "jax": jax.__version__, "jaxlib": jaxlib.__version__,
         "numpy": np.__version__, "pyarrow": pa.__version__, "python": platform.python_version(),
     }
 

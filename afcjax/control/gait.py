@@ -40,9 +40,9 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from afcjax import dynamics as dyn
-from afcjax import kinematics as kin
-from afcjax.params import GaitParams, RobotParams
+from afcjax.physics import dynamics as dyn
+from afcjax.physics import kinematics as kin
+from afcjax.physics.params import GaitParams, RobotParams
 
 
 SWING_HEIGHT_SCALE = 64.0  # 64 s^3 (1 - s)^3 peaks at 1 for s = 1/2; its mirror -64 (s - 1)^3 is the descent past s = 1

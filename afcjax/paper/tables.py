@@ -1,6 +1,6 @@
 """The paper's Tables 2-9 as data: verbatim, their printed defects, and an interpreted view.
 
-``afcjax/data/table{n}.csv`` holds every cell of Table n exactly as printed in
+``afcjax/paper/data/table{n}.csv`` holds every cell of Table n exactly as printed in
 the text extraction of the article (``seed-paper.md``), LaTeX markup and
 defects included; the first CSV row is the printed header. Three views:
 
@@ -112,7 +112,7 @@ def load_table(n: int, source: Source = None) -> pd.DataFrame:
     _check_number(n)
     if source is None:
         where = "shipped"
-        text = resources.files("afcjax").joinpath("data", f"table{n}.csv").read_text(encoding="utf-8")
+        text = resources.files("afcjax.paper").joinpath("data", f"table{n}.csv").read_text(encoding="utf-8")
         frame = _frame(list(csv.reader(io.StringIO(text))))
     elif isinstance(source, pd.DataFrame):
         where = "DataFrame"

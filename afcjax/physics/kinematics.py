@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from afcjax.params import RobotParams
+from afcjax.physics.params import RobotParams
 
 LEG_A, LEG_B = 0, 1
 NQ = 6

@@ -23,8 +23,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from afcjax import kinematics as kin
-from afcjax.params import RobotParams
+from afcjax.physics import kinematics as kin
+from afcjax.physics.params import RobotParams
 
 # NumPy constant (not jnp): it takes the dtype of the traced values it meets, so float64 stays float64.
 # Joint-to-generalised-force map B (6, 3): columns hip (theta_B - theta_A), knee A, knee B.
@@ -53,7 +53,7 @@ def leg_inertia(robot: RobotParams, cos_psi):
     """(m_tt, m_tp, m_pp): one leg's own 2x2 block of M in (theta, psi), kg*m^2, at knee angle cos(psi).
 
     m_tt = m_t a1^2 + m_s (l1^2 + a2^2 + 2 l1 a2 cos psi) + I_t + I_s, m_tp = m_s (a2^2 + l1 a2 cos psi) + I_s,
-    m_pp = m_s a2^2 + I_s. Also the swing leg's inertia in the gait's feed-forward (``afcjax.gait``).
+    m_pp = m_s a2^2 + I_s. Also the swing leg's inertia in the gait's feed-forward (``afcjax.control.gait``).
     """
     m_t, m_s = robot.thigh_mass, robot.shank_mass
     l1, a1, a2 = robot.thigh_length, robot.thigh_com, robot.shank_com

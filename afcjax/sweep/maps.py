@@ -17,11 +17,12 @@ import numpy as np
 import pandas as pd
 from matplotlib.ticker import FixedFormatter, FixedLocator, NullFormatter, NullLocator
 
-from afcjax import sweep_store as store
-from afcjax.plotting import _pyplot, save_atomic
-from afcjax.sweep_spec import RANDOM_KINDS, value_scale
+from afcjax.io.files import atomic_write
+from afcjax.io.plotting import _pyplot, save_atomic
+from afcjax.sweep import store as store
+from afcjax.sweep.spec import RANDOM_KINDS, value_scale
+from afcjax.sweep.stats import wilson_interval
 from afcjax.validation import ParameterError
-from analysis.stats import wilson_interval
 
 MAX_DISCRETE = 12
 # Short names accepted for --x / --y / --facet / --metric: the first of the columns that exists.
@@ -253,4 +254,4 @@ def write_table(summary: Summary, path: str) -> None:
         with open(tmp, "w") as f:
             f.write(text)
 
-    store.atomic_write(os.path.abspath(path), write)
+    atomic_write(os.path.abspath(path), write)

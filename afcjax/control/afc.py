@@ -46,9 +46,9 @@ from typing import Any, NamedTuple
 
 import jax.numpy as jnp
 
-from afcjax import rod
 from afcjax._struct import pytree_dataclass
-from afcjax.policy import Command
+from afcjax.control import rod
+from afcjax.control.policy import Command
 from afcjax.validation import check_choice, check_range
 
 

@@ -1,6 +1,6 @@
 """Striding over potholes: the step-length (eq. 5) and desired-velocity (eq. 6) substrategies.
 
-``PotholeStrategy`` is a walking policy (``afcjax.policy``) that wraps the AFC
+``PotholeStrategy`` is a walking policy (``afcjax.control.policy``) that wraps the AFC
 (``base="afc"``) or the fixed nominal gait (``base="fixed"``, the "without the
 controller" baseline). Its parameters ``StrategyParams`` live in
 ``WalkParams.policy``; which substrategies act is a pair of 0/1 *leaves*, so the
@@ -61,9 +61,9 @@ from typing import Any, NamedTuple
 import jax.numpy as jnp
 
 from afcjax._struct import pytree_dataclass
-from afcjax.afc import AFC, AFCParams, AFCState, step_length as afc_step_length
-from afcjax.params import GaitParams
-from afcjax.policy import Command
+from afcjax.control.afc import AFC, AFCParams, AFCState, step_length as afc_step_length
+from afcjax.control.policy import Command
+from afcjax.physics.params import GaitParams
 from afcjax.validation import ParameterError, check_choice, check_range, is_concrete
 
 BASES = ("afc", "fixed")

@@ -8,7 +8,7 @@ high-level policy by ``[controller] name = NAME``; both are looked up here.
   sweep share one compiled program). Arguments come from ``[terrain] args``
   and ``terrain.args.NAME`` axes.
 - A controller is a ``Controller``: ``policy(**options)`` builds the static
-  policy object (``init`` / ``update``, see ``afcjax.policy``), ``params(**values)``
+  policy object (``init`` / ``update``, see ``afcjax.control.policy``), ``params(**values)``
   its parameter PyTree placed in ``WalkParams.policy`` (its leaves are
   sweepable as ``policy.NAME``). ``has_target_speed`` (a bool, or a function
   of the policy object) says whether the policy commands a desired end
@@ -16,7 +16,7 @@ high-level policy by ``[controller] name = NAME``; both are looked up here.
 
 Registered here:
 
-- builders ``flat``, ``ground`` (``afcjax.terrain``), ``fig5`` (one pothole on
+- builders ``flat``, ``ground`` (``afcjax.physics.terrain``), ``fig5`` (one pothole on
   flat ground, ``scenario.fig5``), ``preset`` (the Fig. 6 table sets,
   ``scenario.preset``), ``file`` (a terrain file, ``terrain_file.load_scenario``;
   a relative ``path`` is read from the spec file's folder, ``PATH_ARGS``) and
@@ -30,7 +30,7 @@ Registered here:
   ``policy.afc.desired_speed``, ``policy.step_length_control`` ...).
 
 ``STRATEGIES`` names the four substrategy variants of Fig. 5; a spec's
-``strategy`` key (``afcjax.sweep_spec``) sets the two 0/1 leaves and the
+``strategy`` key (``afcjax.sweep.spec``) sets the two 0/1 leaves and the
 placement anchor that goes with the step-length substrategy.
 
 Register more with ``register_terrain(name, fn)`` / ``register_controller(name,
@@ -50,11 +50,13 @@ from typing import Any, Callable
 
 import numpy as np
 
-from afcjax import scenario, terrain_file, terrain_gen
-from afcjax.afc import AFC, AFCParams
-from afcjax.policy import FixedGait
-from afcjax.strategy import VARIANTS, PotholeStrategy, StrategyParams
-from afcjax.terrain import Terrain, flat, ground
+from afcjax.control.afc import AFC, AFCParams
+from afcjax.control.policy import FixedGait
+from afcjax.control.strategy import VARIANTS, PotholeStrategy, StrategyParams
+from afcjax.paper import generator as terrain_gen
+from afcjax.paper import scenario
+from afcjax.paper import terrain_file
+from afcjax.physics.terrain import Terrain, flat, ground
 from afcjax.validation import ParameterError
 
 # Modules that register builders or controllers when imported (terrain scenarios, strategies).
@@ -78,7 +80,7 @@ class Controller:
 
 # Substrategy variants of Fig. 5: name -> (step_length_control, velocity_control), 1 = on.
 STRATEGIES: dict[str, tuple[float, float]] = dict(VARIANTS)
-# The leaves and the terrain argument a ``strategy`` key sets (afcjax.sweep_spec).
+# The leaves and the terrain argument a ``strategy`` key sets (afcjax.sweep.spec).
 STRATEGY_PATHS = ("policy.step_length_control", "policy.velocity_control", "terrain.args.anchor")
 
 

@@ -20,11 +20,11 @@ import glob
 import hashlib
 import json
 import os
-from typing import Callable
 
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from afcjax.io.files import atomic_write
 from afcjax.validation import ParameterError
 
 MANIFEST = "manifest.json"
@@ -39,30 +39,6 @@ class DamagedSweep(ParameterError):
 
 def chunk_path(out_dir: str, chunk: int) -> str:
     return os.path.join(out_dir, RESULTS, f"chunk-{chunk:06d}.parquet")
-
-
-def atomic_write(path: str, write: Callable[[str], None]) -> None:
-    """Call ``write(tmp)`` for a temporary file next to ``path``, fsync it, then rename it to ``path``."""
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    tmp = os.path.join(folder, f".{os.path.basename(path)}.tmp-{os.getpid()}")
-    try:
-        write(tmp)
-        fd = os.open(tmp, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    dir_fd = os.open(folder, os.O_RDONLY)
-    try:
-        os.fsync(dir_fd)
-    finally:
-        os.close(dir_fd)
 
 
 def write_manifest(out_dir: str, manifest: dict) -> None:

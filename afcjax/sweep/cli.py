@@ -57,7 +57,8 @@ def add_parsers(sub) -> None:
 
 
 def _cmd_sweep(args) -> int:
-    from afcjax import sweep_run, sweep_spec
+    from afcjax.sweep import run as sweep_run
+    from afcjax.sweep import spec as sweep_spec
 
     if args.verify is not None:
         if args.spec is not None or args.out is not None or args.resume:
@@ -94,8 +95,9 @@ def _cmd_sweep(args) -> int:
 
 def _verify(out_dir: str, repair: bool, jobs: int) -> int:
     """``afcjax sweep --verify DIR [--repair]``: print the folder's health; 0 if intact (after the repair)."""
-    from afcjax import sweep_run, sweep_spec
-    from afcjax import sweep_store as store
+    from afcjax.sweep import run as sweep_run
+    from afcjax.sweep import spec as sweep_spec
+    from afcjax.sweep import store as store
 
     if not os.path.isdir(out_dir):
         raise ParameterError(f"--verify: {out_dir!r} is not a folder")
@@ -122,7 +124,7 @@ def _verify(out_dir: str, repair: bool, jobs: int) -> int:
 
 
 def _cmd_map(args) -> int:
-    from analysis import maps
+    from afcjax.sweep import maps
 
     if not args.out.lower().endswith(".png"):
         raise ParameterError(f"--out must name a .png file; got {args.out!r}")

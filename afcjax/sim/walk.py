@@ -1,7 +1,7 @@
 """The walking loop: a fixed-length ``lax.scan`` over integration steps.
 
 One function simulates ONE walk (``walk``); batches are a ``vmap`` outside
-(``afcjax.batch``). Events are handled inside the scan with fixed shapes:
+(``afcjax.sim.batch``). Events are handled inside the scan with fixed shapes:
 
 - touchdown: the swing foot crosses the ground surface (y = 0 over supported
   ground) after mid-swing (phase > 0.5). The crossing time is interpolated
@@ -25,16 +25,16 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from afcjax import gait as gaitlib
-from afcjax import integrator
-from afcjax import kinematics as kin
-from afcjax import status as st
-from afcjax import terrain as terr
 from afcjax._struct import pytree_dataclass
-from afcjax.config import SimConfig
-from afcjax.params import GaitParams, RobotParams, hip_above_com
-from afcjax.policy import Command, FixedGait
-from afcjax.terrain import Terrain
+from afcjax.control import gait as gaitlib
+from afcjax.control.policy import Command, FixedGait
+from afcjax.physics import integrator
+from afcjax.physics import kinematics as kin
+from afcjax.physics import terrain as terr
+from afcjax.physics.config import SimConfig
+from afcjax.physics.params import GaitParams, RobotParams, hip_above_com
+from afcjax.physics.terrain import Terrain
+from afcjax.sim import status as st
 
 TOUCHDOWN_MIN_PHASE = 0.5
 

@@ -26,8 +26,8 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from afcjax.batch import stack
-from afcjax.scenario import (
+from afcjax.sim.batch import stack
+from afcjax.paper.scenario import (
     FIRST_POTHOLE_STEP,
     N_POTHOLES,
     N_UNITS,

@@ -1,5 +1,5 @@
 """Figures: single walks (CoM velocity per cycle, stick figures) and the pothole reproductions
-(``afcjax.reproduce``: u_f per cycle per variant, success grids, Fig. 6 panels).
+(``afcjax.paper.reproduce``: u_f per cycle per variant, success grids, Fig. 6 panels).
 
 Matplotlib is imported lazily (Agg backend), so the simulator never needs it.
 """
@@ -7,10 +7,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from afcjax import kinematics as kin
-from afcjax import status as st
-from afcjax.params import RobotParams
-from afcjax.terrain import Terrain
+from afcjax.io.files import atomic_write
+from afcjax.physics import kinematics as kin
+from afcjax.physics.params import RobotParams
+from afcjax.physics.terrain import Terrain
+from afcjax.sim import status as st
 
 
 def _pyplot():
@@ -93,16 +94,14 @@ def plot_walk(result, params, path: str, title: str = "") -> None:
 
 
 def save_atomic(fig, path: str) -> None:
-    """Save a matplotlib figure to ``path`` as PNG, atomically (``sweep_store.atomic_write``)."""
-    from afcjax.sweep_store import atomic_write
-
+    """Save a matplotlib figure to ``path`` as PNG, atomically (``afcjax.io.files.atomic_write``)."""
     atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
 
 
 def plot_fig5(per_cycle, walks, path: str, span_cycle: int, color_by: str = "width") -> None:
     """One panel per ``variant``: u_f per cycle, a line per ``color_by`` value (Fig. 5 layout).
 
-    per_cycle / walks: tables of ``afcjax.reproduce``. The span cycle (1-based: the cycle that
+    per_cycle / walks: tables of ``afcjax.paper.reproduce``. The span cycle (1-based: the cycle that
     lands on footstep ``span_cycle``) is shaded; a walk that falls ends in a cross labelled with
     its status. Dotted: the commanded u_fd.
     """

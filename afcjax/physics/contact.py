@@ -10,7 +10,7 @@ Support is 0 over a pothole. The tangential law is a very stiff viscous stick
 (c_t ~ 2e4 N*s/m: a foot under 20 N of shear creeps 1 mm/s) capped by the
 Coulomb cone, i.e. a regularised Coulomb law.
 
-Time discretisation (``afcjax.integrator``): damping is implicit. With the
+Time discretisation (``afcjax.physics.integrator``): damping is implicit. With the
 contact-space velocities after the step w+ = w_free + W P (W = J M^-1 J^T, P
 the impulses f*dt), the laws above with the spring explicit and the dampers
 evaluated at w+ give, per active row r,
@@ -49,12 +49,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from afcjax import kinematics as kin
-from afcjax import terrain as terr
-from afcjax.config import SimConfig
-from afcjax.linalg import lu_solve_nopivot
-from afcjax.params import RobotParams
-from afcjax.terrain import Terrain
+from afcjax.physics import kinematics as kin
+from afcjax.physics import terrain as terr
+from afcjax.physics.config import SimConfig
+from afcjax.physics.linalg import lu_solve_nopivot
+from afcjax.physics.params import RobotParams
+from afcjax.physics.terrain import Terrain
 
 
 class GroundState(NamedTuple):

@@ -1,0 +1,1 @@
+"""Files and terminals: atomic writes, figures, progress bars."""
