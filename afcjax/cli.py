@@ -143,7 +143,7 @@ def _walk_terrain_and_policy(args):
     from afcjax.control.policy import FixedGait
     from afcjax.control.strategy import PotholeStrategy, preset_params
     from afcjax.paper import scenario
-    from afcjax.physics.terrain import ground
+    from afcjax.physics.terrain import PAD, ground
 
     by_step = [(w, p) for kind, w, p in args.pothole if kind == "step"]
     by_x = [(a, b) for kind, a, b in args.pothole if kind == "x"]
@@ -158,7 +158,7 @@ def _walk_terrain_and_policy(args):
     step_on, velocity_on = STRATEGIES.get(args.strategy, (0.0, 0.0))
     if velocity_on and args.controller != "afc":
         raise ParameterError("--strategy velocity/both needs --controller afc (eq. 6 sets the AFC's u_fd)")
-    placement = scenario.Placement(anchor="landing" if step_on else "takeoff")
+    placement = scenario.Placement(anchor=scenario.anchor_for(step_on))
     friction = 0.8 if args.friction is None else args.friction
     if kind == "file":  # the file's friction, else --friction's; both given is an error (terrain_file)
         from afcjax.paper import terrain_file
@@ -173,7 +173,7 @@ def _walk_terrain_and_policy(args):
         terrain = scenario.flat_with_potholes(steps, widths, stiffness=args.stiffness, damping=args.damping,
                                               placement=placement, friction=friction).terrain
     else:
-        terrain = ground([-1e9], [args.stiffness], [args.damping], potholes=by_x, friction=friction)
+        terrain = ground([-PAD], [args.stiffness], [args.damping], potholes=by_x, friction=friction)
     afc = AFCParams(desired_speed=args.u_fd, relaxation=args.relaxation)
     if args.strategy is not None:
         base = "afc" if args.controller == "afc" else "fixed"
@@ -191,7 +191,7 @@ def _cmd_walk(args) -> int:
     from afcjax.physics.params import GaitParams, RobotParams
     from afcjax.sim import status as st
     from afcjax.sim.batch import simulate
-    from afcjax.sim.walk import WalkParams
+    from afcjax.sim.types import WalkParams
 
     if args.cycles < 1 or args.cycles > 10000:
         raise ParameterError(f"--cycles must be in [1, 10000]; got {args.cycles}")

@@ -26,29 +26,43 @@ def is_concrete(value: Any) -> bool:
 def check_range(
     name: str,
     value: Any,
-    lo: float = -math.inf,
-    hi: float = math.inf,
+    lo: Any = -math.inf,
+    hi: Any = math.inf,
     *,
     unit: str = "",
     lo_open: bool = False,
     hi_open: bool = False,
+    lo_name: str | None = None,
+    hi_name: str | None = None,
 ) -> None:
     """Raise ``ParameterError`` unless every element of ``value`` lies in the range.
 
-    Non-finite values (NaN, +-inf) are always rejected. Tracers are not checked.
+    ``lo`` / ``hi`` may be other fields (``lo_name`` / ``hi_name`` name them): they are compared element
+    by element with ``value`` after broadcasting, so in a batch each walk's value is checked against that
+    walk's bound. Non-finite values (NaN, +-inf) are always rejected. Tracers are not checked.
     """
-    if not is_concrete(value):
+    if not (is_concrete(value) and is_concrete(lo) and is_concrete(hi)):
         return
     arr = np.asarray(value, dtype=np.float64)
+    lo_a, hi_a = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
     lo_s = "(" if lo_open else "["
     hi_s = ")" if hi_open else "]"
-    rng = f"{lo_s}{lo:g}, {hi:g}{hi_s}" + (f" {unit}" if unit else "")
+    rng = f"{lo_s}{_bound(lo_a, lo_name)}, {_bound(hi_a, hi_name)}{hi_s}" + (f" {unit}" if unit else "")
     if not np.all(np.isfinite(arr)):
         raise ParameterError(f"{name} must be finite and in {rng}; got {_show(arr)}")
-    too_low = arr <= lo if lo_open else arr < lo
-    too_high = arr >= hi if hi_open else arr > hi
-    if np.any(too_low) or np.any(too_high):
-        raise ParameterError(f"{name} must be in {rng}; got {_show(arr, too_low | too_high)}")
+    too_low = arr <= lo_a if lo_open else arr < lo_a
+    too_high = arr >= hi_a if hi_open else arr > hi_a
+    bad = np.broadcast_to(too_low | too_high, np.broadcast_shapes(arr.shape, lo_a.shape, hi_a.shape))
+    if np.any(bad):
+        raise ParameterError(f"{name} must be in {rng}; got {_show(np.broadcast_to(arr, bad.shape), bad)}")
+
+
+def _bound(bound: np.ndarray, field: str | None) -> str:
+    """A range end for a message: its value, the field it comes from, or both."""
+    if bound.size == 1:
+        value = f"{float(bound.ravel()[0]):g}"
+        return f"{field} = {value}" if field else value
+    return field or "the per-element bound"
 
 
 def check_choice(name: str, value: Any, choices: tuple[str, ...]) -> None:

@@ -64,7 +64,8 @@ class OneChange:
         now = n == CHANGE_CYCLE
         nominal = jnp.asarray(params.gait.step_length)
         step = jnp.where(now, p.step_scale * nominal, nominal)
-        command, afc_state = self.afc.control(p.afc, state.afc, record, step, jnp.asarray(p.afc.desired_speed))
+        command, afc_state = self.afc.control(p.afc, state.afc, record, step, jnp.asarray(p.afc.desired_speed),
+                                                g=params.robot.gravity)
         x = jnp.where(now & (p.hold_final_x > 0.5), state.last_final_x, command.final_com_x)
         command = command._replace(final_com_x=x + jnp.where(now, p.final_x_delta, 0.0))
         return command, OneChangeState(afc_state, n, command.final_com_x)

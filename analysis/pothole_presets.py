@@ -110,7 +110,7 @@ def grid_study() -> pd.DataFrame:
     cases = []
     for variant in ("both", "step length", "velocity"):
         step_on, velocity_on = VARIANTS[variant]
-        placement = pothole_placement(POTHOLE_SPEED, "improved", "landing" if step_on else "takeoff")
+        placement = pothole_placement(POTHOLE_SPEED, "improved", scenario.anchor_for(step_on))
         for k in k_values:
             for c in c_values:
                 for width in FIG5:

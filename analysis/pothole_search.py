@@ -31,7 +31,7 @@ from afcjax.paper import scenario
 from afcjax.physics.params import RobotParams
 from afcjax.sim import status as st
 from afcjax.sim.batch import simulate_batch, stack
-from afcjax.sim.walk import WalkParams
+from afcjax.sim.types import WalkParams
 from analysis.pothole_presets import MC_CYCLES, MC_DIST, WIDE
 
 

@@ -44,12 +44,13 @@ def per_call_seconds(batch: int, repeats: int, inner: int = 200) -> dict:
         """``inner`` dependent calls fn(state, params) in a scan, so dispatch does not dominate."""
         return lambda state, p: jax.lax.scan(lambda c, _: (fn(c, p), None), state, None, length=inner)[0]
 
-    carry = init_carry(afc_params, afcjax.AFC(), 3)
+    carry = init_carry(afc_params, afcjax.RunConfig(afcjax.AFC(), max_cycles=3))
 
     def step(state, p):
         q, qd = state
         tau = gaitlib.joint_torques(p.robot, p.gait, carry.phase, q, qd)
-        q1, qd1, _ = integrator.step(p.robot, p.terrain, cfg, q, qd, tau, jnp.zeros(2))
+        q1, qd1, _ = integrator.step(integrator.Model(p.robot, p.terrain, cfg), integrator.State.of(q, qd),
+                                      integrator.Control(tau, jnp.zeros(2)))
         return (q1, qd1)
 
     def policy_update(policy):

@@ -63,7 +63,8 @@ def physics_rate(batch, n_steps: int, repeats: int, dt: float = 1e-4) -> float:
         def body(carry, _):
             q, qd = carry
             tau = -200.0 * (joints(q) - joints(q0)) - 10.0 * joints(qd)
-            q1, qd1, _ = integrator.step(p.robot, p.terrain, cfg, q, qd, tau, jnp.zeros(2))
+            q1, qd1, _ = integrator.step(integrator.Model(p.robot, p.terrain, cfg), integrator.State.of(q, qd),
+                                          integrator.Control(tau, jnp.zeros(2)))
             return (q1, qd1), None
 
         return jax.lax.scan(body, (q0, jnp.zeros(6).at[0].set(0.1)), None, length=n_steps)[0]

@@ -87,7 +87,8 @@ def _energy_series(ground, dt, q0, qd0, duration=1.0, robot=afcjax.RobotParams()
 
     def body(carry, _):
         q, qd = carry
-        q1, qd1, info = integrator.step(robot, ground, cfg, q, qd, jnp.zeros(3), jnp.zeros(2))
+        q1, qd1, info = integrator.step(integrator.Model(robot, ground, cfg), integrator.State.of(q, qd),
+                                        integrator.Control(jnp.zeros(3), jnp.zeros(2)))
         return (q1, qd1), dyn.total_energy(robot, q, qd, info.spring_energy)
 
     _, energy = jax.jit(lambda: jax.lax.scan(body, (q0, qd0), None, length=int(round(duration / dt))))()

@@ -7,6 +7,7 @@ import pytest
 import afcjax
 from afcjax.control import gait as gaitlib
 from afcjax.control.policy import FixedGait
+from afcjax.sim.types import RunConfig
 from afcjax.sim.walk import init_carry
 
 
@@ -38,7 +39,7 @@ def test_torque_at_the_first_state_is_the_same_traced_and_concrete():
     concrete; with C^2 profiles both agree."""
     with afcjax.float64():
         params = afcjax.WalkParams(afcjax.RobotParams(), afcjax.flat_ground(48e4, 100.0), afcjax.GaitParams())
-        carry = init_carry(params, FixedGait(), 4)
+        carry = init_carry(params, RunConfig(FixedGait(), max_cycles=4))
         torques = lambda p: gaitlib.joint_torques(p.robot, p.gait, carry.phase, carry.q, carry.qd)
         traced = np.asarray(jax.jit(torques)(params))
         with jax.disable_jit():

@@ -22,7 +22,7 @@ def _objective(final_com_x, log_stiffness):
         gait=base.gait.replace(final_com_x=final_com_x),
         terrain=base.terrain.replace(unit_stiffness=jnp.exp(log_stiffness)[None]),
     )
-    result = afcjax.walk(params, cfg=CFG, max_cycles=4, max_time=1.6)
+    result = afcjax.walk(params, afcjax.RunConfig(sim=CFG, max_cycles=4, max_time=1.6))
     return jnp.mean(result.records.u_f), result.cycles
 
 

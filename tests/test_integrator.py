@@ -22,7 +22,8 @@ def _final_state(ground, dt, q0, qd0, duration, gain=0.0):
     def body(carry, _):
         q, qd = carry
         tau = _posture_torques(q, qd, q0, gain)
-        q1, qd1, _ = integrator.step(ROBOT, ground, cfg, q, qd, tau, jnp.zeros(2))
+        q1, qd1, _ = integrator.step(integrator.Model(ROBOT, ground, cfg), integrator.State.of(q, qd),
+                                      integrator.Control(tau, jnp.zeros(2)))
         return (q1, qd1), None
 
     (q, qd), _ = jax.lax.scan(body, (q0, qd0), None, length=int(round(duration / dt)))
@@ -70,7 +71,8 @@ def test_posture_hold_keeps_both_feet_loaded(x64):
 
     def body(carry, _):
         q, qd = carry
-        q1, qd1, info = integrator.step(ROBOT, ground, cfg, q, qd, _posture_torques(q, qd, q0, 200.0), jnp.zeros(2))
+        q1, qd1, info = integrator.step(integrator.Model(ROBOT, ground, cfg), integrator.State.of(q, qd),
+                                        integrator.Control(_posture_torques(q, qd, q0, 200.0), jnp.zeros(2)))
         return (q1, qd1), info.force[0::2]
 
     _, normal = jax.lax.scan(body, (q0, jnp.zeros(6).at[0].set(0.1)), None, length=1000)
@@ -104,7 +106,8 @@ def _final_state_onset(ground, onset, q0, qd0, n_steps=400):
     cfg = afcjax.SimConfig(contact_onset=onset)
 
     def body(carry, _):
-        q1, qd1, _ = integrator.step(ROBOT, ground, cfg, *carry, jnp.zeros(3), jnp.zeros(2))
+        q1, qd1, _ = integrator.step(integrator.Model(ROBOT, ground, cfg), integrator.State.of(*carry),
+                                      integrator.Control(jnp.zeros(3), jnp.zeros(2)))
         return (q1, qd1), None
 
     return np.asarray(jnp.concatenate(jax.lax.scan(body, (q0, qd0), None, length=n_steps)[0]))

@@ -8,6 +8,7 @@ import pytest
 from jax.test_util import check_grads
 
 from afcjax.control import rod
+from afcjax.paper import rod_claims
 
 GRAD_RTOL = 1e-6  # autodiff vs hand-derived partials, float64
 EXACT_TOL = 1e-9  # exact-mode solves vs truth / closed form, float64
@@ -356,7 +357,7 @@ EXPECTED_HOLDS = {
 
 @pytest.fixture(scope="module")
 def claims():
-    return rod.check_paper_claims()
+    return rod_claims.check_paper_claims()
 
 
 def test_claims_report_every_claim(claims):

@@ -20,12 +20,15 @@ import pyarrow.parquet as pq
 import pytest
 
 from afcjax import cli
-from afcjax.sim.walk import WalkResult
+from afcjax.sim.records import WalkResult
 from afcjax.sweep import maps, stats
-from afcjax.sweep import registry as registry
+from afcjax.sweep import registry
+from afcjax.sweep import outcomes as sweep_outcomes
+from afcjax.sweep import plan as sweep_plan
 from afcjax.sweep import run as sweep_run
 from afcjax.sweep import spec as sweep_spec
 from afcjax.sweep import store as sweep_store
+from afcjax.sweep.builder import WalkBuilder
 from afcjax.sweep.spec import SpecError
 from afcjax.validation import ParameterError
 
@@ -80,14 +83,14 @@ def test_table3x4_spec_expands_product_first_axis_slowest():
     assert points[1] == {"terrain.stiffness": 3e4, "terrain.damping": 800.0}
     assert points[24] == {"terrain.stiffness": 48e4, "terrain.damping": 51200.0}
     assert {a.scale for a in spec.axes} == {"log"}
-    plan = sweep_run.make_plan(spec, chunk_size=8)
+    plan = sweep_plan.make_plan(spec, chunk_size=8)
     assert [len(c.walks) for c in plan.chunks] == [8, 8, 8, 1] and plan.n_groups == 1
 
 
 def test_every_shipped_spec_parses_and_validates():
     for name in sorted(n for n in os.listdir(os.path.join(ROOT, "sweeps")) if n.endswith(".toml")):  # not terrains/
         spec = sweep_spec.load(os.path.join(ROOT, "sweeps", name))
-        sweep_run.make_plan(spec, chunk_size=64, max_walks=1000)  # Monte Carlo specs hold up to 1e6 walks
+        sweep_plan.make_plan(spec, chunk_size=64, max_walks=1000)  # Monte Carlo specs hold up to 1e6 walks
 
 
 def _leaves_equal(a, b):
@@ -102,15 +105,15 @@ def test_fig5_spec_builds_the_walks_of_reproduce_with_the_anchor_following_the_s
 
     spec = sweep_spec.load(os.path.join(ROOT, "sweeps", "fig5.toml"))
     assert spec.n_walks == 36 and spec.max_cycles == 20
-    builder = sweep_spec.WalkBuilder(spec)
+    builder = WalkBuilder(spec)
     for i, (label, expected) in enumerate(reproduce.fig5_cases()):
         point = spec.point(i)
         assert (point["strategy"], point["terrain.args.width"]) == (label["variant"], label["width"])
         policy, params = builder(point)
         assert policy == PotholeStrategy() and _leaves_equal(params, expected)
-    plan = sweep_run.make_plan(spec, chunk_size=16)
+    plan = sweep_plan.make_plan(spec, chunk_size=16)
     assert plan.n_groups == 1
-    names = [n for c in plan.chunks for n in sweep_run._param_column(spec, [spec.point(w) for w in c.walks],
+    names = [n for c in plan.chunks for n in sweep_outcomes.param_column(spec, [spec.point(w) for w in c.walks],
                                                                        plan.batches[c.index], "strategy")]
     assert names == [spec.point(i)["strategy"] for i in range(36)]
 
@@ -119,18 +122,18 @@ def test_fig6_table3x4_and_montecarlo_strategy_specs():
     from afcjax.paper import scenario
 
     fig6 = sweep_spec.load(os.path.join(ROOT, "sweeps", "fig6.toml"))
-    plan = sweep_run.make_plan(fig6, chunk_size=8)
+    plan = sweep_plan.make_plan(fig6, chunk_size=8)
     assert fig6.n_walks == 4 and plan.n_groups == 2 and [p.base for p in plan.policies] == ["fixed", "afc"]
-    _, without = sweep_spec.WalkBuilder(fig6)(fig6.point(0))
+    _, without = WalkBuilder(fig6)(fig6.point(0))
     takeoff = scenario.preset("table5-6-7", placement=scenario.Placement(anchor="takeoff")).terrain
     assert _leaves_equal(without.terrain, takeoff)
-    assert sweep_run._column_types(fig6)["strategy"] == pa.string()
+    assert sweep_outcomes.column_types(fig6)["strategy"] == pa.string()
     assert [registry.strategy_names(plan.batches[c.index].policy, 2) for c in plan.chunks] == [["none"] * 2, ["both"] * 2]
     grid = sweep_spec.load(os.path.join(ROOT, "sweeps", "table3x4-widths-strategies.toml"))
     assert grid.n_walks == 900 and grid.point(899) == {
         "strategy": "both", "terrain.args.stiffness": 48e4, "terrain.args.damping": 51200.0, "terrain.args.width": 0.27}
     mc = sweep_spec.load(os.path.join(ROOT, "sweeps", "montecarlo-terrains.toml"))
-    plan = sweep_run.make_plan(mc, chunk_size=8, max_walks=16)
+    plan = sweep_plan.make_plan(mc, chunk_size=8, max_walks=16)
     assert mc.n_walks == 10**6 and plan.n_walks == 16 and plan.n_groups == 1
     batch = plan.batches[0]
     assert np.all(batch.policy.step_length_control == 1.0) and np.all(batch.policy.velocity_control == 1.0)
@@ -152,14 +155,14 @@ def test_fig6_table3x4_and_montecarlo_strategy_specs():
 )
 def test_strategy_errors_name_the_key(text, message):
     with pytest.raises(SpecError, match=message):
-        sweep_run.make_plan(_parse(text), chunk_size=4)
+        sweep_plan.make_plan(_parse(text), chunk_size=4)
 
 
 def test_planning_in_processes_gives_the_same_plan(monkeypatch):
     spec = sweep_spec.load(os.path.join(ROOT, "sweeps", "montecarlo-terrains.toml"))
-    serial = sweep_run.make_plan(spec, chunk_size=8, max_walks=24)
-    monkeypatch.setattr(sweep_run, "PLAN_SPAN", 8)
-    parallel = sweep_run.make_plan(spec, chunk_size=8, max_walks=24, jobs=2)
+    serial = sweep_plan.make_plan(spec, chunk_size=8, max_walks=24)
+    monkeypatch.setattr(sweep_plan, "PLAN_SPAN", 8)
+    parallel = sweep_plan.make_plan(spec, chunk_size=8, max_walks=24, jobs=2)
     assert parallel.chunks == serial.chunks and parallel.policies == serial.policies
     assert all(_leaves_equal(parallel.batches[i], serial.batches[i]) for i in serial.batches)
 
@@ -224,7 +227,7 @@ def test_spec_errors_name_the_key(text, message):
 )
 def test_parameter_errors_are_found_before_any_work(text, message):
     with pytest.raises(SpecError, match=message.replace("(", r"\(").replace(")", r"\)")):
-        sweep_run.make_plan(_parse(text), chunk_size=4)
+        sweep_plan.make_plan(_parse(text), chunk_size=4)
 
 
 def test_static_choices_become_program_groups():
@@ -234,7 +237,7 @@ def test_static_choices_become_program_groups():
 "controller" = ["fixed", { name = "afc", label = "afc-0.6", params = { desired_speed = 0.6 } }]
 "gait.final_com_x" = [0.09, 0.10, 0.11]
 """)
-    plan = sweep_run.make_plan(spec, chunk_size=2)
+    plan = sweep_plan.make_plan(spec, chunk_size=2)
     assert plan.n_walks == 12 and plan.n_groups == 4
     assert sorted(w for c in plan.chunks for w in c.walks) == list(range(12))
     assert all(len({(spec.point(w)["robot.with_cage"], spec.point(w)["controller"]["label"]) for w in c.walks}) == 1
@@ -244,7 +247,7 @@ def test_static_choices_become_program_groups():
 def test_registered_and_imported_builders(monkeypatch):
     monkeypatch.setitem(registry.TERRAIN_BUILDERS, "soft", lambda damping: registry.flat(1e4, damping))
     spec = _parse("[terrain]\nbuilder = 'soft'\nargs = { damping = 50.0 }\n")
-    _, params = sweep_spec.WalkBuilder(spec)({})
+    _, params = WalkBuilder(spec)({})
     assert float(params.terrain.unit_stiffness[0]) == 1e4
     # an installed package's entry point (group afcjax.terrain_builders) is a builder too
     import importlib.metadata
@@ -253,7 +256,7 @@ def test_registered_and_imported_builders(monkeypatch):
     monkeypatch.setattr(importlib.metadata, "entry_points",
                         lambda group=None: [ep] if group == registry.ENTRY_POINT_GROUP else [])
     spec = _parse("[terrain]\nbuilder = 'ep_flat'\nargs = { stiffness = 2e4, damping = 5.0 }\n")
-    _, params = sweep_spec.WalkBuilder(spec)({})
+    _, params = WalkBuilder(spec)({})
     assert float(params.terrain.unit_damping[0]) == 5.0
 
 
@@ -615,8 +618,8 @@ def test_sweep_size_is_limited_before_planning():
                  '"gait.final_com_x" = { linspace = [0.08, 0.11], num = 1000 }\n')
     assert big.n_walks == 2_000_000
     with pytest.raises(SpecError, match="pass --max-walks"):  # refused before building any walk
-        sweep_run.make_plan(big, chunk_size=10)
-    assert sweep_run.make_plan(big, chunk_size=10, max_walks=3).n_walks == 3
+        sweep_plan.make_plan(big, chunk_size=10)
+    assert sweep_plan.make_plan(big, chunk_size=10, max_walks=3).n_walks == 3
 
 
 @pytest.mark.parametrize("text, message", [

@@ -5,7 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from afcjax.paper import tables
+from afcjax.paper import table_defects, tables
 from afcjax.validation import ParameterError
 
 PAPER = Path(__file__).resolve().parent / "data" / "paper_tables.md"  # the print's table lines, verbatim
@@ -97,7 +97,7 @@ def test_order_resolves_table6_start_steps():
 
 
 def test_anomaly_report_lists_the_known_defects():
-    found = {(a.tables[0], a.kind): a for a in tables.anomalies()}
+    found = {(a.tables[0], a.kind): a for a in table_defects.anomalies()}
     assert found[(5, "start_after_stop")].rows == (8, 9, 10)
     assert found[(6, "start_steps_not_ascending")].rows == (6,)
     assert found[(6, "start_after_stop")].rows == (6,)
@@ -110,8 +110,8 @@ def test_anomaly_report_lists_the_known_defects():
     assert found[(7, "width_outside_text_range")].rows == (3, 7)
     assert found[(5, "outside_table_3")].rows == (7, 8)
     assert {(2, "typo"), (7, "repeated_series"), (7, "pothole_at_stop")} <= set(found)
-    assert not any(a.kind == "width_outside_text_range" for a in tables.anomalies(9))
-    text = tables.report(6)
+    assert not any(a.kind == "width_outside_text_range" for a in table_defects.anomalies(9))
+    text = table_defects.report(6)
     assert "Stop 21" in text and "not ascending" in text and "Table 5" in text
 
 

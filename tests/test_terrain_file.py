@@ -14,8 +14,9 @@ from afcjax.cli import main
 from afcjax.paper import scenario
 from afcjax.paper import terrain_file as tf
 from afcjax.sweep import registry as sweep_registry
-from afcjax.sweep import run as sweep_run
+from afcjax.sweep import plan as sweep_plan
 from afcjax.sweep import spec as sweep_spec
+from afcjax.sweep.builder import WalkBuilder
 from afcjax.validation import ParameterError
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -162,26 +163,26 @@ def test_sweep_builder_reads_paths_from_the_spec_folder(tmp_path, monkeypatch):
     spec_path = _write(tmp_path / "specs", spec_text, "spec.toml")
     monkeypatch.chdir(tmp_path)  # not the spec's folder
     spec = sweep_spec.load(spec_path)
-    build = sweep_spec.WalkBuilder(spec)
+    build = WalkBuilder(spec)
     for i, anchor in enumerate(("landing", "takeoff")):
         _, params = build(spec.point(i))
         expected = scenario.preset("table5-8-9", placement=scenario.Placement(anchor=anchor)).terrain
         assert _same(params.terrain, expected)
     # a spec parsed from a dict has no folder: relative paths are read from the current directory
     monkeypatch.chdir(tmp_path / "specs")
-    _, params = sweep_spec.WalkBuilder(sweep_spec.parse(tomllib.loads(spec_text)))(spec.point(0))
+    _, params = WalkBuilder(sweep_spec.parse(tomllib.loads(spec_text)))(spec.point(0))
     assert _same(params.terrain, scenario.preset("table5-8-9").terrain)
     assert sweep_registry.resolve_paths("file", {"path": "/abs.toml"}, "/x") == {"path": "/abs.toml"}
     bad = _write(tmp_path / "specs", spec_text.replace("g.json", "nope.json"), "bad.toml")
     with pytest.raises(sweep_spec.SpecError, match=r"terrain builder 'file': terrain file .*nope\.json does not exist"):
-        sweep_run.make_plan(sweep_spec.load(bad), chunk_size=2)
+        sweep_plan.make_plan(sweep_spec.load(bad), chunk_size=2)
 
 
 def test_shipped_example_spec_plans_the_preset_walks():
     spec = sweep_spec.load(os.path.join(ROOT, "sweeps", "terrain-file-example.toml"))
-    plan = sweep_run.make_plan(spec, chunk_size=4)
+    plan = sweep_plan.make_plan(spec, chunk_size=4)
     assert spec.n_walks == 4 and plan.n_groups == 1
-    build = sweep_spec.WalkBuilder(spec)
+    build = WalkBuilder(spec)
     for i in range(spec.n_walks):
         point = spec.point(i)
         name = os.path.splitext(os.path.basename(point["terrain.args.path"]))[0]

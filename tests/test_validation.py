@@ -143,3 +143,24 @@ def test_outputs_are_checked_writable_before_any_work(argv, tmp_path, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert "error" in err and ("does not exist" in err or "not a folder" in err or "not writable" in err)
+
+
+def test_a_batch_is_checked_walk_by_walk_against_its_own_bounds():
+    """Issue 14: a bound that is another field was reduced to its minimum over the batch, so a valid batch
+    (x_fc 0.25 < L_S 0.3 in walk 0, 0.1 < 0.2 in walk 1) was rejected; now each walk meets its own bound and
+    the message names the field of the bound and the offending walk."""
+    ok = afcjax.stack([afcjax.GaitParams(step_length=0.3, final_com_x=0.25), afcjax.GaitParams(step_length=0.2, final_com_x=0.1)])
+    ok.validate()
+    bad = afcjax.stack([afcjax.GaitParams(step_length=0.3, final_com_x=0.25), afcjax.GaitParams(step_length=0.2, final_com_x=0.21)])
+    with pytest.raises(afcjax.ParameterError, match=r"gait.final_com_x must be in \(0, gait.step_length\) m; got \[1\]=0.21"):
+        bad.validate()
+
+
+def test_simulate_throw_raises_with_the_status_message(nominal_params):
+    """Issue 14: status codes carry a message; ``throw=True`` raises it (a walk into a wide pothole falls)."""
+    params = nominal_params.replace(terrain=afcjax.ground([-1e9], [48e4], [100.0], potholes=[(0.2, 0.5)]))
+    result = afcjax.simulate(params, max_cycles=4)
+    assert int(result.status) == afcjax.status.FOOT_IN_POTHOLE
+    with pytest.raises(afcjax.WalkFailure, match="foot_in_pothole in cycle .*fell into a pothole"):
+        afcjax.simulate(params, max_cycles=4, throw=True)
+    assert all(afcjax.status.message(code) for code in afcjax.status.NAMES)

@@ -10,7 +10,7 @@ from afcjax.sim import walk as walklib
 def _walk(params, slots, monkeypatch, **kwargs):
     monkeypatch.setattr(walklib, "UNWRITTEN_SLOTS", slots)
     # a fresh lambda, so the module constant is read at this trace instead of a cached one
-    return jax.jit(lambda p: walklib.walk(p, **kwargs))(params)
+    return jax.jit(lambda p: walklib.walk(p, afcjax.RunConfig(**kwargs)))(params)
 
 
 def test_full_slots_hand_the_chunk_over_without_losing_or_changing_a_record(nominal_params, monkeypatch):
@@ -22,7 +22,7 @@ def test_full_slots_hand_the_chunk_over_without_losing_or_changing_a_record(nomi
     one = _walk(nominal_params, 1, monkeypatch, **kwargs)
     assert st.name(int(ref.status)) == "completed" and int(ref.cycles) == 8
     assert int(one.status) == int(ref.status) and int(one.cycles) == int(ref.cycles)
-    for name in walklib.CycleRecord._fields:
+    for name in afcjax.CycleRecord._fields:
         np.testing.assert_array_equal(getattr(one.records, name), getattr(ref.records, name), err_msg=name)
     np.testing.assert_array_equal(one.q, ref.q)
     # the hand-over really happened: with one slot, fewer steps were done by the time of the samples

@@ -165,8 +165,8 @@ class AFC:
         )
         return command, AFCState(zero, jnp.asarray(gait.final_com_x) + zero, jnp.int32(0), zero)
 
-    def control(self, afc: AFCParams, state: AFCState, record, step_length, desired_speed, final_x_floor=None,
-                hold_lambda=None, g=rod.G, final_x_bounds=None, give_up=True):
+    def control(self, afc: AFCParams, state: AFCState, record, step_length, desired_speed, *, g, final_x_floor=None,
+                hold_lambda=None, final_x_bounds=None, give_up=True):
         """One AFC update at a touchdown: (Command for the next cycle, new AFCState).
 
         record: the finished cycle's ``CycleRecord``; step_length: the next cycle's L_S (m);
@@ -174,8 +174,8 @@ class AFC:
         x_fc (m) for this cycle only (the relaxation goes on from the unbounded value), used by the
         pothole strategies in a span cycle; hold_lambda: optional bool, keep the last lambda
         instead of identifying it on this record (a cycle of another gait: the strategies'
-        adjustment and span cycles); g: gravity (m/s^2) of the rod model; final_x_bounds: optional
-        (lower, upper) bounds of the command for this cycle instead of (final_x_min, final_x_max) (m; the
+        adjustment and span cycles); g: gravity (m/s^2) of the rod model (the robot's, ``robot.gravity``);
+        final_x_bounds: optional (lower, upper) bounds of the command for this cycle instead of (final_x_min, final_x_max) (m; the
         pothole strategies limit braking and let a span cycle send the CoM further); give_up: False =
         never end the walk with POLICY_FAILURE, whatever ``max_unreachable`` says. All () arrays.
         """

@@ -14,7 +14,7 @@ same interface.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import jax.numpy as jnp
 
@@ -33,6 +33,16 @@ class Command(NamedTuple):
     dissipation_ratio: Any
     status: Any
     no_root: Any
+
+
+@runtime_checkable
+class Policy(Protocol):
+    """What the walking loop needs of a high-level policy (module docstring). Implementations are
+    hashable (frozen dataclasses): a policy is a static argument of the compiled walk."""
+
+    def init(self, params) -> tuple[Command, Any]: ...
+
+    def update(self, params, state, record) -> tuple[Command, Any]: ...
 
 
 @dataclasses.dataclass(frozen=True)

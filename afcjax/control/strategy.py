@@ -329,7 +329,7 @@ class PotholeStrategy:
                           jnp.where(is_adjustment, jnp.minimum(p.afc.final_x_max, p.adjust_com_fraction * step_length),
                                     p.afc.final_x_max))
         if self.base == "afc":
-            command, afc_state = self.afc.control(p.afc, state.afc, record, step_length, desired, floor,
+            command, afc_state = self.afc.control(p.afc, state.afc, record, step_length, desired, final_x_floor=floor,
                                                   hold_lambda=(finished_was_special | recovering) & (p.hold_lambda > 0.5),
                                                   g=g, give_up=p.give_up > 0.5,
                                                   final_x_bounds=(jnp.minimum(p.brake_x_min, upper), upper))

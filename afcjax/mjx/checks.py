@@ -29,7 +29,7 @@ from afcjax.physics import kinematics as kin
 from afcjax.physics import terrain as terr
 from afcjax.physics.config import float64
 from afcjax.physics.params import GaitParams, RobotParams, uabot
-from afcjax.sim.walk import WalkParams
+from afcjax.sim.types import WalkParams
 
 TOL_MULTIBODY = 1e-9  # relative
 TOL_KINEMATICS = 1e-12  # m, N*m
@@ -158,7 +158,8 @@ def contact_law_rows(grounds, n_states: int, seed: int = 2):
     robot = as_float64(uabot())
     weight = float(robot.total_mass * robot.gravity)
     cfg = mjcf.matching_config()
-    step = jax.jit(lambda g, q, qd, tau: integrator.step(robot, g, cfg, q, qd, tau, kin.foot_positions(robot, q)[:, 0]))
+    step = jax.jit(lambda g, q, qd, tau: integrator.step(integrator.Model(robot, g, cfg), integrator.State.of(q, qd),
+                                                         integrator.Control(tau)))
     states = [_contact_state(rng, robot) for _ in range(n_states)]
     err = {"ours": 0.0, "law": 0.0, "explicit": 0.0}
     n_rows = 0

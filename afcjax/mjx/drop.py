@@ -29,7 +29,8 @@ from afcjax.physics import kinematics as kin
 from afcjax.physics import terrain as terr
 from afcjax.physics.config import SimConfig
 from afcjax.physics.params import GaitParams, RobotParams
-from afcjax.sim.walk import WalkParams, initial_state
+from afcjax.sim.types import WalkParams
+from afcjax.sim.walk import initial_state
 
 DROP_HEIGHT = 0.01  # m, feet above the ground at release
 HOLD_KP, HOLD_KD = 300.0, 6.0
@@ -92,7 +93,8 @@ def ours(robot: RobotParams, k, c, n_steps: int, dt: float = 1e-4, onset: str = 
             q, qd = state
             tau = hold_torque(q0, q, qd)
             feet = kin.foot_positions(robot, q)
-            q1, qd1, info = integrator.step(robot, ground, cfg, q, qd, tau, feet[:, 0])
+            q1, qd1, info = integrator.step(integrator.Model(robot, ground, cfg), integrator.State.of(q, qd),
+                                             integrator.Control(tau, feet[:, 0]))
             y, vy = _com_y(robot, q1, qd1)
             pen = -kin.foot_positions(robot, q1)[:, 1]
             return (q1, qd1), (info.force[0] + info.force[2], pen, y, vy)

@@ -49,7 +49,7 @@ import numpy as np
 from afcjax.mjx import solref as sr
 from afcjax.physics.config import SimConfig
 from afcjax.physics.params import RobotParams
-from afcjax.physics.terrain import Terrain
+from afcjax.physics.terrain import Terrain, is_real
 
 FOOT_RADIUS = 1e-5  # m; contact point offset, see docs/mjx-crosscheck.md
 GROUND_EXTENT = 50.0  # m; finite x extent of boxes standing in for infinite units
@@ -99,7 +99,7 @@ def ground_segments(terrain: Terrain | None):
     starts = np.asarray(terrain.unit_start, dtype=float)
     ks = np.asarray(terrain.unit_stiffness, dtype=float)
     cs = np.asarray(terrain.unit_damping, dtype=float)
-    holes = [(lo, hi) for lo, hi in zip(np.asarray(terrain.pothole_start), np.asarray(terrain.pothole_end)) if lo < 1e8]
+    holes = [(lo, hi) for lo, hi in zip(np.asarray(terrain.pothole_start), np.asarray(terrain.pothole_end)) if is_real(lo)]
     segments = []
     for i, (lo, k, c) in enumerate(zip(starts, ks, cs)):
         hi = starts[i + 1] if i + 1 < starts.size else np.inf

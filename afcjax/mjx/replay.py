@@ -21,7 +21,8 @@ from afcjax.mjx import mjcf
 from afcjax.physics import integrator
 from afcjax.physics import kinematics as kin
 from afcjax.physics.config import SimConfig
-from afcjax.sim.walk import WalkParams, initial_state
+from afcjax.sim.types import WalkParams
+from afcjax.sim.walk import initial_state
 
 DIVERGENCE = 0.01  # m, CoM distance defining divergence
 
@@ -67,7 +68,8 @@ def record_walk(params: WalkParams, n_steps: int, cfg: SimConfig | None = None) 
         q, qd, phase, cycle = carry
         tau = gaitlib.joint_torques(robot, gait, phase, q, qd)
         feet0 = kin.foot_positions(robot, q)
-        q1, qd1, _ = integrator.step(robot, terrain, cfg, q, qd, tau, feet0[:, 0])
+        q1, qd1, _ = integrator.step(integrator.Model(robot, terrain, cfg), integrator.State.of(q, qd),
+                                      integrator.Control(tau, feet0[:, 0]))
         feet1 = kin.foot_positions(robot, q1)
         swing = 1 - phase.stance
         touchdown = (feet0[swing, 1] > 0) & (feet1[swing, 1] <= 0) & (gaitlib.phase(robot, phase, q1) > 0.5)

@@ -48,7 +48,8 @@ from afcjax.paper import scenario
 from afcjax.physics.params import RobotParams
 from afcjax.sim import status as st
 from afcjax.sim.batch import simulate_batch, stack
-from afcjax.sim.walk import CycleRecord, WalkParams
+from afcjax.sim.records import CycleRecord
+from afcjax.sim.types import WalkParams
 
 FIG5_WIDTHS = tuple(round(0.19 + 0.01 * i, 2) for i in range(9))  # m
 FIG5_CYCLES = 20
@@ -123,7 +124,7 @@ def fig5_cases(widths: Sequence[float] = FIG5_WIDTHS, afc: AFCParams = POTHOLE_A
     """(label, WalkParams) for every variant x width of Fig. 5 with the ``preset`` controller."""
     cases = []
     for variant, (step_on, velocity_on) in VARIANTS.items():
-        placement = _placement(preset, afc, "landing" if step_on else "takeoff")
+        placement = _placement(preset, afc, scenario.anchor_for(step_on))
         for width in widths:
             terrain = scenario.fig5(width, placement=placement).terrain
             cases.append((dict(preset=preset, variant=variant, width=width),
@@ -237,7 +238,7 @@ def kappa_cases(kappa: float = KAPPA, afc: AFCParams = POTHOLE_AFC, margin: floa
     cases = []
     for material, (k, c) in KAPPA_GROUNDS.items():
         for variant, on in (("no substrategy", 0.0), ("whole strategy", 1.0)):
-            placement = _placement(preset, afc, "landing" if on else "takeoff", margin)
+            placement = _placement(preset, afc, scenario.anchor_for(on), margin)
             sc = scenario.flat_with_potholes([KAPPA_STEP], [width], stiffness=k, damping=c, placement=placement)
             cases.append((dict(preset=preset, material=material, variant=variant, width=round(width, 4)),
                           strategy_walk(sc.terrain, afc, preset, on, on)))

@@ -50,6 +50,12 @@ FIG5_STEP = 6  # span step of the Fig. 5 pothole (our choice: five nominal steps
 PRESETS = {f"table{k}-{c}-{p}": (k, c, p) for k, c, p in tables.PAIRINGS.values()}  # name: (k, c, pothole) tables
 
 
+def anchor_for(step_length_control) -> str:
+    """The placement anchor that matches a strategy variant: "landing" with the step-length substrategy
+    on (eq. 5 plans the landing before the pothole), "takeoff" with it off."""
+    return "landing" if step_length_control else "takeoff"
+
+
 @pytree_dataclass
 class Scenario:
     """A terrain and its pothole series in step terms (array leaves; stack/vmap like ``WalkParams``).

@@ -7,8 +7,8 @@ defects included; the first CSV row is the printed header. Three views:
 - ``load_table(n)``: the print, every cell a string (``"0.7000"`` stays
   ``"0.7000"``; Table 7's two side-by-side halves keep their duplicated
   column names; the "Stop" rows stay rows).
-- ``anomalies(n)`` / ``report(n)``: the printed defects, found by checks on
-  the data (docs/tables.md lists and discusses them).
+- ``afcjax.paper.table_defects.anomalies(n)`` / ``report(n)``: the printed
+  defects, found by checks on the data (docs/tables.md lists and discusses them).
 - ``interpret(n, damping_unit=..., order=...)``: numbers in SI units with the
   documented resolutions: the "Stop" row moves to ``attrs["stop"]``; start
   steps that are not ascending are sorted (``order="sort"``) or the rows off
@@ -28,7 +28,7 @@ import os
 import re
 from decimal import Decimal, InvalidOperation
 from importlib import resources
-from typing import NamedTuple, Union
+from typing import Union
 
 import numpy as np
 import pandas as pd
@@ -83,17 +83,7 @@ _TABLE2_CELL = re.compile(r"^\s*([0-9.]+)\s*(?:×\s*10\^(-?\d+))?\s*(GPa|N/m|N·
 Source = Union[str, os.PathLike, pd.DataFrame, None]
 
 
-class Anomaly(NamedTuple):
-    """One printed defect: the tables involved, a short kind, 1-based printed rows of ``tables[0]``
-    (empty when it concerns the whole table), and a sentence describing it."""
-
-    tables: tuple[int, ...]
-    kind: str
-    rows: tuple[int, ...]
-    message: str
-
-
-def _check_number(n: int) -> None:
+def check_number(n: int) -> None:
     if n not in TABLE_NUMBERS:
         raise ParameterError(f"table number must be one of {list(TABLE_NUMBERS)}; got {n!r}")
 
@@ -109,7 +99,7 @@ def load_table(n: int, source: Source = None) -> pd.DataFrame:
     a table in the same layout. Raises ``ParameterError`` naming the table and
     the missing column when a printed column is absent.
     """
-    _check_number(n)
+    check_number(n)
     if source is None:
         where = "shipped"
         text = resources.files("afcjax.paper").joinpath("data", f"table{n}.csv").read_text(encoding="utf-8")
@@ -143,7 +133,7 @@ def _number(n: int, column: str, row: int, text: str, *, integer: bool = False, 
     return value
 
 
-def _split_stop(n: int, frame: pd.DataFrame) -> tuple[pd.DataFrame, int | None]:
+def split_stop(n: int, frame: pd.DataFrame) -> tuple[pd.DataFrame, int | None]:
     """Rows of a start-step table without its "Stop" row, and the Stop step (None when absent)."""
     value = COLUMNS[n][1]
     is_stop = frame[value].str.strip() == "Stop"
@@ -151,11 +141,11 @@ def _split_stop(n: int, frame: pd.DataFrame) -> tuple[pd.DataFrame, int | None]:
     return frame[~is_stop.to_numpy()], (max(stops) if stops else None)
 
 
-def _start_step_rows(
+def start_step_rows(
     n: int, source: Source = None, exponent: int = 0
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int | None]:
     """(i, start step j_i, value x 10^exponent) of a start-step table in printed order, and its Stop."""
-    rows, stop = _split_stop(n, load_table(n, source))
+    rows, stop = split_stop(n, load_table(n, source))
     value = COLUMNS[n][1]
     i = np.array([_number(n, "i", r + 1, t, integer=True) for r, t in enumerate(rows["i"])], dtype=int)
     j = np.array([_number(n, "j_i", r + 1, t, integer=True) for r, t in enumerate(rows["j_i"])], dtype=int)
@@ -163,7 +153,7 @@ def _start_step_rows(
     return i, j, v, stop
 
 
-def _pothole_rows(n: int, source: Source = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def pothole_rows(n: int, source: Source = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(i, width W_gi in m, step P_i) of a pothole table, side-by-side blocks stacked in order of i."""
     frame = load_table(n, source)
     names = list(frame.columns)
@@ -225,7 +215,7 @@ def interpret(n: int, *, damping_unit: str = "printed", order: str = "sort", sou
     Two rows starting at the same step are an error either way.
     ``attrs["changes"]`` lists what was changed relative to the print.
     """
-    _check_number(n)
+    check_number(n)
     check_choice("damping_unit", damping_unit, tuple(DAMPING_UNITS))
     check_choice("order", order, ORDERS)
     if n == 2:
@@ -236,7 +226,7 @@ def interpret(n: int, *, damping_unit: str = "printed", order: str = "sort", sou
         values = [_number(n, c, 1, frame[c].iloc[0], exponent=exponent) for c in COLUMNS[n]]
         return pd.DataFrame({name: values}, index=list(COLUMNS[n]))
     if n in POTHOLE_TABLES:
-        i, width, step = _pothole_rows(n, source)
+        i, width, step = pothole_rows(n, source)
         return pd.DataFrame({"i": i, "step": step, "width": width})
     return _interpret_start_steps(n, damping_unit, order, source)
 
@@ -261,7 +251,7 @@ def _interpret_table2(frame: pd.DataFrame) -> pd.DataFrame:
 def _interpret_start_steps(n: int, damping_unit: str, order: str, source: Source) -> pd.DataFrame:
     quantity = COMPLIANCE_TABLES[n]
     scale = 10.0**_STIFFNESS_EXPONENT if quantity == "stiffness" else DAMPING_UNITS[damping_unit]
-    i, j, v, stop = _start_step_rows(n, source, exponent=int(round(np.log10(scale))))
+    i, j, v, stop = start_step_rows(n, source, exponent=int(round(np.log10(scale))))
     changes = []
     if np.any(np.diff(j) <= 0):
         if order == "sort":
@@ -280,146 +270,3 @@ def _interpret_start_steps(n: int, damping_unit: str, order: str, source: Source
     frame = pd.DataFrame({"i": i, "start_step": j, quantity: v})
     frame.attrs.update(stop=stop, changes=changes)
     return frame
-
-
-def anomalies(n: int | None = None) -> list[Anomaly]:
-    """The printed defects of the shipped tables (those involving table ``n``; all when None)."""
-    if n is not None:
-        _check_number(n)
-    found = (
-        _typos()
-        + _start_step_anomalies()
-        + _copied_values()
-        + _duplicate_titles()
-        + _scale_anomalies()
-        + _pothole_anomalies()
-    )
-    return [a for a in found if n is None or n in a.tables]
-
-
-def report(n: int | None = None) -> str:
-    """``anomalies(n)`` as text, one line each."""
-    return "\n".join(f"Table {a.tables[0]} [{a.kind}]: {a.message}" for a in anomalies(n))
-
-
-def _typos() -> list[Anomaly]:
-    """Table 2's two misprints (read by eye; the only defects not found by a check)."""
-    return [
-        Anomaly((2,), "typo", (), "column header 'Semi-PV' is truncated: the title names a semirigid PVC mat"),
-        Anomaly((2,), "typo", (1,), "row 'Elastic modular' means the elastic modulus"),
-    ]
-
-
-def _start_step_anomalies() -> list[Anomaly]:
-    out = []
-    for n in COMPLIANCE_TABLES:
-        i, j, _, stop = _start_step_rows(n)
-        down = np.flatnonzero(np.diff(j) <= 0) + 1
-        if down.size:
-            out.append(
-                Anomaly((n,), "start_steps_not_ascending", tuple(int(i[k - 1]) for k in down),
-                        f"start steps j_i = {j.tolist()} are not ascending (row {int(i[down[0] - 1])}: "
-                        f"j = {int(j[down[0] - 1])} before j = {int(j[down[0]])})")
-            )
-        late = np.flatnonzero(j > stop) if stop is not None else np.array([], int)
-        if late.size:
-            out.append(
-                Anomaly((n,), "start_after_stop", tuple(int(i[k]) for k in late),
-                        f"'Stop {stop}' comes before the start steps {j[late].tolist()} of rows {i[late].tolist()}")
-            )
-    return out
-
-
-def _copied_values() -> list[Anomaly]:
-    """Rows of two start-step tables with the same i and the same printed value."""
-    printed = {n: _split_stop(n, load_table(n))[0] for n in COMPLIANCE_TABLES}
-    out = []
-    tables = sorted(printed)
-    for a_pos, a in enumerate(tables):
-        for b in tables[a_pos + 1 :]:
-            fa, fb = printed[a].set_index("i"), printed[b].set_index("i")
-            same = [r for r in fa.index if r in fb.index and fa.loc[r, COLUMNS[a][1]] == fb.loc[r, COLUMNS[b][1]]]
-            if same:
-                rows = tuple(int(r) for r in same)
-                values = [fa.loc[r, COLUMNS[a][1]] for r in same]
-                steps = ", ".join(f"{fa.loc[r, 'j_i']}/{fb.loc[r, 'j_i']}" for r in same)
-                out.append(
-                    Anomaly((b, a), "copied_values", rows,
-                            f"rows {list(rows)} ({COMPLIANCE_TABLES[b]}) print the same values {values} as the same "
-                            f"rows of Table {a} ({COMPLIANCE_TABLES[a]}); start steps (Table {a}/Table {b}): {steps}")
-                )
-    return out
-
-
-def _duplicate_titles() -> list[Anomaly]:
-    out = []
-    for a in COMPLIANCE_TABLES:
-        for b in COMPLIANCE_TABLES:
-            if a < b and TITLES[a].split(":", 1)[1] == TITLES[b].split(":", 1)[1]:
-                out.append(
-                    Anomaly((b, a), "duplicate_title", (),
-                            f"titled like Table {a} ('{TITLES[b].split(': ', 1)[1]}'): two damping tables and one "
-                            "stiffness table (Table 5) for two scenarios; we pair each with Table 5")
-                )
-    return out
-
-
-def _scale_anomalies() -> list[Anomaly]:
-    k_set = interpret(3)["stiffness"].to_numpy()
-    c_set = interpret(4)["damping"].to_numpy()
-    out = []
-    k = interpret(5)["stiffness"].to_numpy()
-    above = interpret(5)["i"].to_numpy()[k > k_set.max()]
-    out.append(
-        Anomaly((5, 3), "outside_table_3", tuple(int(r) for r in above),
-                f"stiffness {k[k > k_set.max()].tolist()} N/m in rows {above.tolist()} exceeds Table 3's largest "
-                f"{k_set.max():g} N/m; {int(np.sum(~np.isin(k, k_set)))} of {k.size} values are not in Table 3's set "
-                "(section 4.2.2 says units were 'selected randomly from Tables 5 and 6', the tables themselves)")
-    )
-    for n in (6, 8):
-        c = interpret(n)["damping"].to_numpy()
-        slip = interpret(n, damping_unit="slip")["damping"].to_numpy()
-        inside = np.all((slip >= c_set.min()) & (slip <= c_set.max()))
-        out.append(
-            Anomaly((n, 4), "damping_scale", (),
-                    f"damping in 1e5 N*s/m: {c.min():g} to {c.max():g} N*s/m, {c.min() / c_set.max():.1f} to "
-                    f"{c.max() / c_set.max():.1f} times Table 4's largest ({c_set.max():g} N*s/m); read in 1e3 "
-                    f"(a unit slip) it is {slip.min():g} to {slip.max():g} N*s/m, "
-                    + ("inside" if inside else "outside") + f" Table 4's range [{c_set.min():g}, {c_set.max():g}]; "
-                    f"{int(np.sum(~np.isin(c, c_set)))} of {c.size} values are not in Table 4's set")
-        )
-    return out
-
-
-def _pothole_anomalies() -> list[Anomaly]:
-    lo, hi = TEXT_WIDTH_RANGE
-    stops = {n: _start_step_rows(n)[3] for n in COMPLIANCE_TABLES}
-    out = []
-    for n in POTHOLE_TABLES:
-        i, width, step = _pothole_rows(n)
-        outside = (width < lo - 1e-12) | (width > hi + 1e-12)
-        if np.any(outside):
-            out.append(
-                Anomaly((n,), "width_outside_text_range", tuple(int(r) for r in i[outside]),
-                        f"widths {width[outside].tolist()} m (rows {i[outside].tolist()}) are outside the "
-                        f"{lo:g} to {hi:g} m range section 4.2.2 gives for Tables 5-9")
-            )
-        half = i.size // 2
-        if half and np.array_equal(width[:half], width[half : 2 * half]):
-            shift = np.unique(step[half : 2 * half] - step[:half])
-            out.append(
-                Anomaly((n,), "repeated_series", tuple(int(r) for r in i[half : 2 * half]),
-                        f"rows {i[half:2 * half].tolist()} repeat the widths of rows {i[:half].tolist()} "
-                        f"(steps shifted by {shift.tolist()}), although the widths are said to be random")
-            )
-    for stiffness, damping, potholes in PAIRINGS.values():
-        _, _, step = _pothole_rows(potholes)
-        for m in (stiffness, damping):
-            late = step[step >= stops[m]] if stops[m] is not None else step[:0]
-            if late.size:
-                out.append(
-                    Anomaly((potholes, m), "pothole_at_stop", (),
-                            f"potholes at steps {late.tolist()} are at or after 'Stop {stops[m]}' of Table {m}, "
-                            "its partner in the same walk (PAIRINGS): no recovery steps follow within the printed walk")
-                )
-    return out

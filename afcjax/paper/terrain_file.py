@@ -63,14 +63,13 @@ from typing import Any
 
 from afcjax.paper import scenario
 from afcjax.paper import tables
+from afcjax.physics.terrain import DAMPING_RANGE, STIFFNESS_RANGE
 from afcjax.validation import ParameterError, check_choice, check_range
 
 FORMATS = {".toml": "TOML", ".json": "JSON"}
 TOP_KEYS = ("description", "stop", "friction", "units", "potholes")
 UNIT_KEYS = ("start_step", "stiffness", "damping")
 POTHOLE_KEYS = ("step", "width")
-STIFFNESS_RANGE = (0.0, 1e9)  # N/m, low end open (Terrain.validate)
-DAMPING_RANGE = (0.0, 1e8)  # N*s/m (Terrain.validate)
 FRICTION_RANGE = (0.0, 10.0)  # (Terrain.validate)
 MAX_STEP = 10**6  # largest start step, span step and stop (int32 leaves, far below the padding at 1e9)
 

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import jax.numpy as jnp
 
 from afcjax._struct import pytree_dataclass, static_field
 import numpy as np
@@ -67,16 +66,18 @@ class RobotParams:
             check_range(f"robot.{name}", getattr(self, name), 0.0, 100.0, unit="kg", lo_open=True)
         for name in ("thigh_length", "shank_length"):
             check_range(f"robot.{name}", getattr(self, name), 0.0, 2.0, unit="m", lo_open=True)
-        check_range("robot.thigh_com", self.thigh_com, 0.0, _num(self.thigh_length), unit="m")
-        check_range("robot.shank_com", self.shank_com, 0.0, _num(self.shank_length), unit="m")
+        check_range("robot.thigh_com", self.thigh_com, 0.0, self.thigh_length, unit="m", hi_name="robot.thigh_length")
+        check_range("robot.shank_com", self.shank_com, 0.0, self.shank_length, unit="m", hi_name="robot.shank_length")
         for name in ("thigh_inertia", "shank_inertia"):
             check_range(f"robot.{name}", getattr(self, name), 0.0, 10.0, unit="kg*m^2", lo_open=True)
         check_range("robot.cage_mass", self.cage_mass, 0.0, 1000.0, unit="kg")
         check_range("robot.gravity", self.gravity, 0.0, 100.0, unit="m/s^2")
         for name in ("hip_torque_max", "knee_torque_max"):
             check_range(f"robot.{name}", getattr(self, name), 0.0, 1e4, unit="N*m", lo_open=True)
-        check_range("robot.hip_angle_min", self.hip_angle_min, -3.2, _num(self.hip_angle_max), unit="rad")
-        check_range("robot.knee_angle_min", self.knee_angle_min, -3.2, _num(self.knee_angle_max), unit="rad")
+        check_range("robot.hip_angle_min", self.hip_angle_min, -3.2, self.hip_angle_max, unit="rad",
+                    hi_name="robot.hip_angle_max")
+        check_range("robot.knee_angle_min", self.knee_angle_min, -3.2, self.knee_angle_max, unit="rad",
+                    hi_name="robot.knee_angle_max")
         check_range("robot.knee_angle_max", self.knee_angle_max, -3.2, 0.5, unit="rad")
         return self
 
@@ -126,7 +127,8 @@ class GaitParams:
     def validate(self, robot: RobotParams | None = None) -> "GaitParams":
         """Check ranges; with ``robot``, also that the legs can reach the step."""
         check_range("gait.step_length", self.step_length, 0.0, 1.0, unit="m", lo_open=True)
-        check_range("gait.final_com_x", self.final_com_x, 0.0, _num(self.step_length), unit="m", lo_open=True, hi_open=True)
+        check_range("gait.final_com_x", self.final_com_x, 0.0, self.step_length, unit="m", lo_open=True, hi_open=True,
+                    hi_name="gait.step_length")
         check_range("gait.com_height", self.com_height, 0.05, 2.0, unit="m")
         check_range("gait.clearance", self.clearance, 0.0, 0.3, unit="m")
         check_range("gait.ground_reference", self.ground_reference, 0.0, 1.0)
@@ -174,13 +176,6 @@ def hip_above_com(robot: RobotParams):
     """
     leg_moment = robot.thigh_mass * robot.thigh_com + robot.shank_mass * (robot.thigh_length + robot.shank_com)
     return 2.0 * leg_moment / robot.total_mass
-
-
-def _num(x) -> float:
-    try:
-        return float(jnp.min(jnp.asarray(x)))
-    except Exception:
-        return float("inf")
 
 
 def uabot(**overrides: Any) -> RobotParams:

@@ -26,7 +26,14 @@ from afcjax._struct import pytree_dataclass, static_field
 from afcjax.validation import ParameterError, check_choice, check_range, is_concrete
 
 BASES = ("x", "step")
-_PAD = 1e9  # "never reached" coordinate for padding (m or steps); finite so gradients stay finite
+PAD = 1e9  # "never reached" coordinate of padding entries (m or steps); finite so gradients stay finite
+STIFFNESS_RANGE = (0.0, 1e9)  # N/m, low end open
+DAMPING_RANGE = (0.0, 1e8)  # N*s/m
+
+
+def is_real(coordinate):
+    """True for unit / pothole starts that are real entries, False for padding (at +-``PAD``)."""
+    return np.asarray(coordinate) < PAD / 2
 NO_SPAN_STEP = 10**9  # pothole_step of padding entries and of potholes given without a span step
 
 
@@ -71,10 +78,10 @@ class Terrain:
             if len(set(shapes.values())) > 1:
                 raise ParameterError(f"terrain.{', terrain.'.join(group)} must have one shape (one entry per "
                                      f"{group[0].split('_')[0]}); got " + ", ".join(f"{k} {v}" for k, v in shapes.items()))
-        for name in ("unit_start", "pothole_start", "pothole_end"):  # padding is +-_PAD, finite
-            check_range(f"terrain.{name}", getattr(self, name), -10 * _PAD, 10 * _PAD, unit="m or steps")
-        check_range("terrain.unit_stiffness", self.unit_stiffness, 0.0, 1e9, unit="N/m", lo_open=True)
-        check_range("terrain.unit_damping", self.unit_damping, 0.0, 1e8, unit="N*s/m")
+        for name in ("unit_start", "pothole_start", "pothole_end"):  # padding is +-PAD, finite
+            check_range(f"terrain.{name}", getattr(self, name), -10 * PAD, 10 * PAD, unit="m or steps")
+        check_range("terrain.unit_stiffness", self.unit_stiffness, *STIFFNESS_RANGE, unit="N/m", lo_open=True)
+        check_range("terrain.unit_damping", self.unit_damping, *DAMPING_RANGE, unit="N*s/m")
         check_range("terrain.friction", self.friction, 0.0, 10.0)
         check_range("terrain.tangential_damping", self.tangential_damping, 0.0, 1e9, unit="N*s/m")
         check_range("terrain.pothole_depth", self.pothole_depth, 0.0, 10.0, unit="m", lo_open=True)
@@ -89,7 +96,7 @@ class Terrain:
         if lo.size == 0:
             return self
         for row_lo, row_hi in zip(lo.reshape(-1, lo.shape[-1]), hi.reshape(-1, hi.shape[-1])):
-            real = row_lo < _PAD / 2
+            real = is_real(row_lo)
             if np.any(row_hi[real] <= row_lo[real]):
                 raise ParameterError("terrain potholes must have positive width (end > start)")
             order = np.argsort(row_lo[real])
@@ -101,7 +108,7 @@ class Terrain:
 
 def flat(stiffness: float, damping: float, **kwargs: Any) -> Terrain:
     """One ground unit everywhere, no potholes (Tables 2-4 style grounds)."""
-    return ground(unit_start=[-_PAD], stiffness=[stiffness], damping=[damping], **kwargs)
+    return ground(unit_start=[-PAD], stiffness=[stiffness], damping=[damping], **kwargs)
 
 
 def ground(
@@ -135,7 +142,7 @@ def ground(
     if n_u < starts.size:
         raise ParameterError(f"terrain n_units = {n_u} is smaller than the {starts.size} units given")
     pad_u = n_u - starts.size
-    starts = np.concatenate([starts, np.full(pad_u, _PAD)])
+    starts = np.concatenate([starts, np.full(pad_u, PAD)])
     k = np.concatenate([k, np.full(pad_u, k[-1])])
     c = np.concatenate([c, np.full(pad_u, c[-1])])
     holes = np.asarray(potholes, dtype=float).reshape(-1, 2)
@@ -149,8 +156,8 @@ def ground(
     if steps.shape[0] != holes.shape[0] or not np.all(np.isfinite(steps) & (steps == np.round(steps))):
         raise ParameterError(f"terrain pothole_steps must be one integer per pothole; got {list(np.ravel(pothole_steps))} "
                              f"for {holes.shape[0]} potholes")
-    lo = np.concatenate([holes[:, 0], np.full(pad_p, _PAD)])
-    hi = np.concatenate([holes[:, 0] + holes[:, 1], np.full(pad_p, _PAD)])
+    lo = np.concatenate([holes[:, 0], np.full(pad_p, PAD)])
+    hi = np.concatenate([holes[:, 0] + holes[:, 1], np.full(pad_p, PAD)])
     t = Terrain(
         unit_start=jnp.asarray(starts),
         unit_stiffness=jnp.asarray(k),

@@ -16,10 +16,10 @@ import numpy as np
 
 from afcjax.control.policy import FixedGait
 from afcjax.physics.config import SimConfig
-from afcjax.sim.walk import WalkParams, WalkResult, walk
-from afcjax.validation import ParameterError, check_range
-
-_STATIC = ("policy", "cfg", "max_cycles", "max_time", "trajectory_every")
+from afcjax.sim import status as st
+from afcjax.sim.records import WalkResult
+from afcjax.sim.types import RunConfig, WalkParams
+from afcjax.sim.walk import walk
 
 
 def stack(trees: Sequence[Any]) -> Any:
@@ -45,17 +45,18 @@ def unstack(tree: Any, i: int) -> Any:
     return jax.tree.map(lambda x: x[i], tree)
 
 
-@functools.partial(jax.jit, static_argnames=_STATIC)
-def _walk_one(params, policy, cfg, max_cycles, max_time, trajectory_every):
-    return walk(params, policy, cfg, max_cycles=max_cycles, max_time=max_time, trajectory_every=trajectory_every)
+@functools.partial(jax.jit, static_argnames=("run",))
+def _walk_one(params, run: RunConfig):
+    return walk(params, run)
 
 
-@functools.partial(jax.jit, static_argnames=_STATIC)
-def _walk_many(params, policy, cfg, max_cycles, max_time, trajectory_every):
-    one = functools.partial(
-        walk, policy=policy, cfg=cfg, max_cycles=max_cycles, max_time=max_time, trajectory_every=trajectory_every
-    )
-    return jax.vmap(one)(params)
+@functools.partial(jax.jit, static_argnames=("run",))
+def _walk_many(params, run: RunConfig):
+    return jax.vmap(functools.partial(walk, run=run))(params)
+
+
+class WalkFailure(RuntimeError):
+    """Raised by ``simulate(..., throw=True)`` when a walk ends in anything but COMPLETED."""
 
 
 def simulate(
@@ -67,9 +68,18 @@ def simulate(
     max_time: float = 20.0,
     trajectory_every: int = 0,
     validate: bool = True,
+    throw: bool = False,
 ) -> WalkResult:
-    """Validate ``params`` and run one jitted walk (see ``afcjax.sim.walk.walk``)."""
-    return _run(_walk_one, params, policy, cfg, max_cycles, max_time, trajectory_every, validate)
+    """Validate ``params`` and run one jitted walk (``afcjax.sim.walk.walk`` with a ``RunConfig``).
+
+    ``throw``: raise ``WalkFailure`` with the status's message when the walk does not complete (like
+    Diffrax's ``throw``); by default the status is returned and nothing raises.
+    """
+    run = RunConfig(policy, cfg, max_cycles, max_time, trajectory_every)
+    result = _walk_one(_validated(params, validate), run)
+    if throw:
+        _raise_failures(result, batched=False)
+    return result
 
 
 def simulate_batch(
@@ -81,36 +91,36 @@ def simulate_batch(
     max_time: float = 20.0,
     trajectory_every: int = 0,
     validate: bool = True,
+    throw: bool = False,
 ) -> WalkResult:
     """Run a batch of walks in one jitted, vmapped call.
 
     Every leaf of ``params`` carries a leading batch axis (``stack`` /
     ``broadcast``). A NaN or a fall in one walk is that walk's status; the
-    others are unaffected.
+    others are unaffected. ``throw``: raise ``WalkFailure`` naming the walks that did not complete.
     """
     batch_size(params)
-    return _run(_walk_many, params, policy, cfg, max_cycles, max_time, trajectory_every, validate)
+    run = RunConfig(policy, cfg, max_cycles, max_time, trajectory_every)
+    result = _walk_many(_validated(params, validate), run)
+    if throw:
+        _raise_failures(result, batched=True)
+    return result
 
 
-MAX_CYCLES_LIMIT = 100_000  # cycles: the record buffers are (max_cycles,) per walk
-MAX_TIME_LIMIT = 1e5  # s
-
-
-def _is_count(value) -> bool:
-    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
-
-
-def check_run_settings(max_cycles, max_time, trajectory_every) -> None:
-    """Reject run settings that cannot make a walk (static arguments, checked before compiling)."""
-    if not _is_count(max_cycles) or not 1 <= max_cycles <= MAX_CYCLES_LIMIT:
-        raise ParameterError(f"max_cycles must be an integer in [1, {MAX_CYCLES_LIMIT}]; got {max_cycles!r}")
-    if not _is_count(trajectory_every) or trajectory_every < 0:
-        raise ParameterError(f"trajectory_every must be an integer >= 0 (0 = no trajectory); got {trajectory_every!r}")
-    check_range("max_time", max_time, 0.0, MAX_TIME_LIMIT, unit="s", lo_open=True)
-
-
-def _run(jitted, params, policy, cfg, max_cycles, max_time, trajectory_every, validate) -> WalkResult:
-    check_run_settings(max_cycles, max_time, trajectory_every)
+def _validated(params: WalkParams, validate: bool) -> WalkParams:
     if validate:
         params.validate()
-    return jitted(params, policy, cfg, max_cycles, float(max_time), trajectory_every)
+    return params
+
+
+def _raise_failures(result: WalkResult, batched: bool) -> None:
+    codes = np.atleast_1d(np.asarray(result.status))
+    cycles = np.atleast_1d(np.asarray(result.cycles))
+    failed = np.flatnonzero(codes != st.COMPLETED)
+    if failed.size == 0:
+        return
+    lines = [f"{'walk ' + str(i) + ': ' if batched else ''}{st.name(codes[i])} in cycle {int(cycles[i]) + 1} "
+             f"(1-based): {st.message(codes[i])}" for i in failed[:5]]
+    more = f"; and {failed.size - 5} more" if failed.size > 5 else ""
+    head = f"{failed.size} of {codes.size} walks did not complete: " if batched else "the walk did not complete: "
+    raise WalkFailure(head + "; ".join(lines) + more)

@@ -1,18 +1,19 @@
 """Walk status codes (int32), stored in results instead of raising inside jit.
 
 A walk starts RUNNING and ends in exactly one other code; once it leaves
-RUNNING its state is frozen. Codes >= STALL are falls or failures.
+RUNNING its state is frozen. Codes >= STALL are falls or failures. ``MESSAGES`` says what
+each means (``message(code)``); ``simulate(..., throw=True)`` raises with it.
 """
 from __future__ import annotations
 
 RUNNING = 0
-COMPLETED = 1  # walked the requested number of cycles
-STALL = 2  # CoM stopped and moved backwards (fell back) before the touchdown
-HIP_COLLAPSE = 3  # hip dropped below gait.min_hip_height
-FOOT_IN_POTHOLE = 4  # a foot sank below the surface by terrain.pothole_depth
-NONFINITE = 5  # NaN or inf in the state (reported, the batch carries on)
-TIMEOUT = 6  # one cycle lasted longer than gait.max_cycle_time, or the walk ran out of time
-POLICY_FAILURE = 7  # the high-level policy reported it could not produce a command
+COMPLETED = 1
+STALL = 2
+HIP_COLLAPSE = 3
+FOOT_IN_POTHOLE = 4
+NONFINITE = 5
+TIMEOUT = 6
+POLICY_FAILURE = 7
 
 NAMES = {
     RUNNING: "running",
@@ -24,6 +25,23 @@ NAMES = {
     TIMEOUT: "timeout",
     POLICY_FAILURE: "policy_failure",
 }
+
+
+MESSAGES = {
+    RUNNING: "still walking (never a final status)",
+    COMPLETED: "walked the requested number of cycles",
+    STALL: "the CoM moved backwards before the next touchdown (fell back)",
+    HIP_COLLAPSE: "the hip dropped below gait.min_hip_height",
+    FOOT_IN_POTHOLE: "a foot sank terrain.pothole_depth below the surface (fell into a pothole)",
+    NONFINITE: "NaN or inf in the state (reported; the other walks of a batch carry on)",
+    TIMEOUT: "a cycle lasted longer than gait.max_cycle_time, or the walk reached max_time",
+    POLICY_FAILURE: "the high-level policy could not produce a command (e.g. the AFC found no root too often)",
+}
+
+
+def message(code: int) -> str:
+    """One line saying what status ``code`` means."""
+    return MESSAGES.get(int(code), "unknown status code")
 
 
 def name(code: int) -> str:

@@ -16,6 +16,13 @@ One function simulates ONE walk (``walk``); batches are a ``vmap`` outside
   one extra iteration instead of a second solve at every step under ``vmap``.
 - falls: status codes (``afcjax.status``); the state freezes at the first
   non-RUNNING code.
+
+One scan iteration (``_advance``) is a chain of named stages: ``_control``
+(gait torques), ``_physics`` (one ``afcjax.physics.integrator.step``),
+``_touchdown`` (event detection and fraction), ``_book_touchdown`` (record,
+policy update, leg swap; only on a touchdown), ``_status`` (falls and
+completion in priority order) and ``_book`` (the next carry: accepted state,
+records, work). The static run settings are one ``RunConfig``.
 """
 from __future__ import annotations
 
@@ -25,120 +32,57 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from afcjax._struct import pytree_dataclass
 from afcjax.control import gait as gaitlib
-from afcjax.control.policy import Command, FixedGait
+from afcjax.control.policy import Command
 from afcjax.physics import integrator
 from afcjax.physics import kinematics as kin
 from afcjax.physics import terrain as terr
-from afcjax.physics.config import SimConfig
-from afcjax.physics.params import GaitParams, RobotParams, hip_above_com
+from afcjax.physics.params import hip_above_com
 from afcjax.physics.terrain import Terrain
 from afcjax.sim import status as st
+from afcjax.sim.records import (UNWRITTEN_SLOTS, CycleRecord, WalkResult, empty_records, pack_record,
+                                unpack_records)
+from afcjax.sim.types import RunConfig, WalkParams
 
 TOUCHDOWN_MIN_PHASE = 0.5
-
-
-@pytree_dataclass
-class WalkParams:
-    """Everything a walk depends on that may be swept: robot, terrain, gait, policy parameters."""
-
-    robot: RobotParams
-    terrain: Terrain
-    gait: GaitParams
-    policy: Any = ()
-
-    def validate(self) -> "WalkParams":
-        self.robot.validate()
-        self.terrain.validate()
-        self.gait.validate(self.robot)
-        if hasattr(self.policy, "validate"):
-            self.policy.validate()
-        return self
-
-
-class CycleRecord(NamedTuple):
-    """One walking cycle (paper notation; x measured from the stance foot).
-
-    t: touchdown time ending the cycle (s). u_i, v_i (m/s), x_i, y_i (m): CoM
-    velocity, distance behind the stance foot and height at the cycle's start.
-    u_f, v_f, x_f, y_f: CoM velocity, distance ahead of the stance foot and
-    height at its end. step_length: distance between the cycle's two footholds
-    L_S (m). x_fc, u_fd, lam: the command in force (commanded x_f, desired
-    end velocity, identified dissipation ratio). no_root: 1 when the policy's
-    model had no real solution for this cycle's command (the nearest feasible
-    x_fc was taken; ``Command.no_root``). status: walk status after the
-    cycle. In ``WalkResult.records`` every field is an array (max_cycles,),
-    rows beyond ``WalkResult.cycles`` are zero.
-    """
-
-    t: Any
-    u_i: Any
-    v_i: Any
-    x_i: Any
-    y_i: Any
-    u_f: Any
-    v_f: Any
-    x_f: Any
-    y_f: Any
-    step_length: Any
-    x_fc: Any
-    u_fd: Any
-    lam: Any
-    no_root: Any
-    status: Any
+Array = jax.Array
 
 
 class WalkCarry(NamedTuple):
-    q: Any
-    qd: Any
-    step: Any
-    phase: gaitlib.GaitPhase
-    start: Any  # (4,) u_i, v_i, x_i, y_i of the current cycle
-    cycle_t0: Any
-    cycle: Any
-    foot_step: Any  # (2,) index of the footstep each foot stands on
-    status: Any
-    command: Command
-    policy_state: Any
-    records: Any  # (max_cycles, 15) packed CycleRecord rows (``_pack_record``); written once per chunk
-    unwritten: Any  # (UNWRITTEN_SLOTS, 15) finished rows not yet in ``records``
-    unwritten_rows: Any  # (UNWRITTEN_SLOTS,) int32 their row indices (max_cycles: empty slot)
-    n_unwritten: Any  # int32 filled slots
-    max_penetration: Any
-    actuator_work: Any  # J, accumulated over accepted steps
-    redo: Any  # bool: this iteration redoes the step in which a touchdown was detected
-    theta: Any  # event fraction of that step
-    tau_event: Any  # (3,) torques before the event in that step (N*m)
+    """The scan carry of one walk (every field for one instance; scalars unless a shape is given)."""
+
+    q: Array  # (6,) generalized coordinates
+    qd: Array  # (6,) generalized velocities
+    step: Array  # int32 accepted steps so far (time = step * dt)
+    phase: gaitlib.GaitPhase  # the low-level gait's cycle constants
+    start: Array  # (4,) u_i, v_i, x_i, y_i of the current cycle (m/s, m)
+    cycle_t0: Array  # s, time of the touchdown that started the current cycle
+    cycle: Array  # int32 completed cycles
+    foot_step: Array  # (2,) int32 index of the footstep each foot stands on
+    status: Array  # int32 ``afcjax.sim.status`` code
+    command: Command  # the command in force
+    policy_state: Any  # the policy's own state (a PyTree)
+    records: Array  # (max_cycles, 15) packed CycleRecord rows (``pack_record``); written once per chunk
+    unwritten: Array  # (UNWRITTEN_SLOTS, 15) finished rows not yet in ``records``
+    unwritten_rows: Array  # (UNWRITTEN_SLOTS,) int32 their row indices (max_cycles: empty slot)
+    n_unwritten: Array  # int32 filled slots
+    max_penetration: Array  # m, deepest foot penetration over supported ground so far
+    actuator_work: Array  # J, accumulated over accepted steps
+    redo: Array  # bool: this iteration redoes the step in which a touchdown was detected
+    theta: Array  # event fraction of that step
+    tau_event: Array  # (3,) torques before the event in that step (N*m)
     pending: CycleRecord  # scalars: record of the cycle that ended there (status set at the redo)
 
 
-class WalkResult(NamedTuple):
-    """Outcome of one walk (add a leading batch axis under vmap).
+class Touchdown(NamedTuple):
+    """What a touchdown changes (``_book_touchdown``; the carry's values when there is none)."""
 
-    status: final code (``afcjax.status``); cycles: completed cycles; time:
-    simulated time at the end or at the fall (s); records: ``CycleRecord`` of
-    (max_cycles,) arrays; q, qd: final state; max_penetration: deepest foot
-    penetration over supported ground (m); trajectory: (t, q, qd) sampled every
-    ``trajectory_every`` steps, or None; actuator_work: positive mechanical
-    work of the three motors up to the end or the fall (J),
-    sum over steps and joints of |tau_j omega_j| dt with omega_j the joint
-    velocity at the end of the step (the one that moves the joint in the
-    semi-implicit update), so braking counts as positive work too: the usual
-    cost-of-transport numerator, COT = actuator_work / (m g distance);
-    distance: CoM x travelled from the start to the end or the fall (m).
-    """
-
-    status: Any
-    cycles: Any
-    time: Any
-    records: CycleRecord
-    q: Any
-    qd: Any
-    max_penetration: Any
-    trajectory: Any
-    actuator_work: Any
-    distance: Any
+    command: Command
+    policy_state: Any
+    phase: gaitlib.GaitPhase
+    start: Array
+    cycle_t0: Array
+    pending: CycleRecord
 
 
 def _com_and_velocity(robot, q, qd):
@@ -175,35 +119,14 @@ def initial_state(params: WalkParams, command: Command):
     return q, qd
 
 
-def _empty_records(shape, dtype) -> CycleRecord:
-    zeros = jnp.zeros(shape, dtype)
-    return CycleRecord(*([zeros] * (len(CycleRecord._fields) - 1) + [jnp.zeros(shape, jnp.int32)]))
-
-
-# Finished cycle records wait in a few slots of the carry and are written into the (max_cycles, 15)
-# buffer once per chunk: a scatter per step (under vmap the conditional write runs at every step)
-# cost more than the physics step at batch 1 on the CPU. Status codes are small integers, exact in
-# any float dtype. A chunk that fills every slot holds its remaining steps for the next chunk.
-UNWRITTEN_SLOTS = 2
-
-
-def _pack_record(record: CycleRecord, dtype):
-    return jnp.stack([jnp.asarray(v, dtype) for v in record])
-
-
-def _unpack_records(rows) -> CycleRecord:
-    fields = [rows[:, i] for i in range(rows.shape[1])]
-    return CycleRecord(*fields[:-1], fields[-1].astype(jnp.int32))
-
-
 def _joint_velocities(qd):
     """Joint velocities (3,) [hip = theta_B - theta_A, knee A, knee B] (rad/s): ``ACTUATION.T @ qd``."""
     return jnp.stack([qd[4] - qd[2], qd[3], qd[5]])
 
 
-def init_carry(params: WalkParams, policy, max_cycles: int) -> WalkCarry:
+def init_carry(params: WalkParams, run: RunConfig) -> WalkCarry:
     """Carry of the scan at t = 0."""
-    command, policy_state = policy.init(params)
+    command, policy_state = run.policy.init(params)
     q, qd = initial_state(params, command)
     robot = params.robot
     feet = kin.foot_positions(robot, q)
@@ -229,16 +152,16 @@ def init_carry(params: WalkParams, policy, max_cycles: int) -> WalkCarry:
         status=jnp.int32(st.RUNNING),
         command=command,
         policy_state=policy_state,
-        records=jnp.zeros((max_cycles, len(CycleRecord._fields)), q.dtype),
+        records=jnp.zeros((run.max_cycles, len(CycleRecord._fields)), q.dtype),
         unwritten=jnp.zeros((UNWRITTEN_SLOTS, len(CycleRecord._fields)), q.dtype),
-        unwritten_rows=jnp.full(UNWRITTEN_SLOTS, max_cycles, jnp.int32),
+        unwritten_rows=jnp.full(UNWRITTEN_SLOTS, run.max_cycles, jnp.int32),
         n_unwritten=jnp.int32(0),
         max_penetration=zero,
         actuator_work=zero,
         redo=jnp.bool_(False),
         theta=zero,
         tau_event=jnp.zeros(3, q.dtype),
-        pending=_empty_records((), q.dtype),
+        pending=empty_records((), q.dtype),
     )
 
 
@@ -248,154 +171,180 @@ def _foot_coordinates(terrain: Terrain, feet, foot_step):
     return feet[:, 0]
 
 
-def _advance(params: WalkParams, policy, cfg: SimConfig, max_cycles: int, c: WalkCarry) -> WalkCarry:
+# ------------------------------------------------------------------------------------ loop stages
+
+
+def _control(params: WalkParams, c: WalkCarry):
+    """Gait torques (3,) for this step; a redo blends theta tau_event + (1 - theta) tau_now."""
+    tau_now = gaitlib.joint_torques(params.robot, params.gait, c.phase, c.q, c.qd)
+    return jnp.where(c.redo, c.theta * c.tau_event + (1.0 - c.theta) * tau_now, tau_now)
+
+
+def _physics(params: WalkParams, run: RunConfig, c: WalkCarry, tau, feet0) -> integrator.State:
+    """One integration step from the carry's state (feet0 (2, 2): the feet at its start)."""
+    model = integrator.Model(params.robot, params.terrain, run.sim)
+    control = integrator.Control(tau, _foot_coordinates(params.terrain, feet0, c.foot_step))
+    return integrator.step(model, integrator.State.of(c.q, c.qd), control)
+
+
+def _touchdown(params: WalkParams, c: WalkCarry, new: integrator.State, feet0, feet1):
+    """(touchdown, theta): the swing foot crossed supported ground after mid-swing in this step (never in
+    a redo), and the event fraction of the step by linear interpolation of its height."""
+    swing = 1 - c.phase.stance
+    y0, y1 = feet0[swing, 1], feet1[swing, 1]
+    supported = ~terr.in_pothole(params.terrain, feet1[swing, 0])
+    touchdown = (
+        ~c.redo & (y0 > 0) & (y1 <= 0) & supported
+        & (gaitlib.phase(params.robot, c.phase, new.q) > TOUCHDOWN_MIN_PHASE)
+    )
+    theta = jnp.clip(y0 / jnp.where(y0 - y1 > 0, y0 - y1, 1.0), 0.0, 1.0)
+    return touchdown, theta
+
+
+def _book_touchdown(params: WalkParams, run: RunConfig, c: WalkCarry, new: integrator.State, theta) -> Touchdown:
+    """Event state, the finished cycle's record, the policy update and the swapped gait phase."""
+    robot, dt = params.robot, run.sim.dt
+    stance, swing = c.phase.stance, 1 - c.phase.stance
+    q_e = c.q + theta * (new.q - c.q)
+    qd_e = c.qd + theta * (new.qd - c.qd)
+    com_e, vcom_e = _com_and_velocity(robot, q_e, qd_e)
+    feet_e = kin.foot_positions(robot, q_e)
+    t_e = (c.step + theta) * dt
+    record = CycleRecord(
+        t=t_e,
+        u_i=c.start[0],
+        v_i=c.start[1],
+        x_i=c.start[2],
+        y_i=c.start[3],
+        u_f=vcom_e[0],
+        v_f=vcom_e[1],
+        x_f=com_e[0] - c.phase.stance_x,
+        y_f=com_e[1],
+        step_length=feet_e[swing, 0] - c.phase.stance_x,
+        x_fc=c.command.final_com_x,
+        u_fd=c.command.desired_speed,
+        lam=c.command.dissipation_ratio,
+        no_root=c.command.no_root,
+        status=jnp.int32(st.RUNNING),
+    )
+    command, policy_state = run.policy.update(params, c.policy_state, record)
+    new_phase = gaitlib.GaitPhase(
+        stance=swing,
+        stance_x=feet_e[swing, 0],
+        swing_x0=feet_e[stance, 0],
+        x_i=feet_e[swing, 0] - com_e[0],
+        step_length=command.step_length,
+        final_com_x=command.final_com_x,
+    )
+    start = jnp.stack([vcom_e[0], vcom_e[1], new_phase.x_i, com_e[1]])
+    return Touchdown(command, policy_state, new_phase, start, t_e, record)
+
+
+def _status(params: WalkParams, run: RunConfig, c: WalkCarry, new: integrator.State, feet1, touchdown):
+    """Status after an accepted step: falls and completion in priority order (the event was booked by
+    the detecting iteration: a redo is the touchdown step); RUNNING while a touchdown is detected."""
+    gait = params.gait
+    _, vcom1 = _com_and_velocity(params.robot, new.q, new.qd)
+    t1 = (c.step + 1) * run.sim.dt
+    finite = jnp.all(jnp.isfinite(new.q)) & jnp.all(jnp.isfinite(new.qd))
+    conditions = [
+        (~finite, st.NONFINITE),
+        (jnp.minimum(feet1[0, 1], feet1[1, 1]) < -params.terrain.pothole_depth, st.FOOT_IN_POTHOLE),
+        (new.q[1] < gait.min_hip_height, st.HIP_COLLAPSE),
+        ((vcom1[0] < 0) & ~c.redo, st.STALL),
+        (t1 - c.cycle_t0 > gait.max_cycle_time, st.TIMEOUT),
+        (c.redo & (c.command.status != 0), st.POLICY_FAILURE),
+        (c.cycle >= run.max_cycles, st.COMPLETED),
+    ]
+    status = jnp.int32(st.RUNNING)
+    for cond, code in reversed(conditions):
+        status = jnp.where(cond, jnp.int32(code), status)
+    return jnp.where(touchdown, jnp.int32(st.RUNNING), status)
+
+
+def _book(run: RunConfig, c: WalkCarry, new: integrator.State, tau, touchdown, theta, event: Touchdown,
+          status) -> WalkCarry:
+    """The next carry: the step accepted unless a touchdown was detected or the walk fell (a fall freezes
+    the last good state, so a NaN never leaks into the carry); the finished cycle's row into a slot; work."""
+    max_cycles = run.max_cycles
+    stance = c.phase.stance
+    fell = (status != st.RUNNING) & (status != st.COMPLETED)
+    accept = ~touchdown & ~fell
+    # the cycle that ended at this touchdown is complete even when the policy then fails
+    write = c.redo & (c.status == st.RUNNING) & (~fell | (status == st.POLICY_FAILURE))
+    fill = write & (jnp.arange(UNWRITTEN_SLOTS) == c.n_unwritten)
+    done = pack_record(c.pending._replace(status=status), c.unwritten.dtype)
+    power = jnp.abs(tau * _joint_velocities(new.qd))
+    work = run.sim.dt * (power[0] + power[1] + power[2])
+    deepest = jnp.maximum(c.max_penetration, jnp.maximum(new.info.penetration[0], new.info.penetration[1]))
+    return WalkCarry(
+        q=jnp.where(accept, new.q, c.q),
+        qd=jnp.where(accept, new.qd, c.qd),
+        step=c.step + (~touchdown).astype(jnp.int32),
+        phase=event.phase,
+        start=event.start,
+        cycle_t0=event.cycle_t0,
+        cycle=c.cycle + touchdown.astype(jnp.int32),
+        foot_step=jnp.where(c.redo, c.foot_step.at[stance].set(c.cycle), c.foot_step),
+        status=status,
+        command=event.command,
+        policy_state=event.policy_state,
+        records=c.records,
+        unwritten=jnp.where(fill[:, None], done[None, :], c.unwritten),
+        unwritten_rows=jnp.where(fill, jnp.minimum(c.cycle - 1, max_cycles - 1), c.unwritten_rows),
+        n_unwritten=c.n_unwritten + write.astype(jnp.int32),
+        max_penetration=jnp.where(accept, deepest, c.max_penetration),
+        actuator_work=jnp.where(accept, c.actuator_work + work, c.actuator_work),
+        redo=touchdown,
+        theta=theta,
+        tau_event=tau,
+        pending=event.pending,
+    )
+
+
+def _advance(params: WalkParams, run: RunConfig, c: WalkCarry) -> WalkCarry:
     """One scan iteration (only meaningful while RUNNING): one controller evaluation, one physics step.
 
     Normally the step is accepted. If it detects a touchdown, the state stays
     put, the event is booked (record, policy update, leg swap) and the next
     iteration (``c.redo``) redoes the same step with the blended torque.
     """
-    robot, terrain, gait = params.robot, params.terrain, params.gait
-    dt = cfg.dt
-    tau_now = gaitlib.joint_torques(robot, gait, c.phase, c.q, c.qd)
-    tau = jnp.where(c.redo, c.theta * c.tau_event + (1.0 - c.theta) * tau_now, tau_now)
-    feet0 = kin.foot_positions(robot, c.q)
-    q1, qd1, info = integrator.step(robot, terrain, cfg, c.q, c.qd, tau, _foot_coordinates(terrain, feet0, c.foot_step))
-    feet1 = kin.foot_positions(robot, q1)
-    stance, swing = c.phase.stance, 1 - c.phase.stance
-    y0, y1 = feet0[swing, 1], feet1[swing, 1]
-    supported = ~terr.in_pothole(terrain, feet1[swing, 0])
-    touchdown = (
-        ~c.redo & (y0 > 0) & (y1 <= 0) & supported & (gaitlib.phase(robot, c.phase, q1) > TOUCHDOWN_MIN_PHASE)
-    )
-
-    # Event fraction of the step (linear interpolation of the swing foot's height).
-    theta = jnp.clip(y0 / jnp.where(y0 - y1 > 0, y0 - y1, 1.0), 0.0, 1.0)
-
-    def book_touchdown():
-        """Event state, the finished cycle's record, the policy update and the swapped gait phase."""
-        q_e = c.q + theta * (q1 - c.q)
-        qd_e = c.qd + theta * (qd1 - c.qd)
-        com_e, vcom_e = _com_and_velocity(robot, q_e, qd_e)
-        feet_e = kin.foot_positions(robot, q_e)
-        t_e = (c.step + theta) * dt
-        record = CycleRecord(
-            t=t_e,
-            u_i=c.start[0],
-            v_i=c.start[1],
-            x_i=c.start[2],
-            y_i=c.start[3],
-            u_f=vcom_e[0],
-            v_f=vcom_e[1],
-            x_f=com_e[0] - c.phase.stance_x,
-            y_f=com_e[1],
-            step_length=feet_e[swing, 0] - c.phase.stance_x,
-            x_fc=c.command.final_com_x,
-            u_fd=c.command.desired_speed,
-            lam=c.command.dissipation_ratio,
-            no_root=c.command.no_root,
-            status=jnp.int32(st.RUNNING),
-        )
-        command, policy_state = policy.update(params, c.policy_state, record)
-        new_phase = gaitlib.GaitPhase(
-            stance=swing,
-            stance_x=feet_e[swing, 0],
-            swing_x0=feet_e[stance, 0],
-            x_i=feet_e[swing, 0] - com_e[0],
-            step_length=command.step_length,
-            final_com_x=command.final_com_x,
-        )
-        start = jnp.stack([vcom_e[0], vcom_e[1], new_phase.x_i, com_e[1]])
-        return command, policy_state, new_phase, start, t_e, record
-
+    tau = _control(params, c)
+    feet0 = kin.foot_positions(params.robot, c.q)
+    new = _physics(params, run, c, tau, feet0)
+    feet1 = kin.foot_positions(params.robot, new.q)
+    touchdown, theta = _touchdown(params, c, new, feet0, feet1)
     # Only a touchdown iteration pays for the bookkeeping (under vmap the cond is a select of both).
-    command, policy_state, phase, start, cycle_t0, pending = jax.lax.cond(
+    event = jax.lax.cond(
         touchdown,
-        book_touchdown,
-        lambda: (c.command, c.policy_state, c.phase, c.start, c.cycle_t0, c.pending),
+        lambda: _book_touchdown(params, run, c, new, theta),
+        lambda: Touchdown(c.command, c.policy_state, c.phase, c.start, c.cycle_t0, c.pending),
     )
-
-    # Falls and completion of an accepted step, in priority order (the event
-    # was booked by the detecting iteration: a redo is the touchdown step).
-    _, vcom1 = _com_and_velocity(robot, q1, qd1)
-    t1 = (c.step + 1) * dt
-    finite = jnp.all(jnp.isfinite(q1)) & jnp.all(jnp.isfinite(qd1))
-    conditions = [
-        (~finite, st.NONFINITE),
-        (jnp.minimum(feet1[0, 1], feet1[1, 1]) < -terrain.pothole_depth, st.FOOT_IN_POTHOLE),
-        (q1[1] < gait.min_hip_height, st.HIP_COLLAPSE),
-        ((vcom1[0] < 0) & ~c.redo, st.STALL),
-        (t1 - c.cycle_t0 > gait.max_cycle_time, st.TIMEOUT),
-        (c.redo & (c.command.status != 0), st.POLICY_FAILURE),
-        (c.cycle >= max_cycles, st.COMPLETED),
-    ]
-    status = jnp.int32(st.RUNNING)
-    for cond, code in reversed(conditions):
-        status = jnp.where(cond, jnp.int32(code), status)
-    status = jnp.where(touchdown, jnp.int32(st.RUNNING), status)
-    fell = (status != st.RUNNING) & (status != st.COMPLETED)
-    accept = ~touchdown & ~fell  # a fall freezes the last good state (a NaN never leaks into the carry)
-
-    # the cycle that ended at this touchdown is complete even when the policy then fails
-    write = c.redo & (c.status == st.RUNNING) & (~fell | (status == st.POLICY_FAILURE))
-    fill = write & (jnp.arange(UNWRITTEN_SLOTS) == c.n_unwritten)
-    done = _pack_record(c.pending._replace(status=status), c.unwritten.dtype)
-    power = jnp.abs(tau * _joint_velocities(qd1))
-    work = dt * (power[0] + power[1] + power[2])
-    return WalkCarry(
-        q=jnp.where(accept, q1, c.q),
-        qd=jnp.where(accept, qd1, c.qd),
-        step=c.step + (~touchdown).astype(jnp.int32),
-        phase=phase,
-        start=start,
-        cycle_t0=cycle_t0,
-        cycle=c.cycle + touchdown.astype(jnp.int32),
-        foot_step=jnp.where(c.redo, c.foot_step.at[stance].set(c.cycle), c.foot_step),
-        status=status,
-        command=command,
-        policy_state=policy_state,
-        records=c.records,
-        unwritten=jnp.where(fill[:, None], done[None, :], c.unwritten),
-        unwritten_rows=jnp.where(fill, jnp.minimum(c.cycle - 1, max_cycles - 1), c.unwritten_rows),
-        n_unwritten=c.n_unwritten + write.astype(jnp.int32),
-        max_penetration=jnp.where(accept, jnp.maximum(c.max_penetration, jnp.maximum(info.penetration[0], info.penetration[1])), c.max_penetration),
-        actuator_work=jnp.where(accept, c.actuator_work + work, c.actuator_work),
-        redo=touchdown,
-        theta=theta,
-        tau_event=tau,
-        pending=pending,
-    )
+    status = _status(params, run, c, new, feet1, touchdown)
+    return _book(run, c, new, tau, touchdown, theta, event, status)
 
 
-def walk(
-    params: WalkParams,
-    policy: Any = FixedGait(),
-    cfg: SimConfig = SimConfig(),
-    *,
-    max_cycles: int = 30,
-    max_time: float = 20.0,
-    trajectory_every: int = 0,
-) -> WalkResult:
-    """Simulate one walk of up to ``max_cycles`` cycles or ``max_time`` seconds.
+def walk(params: WalkParams, run: RunConfig = RunConfig()) -> WalkResult:
+    """Simulate one walk of up to ``run.max_cycles`` cycles or ``run.max_time`` seconds.
 
-    Pure and jittable (``policy``, ``cfg``, ``max_cycles``, ``max_time`` and
-    ``trajectory_every`` are static). With ``trajectory_every = n > 0`` the
-    result holds (t, q, qd) every n steps. A walk that reaches ``max_time``
-    before ``max_cycles`` ends with status TIMEOUT.
+    Pure and jittable (``run`` is static). With ``run.trajectory_every = n > 0``
+    the result holds (t, q, qd) every n steps. A walk that reaches
+    ``max_time`` before ``max_cycles`` ends with status TIMEOUT.
 
     The scan runs in chunks of n (or 250) steps, each chunk n + 1 iterations
     (one spare for a touchdown's redo iteration); a chunk with two touchdowns
     hands its last step to the next chunk, one with more than
     ``UNWRITTEN_SLOTS`` its remaining steps (records are written per chunk).
     """
-    chunk = trajectory_every if trajectory_every > 0 else 250
-    n_chunks = max(1, math.ceil(max_time / cfg.dt / chunk))
+    max_cycles, dt = run.max_cycles, run.sim.dt
+    chunk = run.trajectory_every if run.trajectory_every > 0 else 250
+    n_chunks = max(1, math.ceil(run.max_time / dt / chunk))
 
     def run_chunk(carry: WalkCarry, target) -> WalkCarry:
         def body(c, _):
             slots_full = c.redo & (c.n_unwritten >= UNWRITTEN_SLOTS)
             active = (c.status == st.RUNNING) & (c.step < target) & ~slots_full
-            new = _advance(params, policy, cfg, max_cycles, c)
+            new = _advance(params, run, c)
             # _advance leaves the record buffer alone: no per-step select of it.
             held = jax.tree.map(lambda a, b: jnp.where(active, a, b), new._replace(records=()), c._replace(records=()))
             return held._replace(records=c.records), None
@@ -410,18 +359,18 @@ def walk(
     def frame(carry: WalkCarry, index):
         target = (index + 1) * chunk
         carry = jax.lax.cond(carry.status == st.RUNNING, jax.checkpoint(run_chunk), lambda c, _: c, carry, target)
-        sample = (carry.step * cfg.dt, carry.q, carry.qd) if trajectory_every > 0 else None
+        sample = (carry.step * dt, carry.q, carry.qd) if run.trajectory_every > 0 else None
         return carry, sample
 
-    init = init_carry(params, policy, max_cycles)
+    init = init_carry(params, run)
     carry, samples = jax.lax.scan(frame, init, jnp.arange(n_chunks, dtype=jnp.int32))
     final_status = jnp.where(carry.status == st.RUNNING, jnp.int32(st.TIMEOUT), carry.status)
     com_x = lambda q: kin.com_position(params.robot, q)[0]
     return WalkResult(
         status=final_status,
         cycles=carry.cycle,
-        time=carry.step * cfg.dt,
-        records=_unpack_records(carry.records),
+        time=carry.step * dt,
+        records=unpack_records(carry.records),
         q=carry.q,
         qd=carry.qd,
         max_penetration=carry.max_penetration,

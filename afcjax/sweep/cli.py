@@ -97,7 +97,7 @@ def _verify(out_dir: str, repair: bool, jobs: int) -> int:
     """``afcjax sweep --verify DIR [--repair]``: print the folder's health; 0 if intact (after the repair)."""
     from afcjax.sweep import run as sweep_run
     from afcjax.sweep import spec as sweep_spec
-    from afcjax.sweep import store as store
+    from afcjax.sweep import store
 
     if not os.path.isdir(out_dir):
         raise ParameterError(f"--verify: {out_dir!r} is not a folder")

@@ -29,7 +29,7 @@ Registered here:
   ``margin``, ``span_landing``, ``span_com_fraction``, sweepable as
   ``policy.afc.desired_speed``, ``policy.step_length_control`` ...).
 
-``STRATEGIES`` names the four substrategy variants of Fig. 5; a spec's
+``VARIANTS`` names the four substrategy variants of Fig. 5; a spec's
 ``strategy`` key (``afcjax.sweep.spec``) sets the two 0/1 leaves and the
 placement anchor that goes with the step-length substrategy.
 
@@ -79,7 +79,6 @@ class Controller:
 
 
 # Substrategy variants of Fig. 5: name -> (step_length_control, velocity_control), 1 = on.
-STRATEGIES: dict[str, tuple[float, float]] = dict(VARIANTS)
 # The leaves and the terrain argument a ``strategy`` key sets (afcjax.sweep.spec).
 STRATEGY_PATHS = ("policy.step_length_control", "policy.velocity_control", "terrain.args.anchor")
 
@@ -87,10 +86,10 @@ STRATEGY_PATHS = ("policy.step_length_control", "policy.velocity_control", "terr
 def strategy_setting(name: str) -> dict[str, Any]:
     """{path: value} for the variant ``name``: both 0/1 leaves and the pothole placement anchor,
     "landing" with the step-length substrategy on (eq. 5's plan), "takeoff" with it off."""
-    if name not in STRATEGIES:
-        raise ParameterError(f"strategy {name!r} is not a variant; known: {', '.join(map(repr, STRATEGIES))}")
-    step_on, velocity_on = STRATEGIES[name]
-    return dict(zip(STRATEGY_PATHS, (step_on, velocity_on, "landing" if step_on else "takeoff")))
+    if name not in VARIANTS:
+        raise ParameterError(f"strategy {name!r} is not a variant; known: {', '.join(map(repr, VARIANTS))}")
+    step_on, velocity_on = VARIANTS[name]
+    return dict(zip(STRATEGY_PATHS, (step_on, velocity_on, scenario.anchor_for(step_on))))
 
 
 def strategy_names(policy_params: Any, n: int) -> list[str | None]:
@@ -100,7 +99,7 @@ def strategy_names(policy_params: Any, n: int) -> list[str | None]:
         return [None] * n
     step = np.broadcast_to(np.asarray(policy_params.step_length_control, dtype=np.float64), (n,))
     velocity = np.broadcast_to(np.asarray(policy_params.velocity_control, dtype=np.float64), (n,))
-    names = {value: name for name, value in STRATEGIES.items()}
+    names = {value: name for name, value in VARIANTS.items()}
     return [names[(float(a), float(b))] for a, b in zip(step, velocity)]
 
 

@@ -1,4 +1,4 @@
-"""Sweep specs (TOML): parsing, axis expansion and per-walk parameter trees.
+"""Sweep specs (TOML): parsing and axis expansion (``afcjax.sweep.builder`` turns a point into a walk).
 
 A spec (docs/sweeps.md has the full schema) has the sections
 
@@ -20,7 +20,7 @@ Paths: ``robot.*``, ``gait.*``, ``terrain.*`` and ``policy.*`` name fields of
 ``{name, label, options, params}``) and ``controller.options.NAME`` choose
 the builder, its arguments and the controller. ``strategy`` (an axis of
 variant names or a ``[params]`` value: "none", "step length", "velocity",
-"both", ``sweep_registry.STRATEGIES``) sets the ``strategy`` controller's two
+"both", ``afcjax.control.strategy.VARIANTS``) sets the ``strategy`` controller's two
 0/1 leaves and the matching pothole placement ``terrain.args.anchor``
 ("landing" with the step-length substrategy, else "takeoff"). Static fields
 (``robot.with_cage``, ``terrain.basis``, controller and its options) are
@@ -40,11 +40,8 @@ from typing import Any
 
 import numpy as np
 
-from afcjax.control.strategy import StrategyParams
 from afcjax.physics.config import CONTACT_MODELS, CONTACT_ONSETS
-from afcjax.physics.params import GaitParams, RobotParams
-from afcjax.sim.walk import WalkParams
-from afcjax.sweep import registry as registry
+from afcjax.sweep import registry
 from afcjax.validation import ParameterError
 
 MAX_AXIS_VALUES = 1_000_000  # values of one axis (a generator's num, a range's length)
@@ -52,6 +49,14 @@ MAX_AXIS_VALUES = 1_000_000  # values of one axis (a generator's num, a range's 
 
 class SpecError(ParameterError):
     """A sweep spec is malformed; the message names the key and the problem."""
+
+
+def call(fn, kwargs: dict, where: str):
+    """``fn(**kwargs)``; a TypeError or ParameterError becomes a ``SpecError`` naming ``where``."""
+    try:
+        return fn(**kwargs)
+    except (TypeError, ParameterError) as exc:
+        raise SpecError(f"{where}: {exc}") from None
 
 
 PRECISIONS = ("float32", "float64")
@@ -205,7 +210,7 @@ def _check_strategy(seen: dict, terrain: dict, controller: dict, groups: tuple, 
     """A ``strategy`` key owns the substrategy leaves and the placement anchor: nothing else may set them."""
     where = seen["strategy"][0]
     if where == "params":
-        _call(registry.strategy_setting, {"name": params["strategy"]}, "params key 'strategy'")
+        call(registry.strategy_setting, {"name": params["strategy"]}, "params key 'strategy'")
     if "anchor" in terrain["args"]:
         raise SpecError(f"terrain.args.anchor: set by the 'strategy' key in {where} (it follows the step-length substrategy)")
     entries = [controller] + [e for g in groups for a in g.axes if a.path == "controller" for e in a.values]
@@ -265,7 +270,7 @@ def _controller_entry(where: str, value: Any) -> dict:
         "options": dict(_table(value, "options", f"{where}.options")),
         "params": dict(_table(value, "params", f"{where}.params")),
     }
-    _call(registry.controller, {"name": entry["name"]}, where)
+    call(registry.controller, {"name": entry["name"]}, where)
     return entry
 
 
@@ -318,9 +323,9 @@ def _axis(path: str, value: Any, where: str, seed: int) -> Axis:
         return Axis(path, entries, "list", "categorical")
     if path == "strategy":
         if not isinstance(value, list) or not value:
-            raise SpecError(f"{where}: expected a non-empty list of variants ({', '.join(map(repr, registry.STRATEGIES))})")
+            raise SpecError(f"{where}: expected a non-empty list of variants ({', '.join(map(repr, registry.VARIANTS))})")
         for name in value:
-            _call(registry.strategy_setting, {"name": name}, where)
+            call(registry.strategy_setting, {"name": name}, where)
         return Axis(path, tuple(value), "list", "categorical")
     if isinstance(value, list):
         if not value:
@@ -346,7 +351,7 @@ def _axis(path: str, value: Any, where: str, seed: int) -> Axis:
         if not values:
             raise SpecError(f"{where}: range {bounds} is empty")
         return Axis(path, values, kind, "linear")
-    if not (isinstance(bounds, list) and len(bounds) == 2 and all(_is_number(b) for b in bounds)):
+    if not (isinstance(bounds, list) and len(bounds) == 2 and all(is_number(b) for b in bounds)):
         raise SpecError(f"{where}: {kind} must be [low, high] numbers; got {bounds!r}")
     num = value.get("num")
     if isinstance(num, bool) or not isinstance(num, int) or not 1 <= num <= MAX_AXIS_VALUES:
@@ -365,13 +370,13 @@ def _axis(path: str, value: Any, where: str, seed: int) -> Axis:
     return Axis(path, tuple(float(v) for v in values), kind, "log" if kind in LOG_KINDS else "linear")
 
 
-def _is_number(v: Any) -> bool:
+def is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
 def value_scale(values: list) -> str:
     """``log`` for >= 3 positive values with a constant ratio, ``linear`` for other numbers, else categorical."""
-    if not all(_is_number(v) for v in values):
+    if not all(is_number(v) for v in values):
         return "categorical"
     v = np.sort(np.asarray(values, dtype=float))
     if v.size >= 3 and v[0] > 0:
@@ -381,99 +386,3 @@ def value_scale(values: list) -> str:
     return "linear"
 
 
-class WalkBuilder:
-    """Builds (policy, WalkParams) for points of one spec; caches terrains per builder arguments.
-
-    Leaves are NumPy float64 (converted to the run's precision when placed
-    on the device). Every problem raises ``SpecError`` naming the path.
-    """
-
-    def __init__(self, spec: Spec):
-        self.spec = spec
-        self._terrains: dict[str, Any] = {}
-
-    def __call__(self, point: dict[str, Any]):
-        spec = self.spec
-        entry = point.get("controller", spec.controller)
-        options = dict(entry["options"])
-        terrain_args = dict(spec.terrain["args"])
-        builder = spec.terrain["builder"]
-        leaves = dict(spec.params)
-        variant = point.get("strategy", leaves.pop("strategy", None))
-        if variant is not None:
-            point = {k: v for k, v in point.items() if k != "strategy"} | registry.strategy_setting(variant)
-        for path, value in point.items():
-            if path.startswith("controller.options."):
-                options[path.removeprefix("controller.options.")] = value
-            elif path.startswith("terrain.args."):
-                terrain_args[path.removeprefix("terrain.args.")] = value
-            elif path == "terrain.builder":
-                builder = value
-            elif path != "controller":
-                leaves[path] = value
-        ctrl = registry.controller(entry["name"])
-        policy = _call(ctrl.policy, options, f"controller {entry['name']!r} options")
-        policy_params = _call(ctrl.params, entry["params"], f"controller {entry['name']!r} params")
-        if variant is not None and not isinstance(policy_params, StrategyParams):
-            raise SpecError(f"strategy = {variant!r} needs the 'strategy' controller; got controller {entry['name']!r}")
-        params = WalkParams(RobotParams(), self._terrain(builder, terrain_args), GaitParams(), policy_params)
-        for path, value in leaves.items():
-            params = set_path(params, path, value)
-        return policy, params
-
-    def _terrain(self, builder: Any, args: dict):
-        if not isinstance(builder, str):
-            raise SpecError(f"terrain.builder must be a string; got {builder!r}")
-        key = json.dumps([builder, args], sort_keys=True, default=str)
-        if key not in self._terrains:
-            fn = _call(registry.terrain_builder, {"name": builder}, "terrain.builder")
-            args = registry.resolve_paths(builder, args, self.spec.folder)
-            self._terrains[key] = _call(fn, args, f"terrain builder {builder!r}")
-        return self._terrains[key]
-
-
-def _call(fn, kwargs: dict, where: str):
-    try:
-        return fn(**kwargs)
-    except (TypeError, ParameterError) as exc:
-        raise SpecError(f"{where}: {exc}") from None
-
-
-def set_path(tree: Any, path: str, value: Any) -> Any:
-    """``tree`` with the field at dotted ``path`` set to ``value`` (scalars broadcast to array fields)."""
-    return _set(tree, ALIASES.get(path, path).split("."), value, path)
-
-
-def get_path(tree: Any, path: str) -> Any:
-    """The field of ``tree`` at dotted ``path``."""
-    for part in ALIASES.get(path, path).split("."):
-        _field(tree, part, path)
-        tree = getattr(tree, part)
-    return tree
-
-
-def _field(obj: Any, name: str, path: str) -> dataclasses.Field:
-    if isinstance(obj, tuple) and not obj:
-        raise SpecError(f"unknown parameter path {path!r}: the controller has no parameters")
-    if not dataclasses.is_dataclass(obj):
-        raise SpecError(f"unknown parameter path {path!r}: {type(obj).__name__} has no field {name!r}")
-    fields = {f.name: f for f in dataclasses.fields(obj)}
-    if name not in fields:
-        raise SpecError(
-            f"unknown parameter path {path!r}: {type(obj).__name__} has no field {name!r}; known: {', '.join(fields)}"
-        )
-    return fields[name]
-
-
-def _set(obj: Any, parts: list[str], value: Any, path: str) -> Any:
-    field = _field(obj, parts[0], path)
-    current = getattr(obj, parts[0])
-    if len(parts) > 1:
-        return obj.replace(**{parts[0]: _set(current, parts[1:], value, path)})
-    if field.metadata.get("static", False):
-        if type(value) is not type(current):
-            raise SpecError(f"{path} is a static choice of type {type(current).__name__}; got {value!r}")
-        return obj.replace(**{parts[0]: value})
-    if not _is_number(value):
-        raise SpecError(f"{path} must be a number; got {value!r}")
-    return obj.replace(**{parts[0]: np.broadcast_to(np.float64(value), np.shape(current))})

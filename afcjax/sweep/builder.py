@@ -1,0 +1,106 @@
+"""Per-walk parameter trees of a sweep: ``WalkBuilder(spec)(point)`` -> (policy, WalkParams), and dotted-path access
+(``set_path``, ``get_path``) into ``WalkParams`` with the spec's aliases resolved."""
+from __future__ import annotations
+
+import dataclasses
+import json
+from typing import Any
+
+import numpy as np
+
+from afcjax.control.strategy import StrategyParams
+from afcjax.physics.params import GaitParams, RobotParams
+from afcjax.sim.types import WalkParams
+from afcjax.sweep import registry
+from afcjax.sweep.spec import ALIASES, Spec, SpecError, call, is_number
+
+
+class WalkBuilder:
+    """Builds (policy, WalkParams) for points of one spec; caches terrains per builder arguments.
+
+    Leaves are NumPy float64 (converted to the run's precision when placed
+    on the device). Every problem raises ``SpecError`` naming the path.
+    """
+
+    def __init__(self, spec: Spec):
+        self.spec = spec
+        self._terrains: dict[str, Any] = {}
+
+    def __call__(self, point: dict[str, Any]):
+        spec = self.spec
+        entry = point.get("controller", spec.controller)
+        options = dict(entry["options"])
+        terrain_args = dict(spec.terrain["args"])
+        builder = spec.terrain["builder"]
+        leaves = dict(spec.params)
+        variant = point.get("strategy", leaves.pop("strategy", None))
+        if variant is not None:
+            point = {k: v for k, v in point.items() if k != "strategy"} | registry.strategy_setting(variant)
+        for path, value in point.items():
+            if path.startswith("controller.options."):
+                options[path.removeprefix("controller.options.")] = value
+            elif path.startswith("terrain.args."):
+                terrain_args[path.removeprefix("terrain.args.")] = value
+            elif path == "terrain.builder":
+                builder = value
+            elif path != "controller":
+                leaves[path] = value
+        ctrl = registry.controller(entry["name"])
+        policy = call(ctrl.policy, options, f"controller {entry['name']!r} options")
+        policy_params = call(ctrl.params, entry["params"], f"controller {entry['name']!r} params")
+        if variant is not None and not isinstance(policy_params, StrategyParams):
+            raise SpecError(f"strategy = {variant!r} needs the 'strategy' controller; got controller {entry['name']!r}")
+        params = WalkParams(RobotParams(), self._terrain(builder, terrain_args), GaitParams(), policy_params)
+        for path, value in leaves.items():
+            params = set_path(params, path, value)
+        return policy, params
+
+    def _terrain(self, builder: Any, args: dict):
+        if not isinstance(builder, str):
+            raise SpecError(f"terrain.builder must be a string; got {builder!r}")
+        key = json.dumps([builder, args], sort_keys=True, default=str)
+        if key not in self._terrains:
+            fn = call(registry.terrain_builder, {"name": builder}, "terrain.builder")
+            args = registry.resolve_paths(builder, args, self.spec.folder)
+            self._terrains[key] = call(fn, args, f"terrain builder {builder!r}")
+        return self._terrains[key]
+
+
+def set_path(tree: Any, path: str, value: Any) -> Any:
+    """``tree`` with the field at dotted ``path`` set to ``value`` (scalars broadcast to array fields)."""
+    return _set(tree, ALIASES.get(path, path).split("."), value, path)
+
+
+def get_path(tree: Any, path: str) -> Any:
+    """The field of ``tree`` at dotted ``path``."""
+    for part in ALIASES.get(path, path).split("."):
+        _field(tree, part, path)
+        tree = getattr(tree, part)
+    return tree
+
+
+def _field(obj: Any, name: str, path: str) -> dataclasses.Field:
+    if isinstance(obj, tuple) and not obj:
+        raise SpecError(f"unknown parameter path {path!r}: the controller has no parameters")
+    if not dataclasses.is_dataclass(obj):
+        raise SpecError(f"unknown parameter path {path!r}: {type(obj).__name__} has no field {name!r}")
+    fields = {f.name: f for f in dataclasses.fields(obj)}
+    if name not in fields:
+        raise SpecError(
+            f"unknown parameter path {path!r}: {type(obj).__name__} has no field {name!r}; known: {', '.join(fields)}"
+        )
+    return fields[name]
+
+
+def _set(obj: Any, parts: list[str], value: Any, path: str) -> Any:
+    field = _field(obj, parts[0], path)
+    current = getattr(obj, parts[0])
+    if len(parts) > 1:
+        return obj.replace(**{parts[0]: _set(current, parts[1:], value, path)})
+    if field.metadata.get("static", False):
+        if type(value) is not type(current):
+            raise SpecError(f"{path} is a static choice of type {type(current).__name__}; got {value!r}")
+        return obj.replace(**{parts[0]: value})
+    if not is_number(value):
+        raise SpecError(f"{path} must be a number; got {value!r}")
+    return obj.replace(**{parts[0]: np.broadcast_to(np.float64(value), np.shape(current))})

@@ -1,0 +1,194 @@
+"""Planning a sweep: every walk built and validated before any simulation, grouped by static
+configuration (one compiled program per group) and cut into chunks padded to one compiled size.
+
+Planning runs in worker processes for large specs (``jobs``); the workers die with their parent."""
+from __future__ import annotations
+
+import concurrent.futures
+import contextlib
+import dataclasses
+import multiprocessing
+import os
+import sys
+from typing import Any
+
+import jax
+import numpy as np
+
+from afcjax.sweep.builder import WalkBuilder
+from afcjax.sweep.outcomes import cell_value, column_types
+from afcjax.sweep.spec import Spec, SpecError
+from afcjax.validation import ParameterError
+
+
+DEFAULT_MAX_CHUNK = 256
+
+
+PLAN_SPAN = 2048  # walks built per planning task (make_plan)
+
+
+LANES = 8  # walks per SIMD vector we pad to (float32 on AVX2), see compiled_size
+
+
+@dataclasses.dataclass(frozen=True)
+class Chunk:
+    """Walk indices computed together (all of one static group); ``index`` names its file."""
+
+    index: int
+    group: int
+    walks: tuple[int, ...]
+
+
+@dataclasses.dataclass(frozen=True)
+class Plan:
+    """Validated sweep layout: ``n_walks`` walks in ``chunks`` of ``chunk_size`` (one program per group).
+
+    ``policies[g]`` is group g's static policy and ``batches[chunk.index]`` the chunk's ``WalkParams``
+    stacked on a leading walk axis (NumPy, unpadded): built once while planning, run as they are.
+    """
+
+    spec: Spec
+    n_walks: int
+    chunk_size: int
+    chunks: tuple[Chunk, ...]
+    n_groups: int
+    column_types: dict
+    policies: tuple
+    batches: dict
+
+
+def _stack_np(trees: list) -> Any:
+    return jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *trees)
+
+
+def _describe(point: dict) -> str:
+    return ", ".join(f"{k} = {cell_value(v)}" for k, v in point.items())
+
+
+def _build_span(spec: Spec, lo: int, hi: int) -> dict[Any, tuple[list[int], Any]]:
+    """Build and validate walks lo..hi-1; {group key: (walk indices, their stacked WalkParams)}.
+
+    The key is (policy, tree structure, leaf shapes): walks of one key share a compiled program.
+    """
+    builder = WalkBuilder(spec)
+    found: dict[Any, tuple[list[int], list[Any]]] = {}
+    for i in range(lo, hi):
+        policy, params = builder(spec.point(i))
+        leaves, treedef = jax.tree.flatten(params)
+        indices, trees = found.setdefault((policy, treedef, tuple(np.shape(x) for x in leaves)), ([], []))
+        indices.append(i)
+        trees.append(params)
+    out = {}
+    for key, (indices, trees) in found.items():
+        batch = _stack_np(trees)
+        try:
+            batch.validate()
+        except ParameterError:
+            for i, p in zip(indices, trees):  # locate the offending walk; a batch-only failure is a false alarm
+                try:
+                    p.validate()
+                except ParameterError as exc:
+                    raise SpecError(f"walk {i} ({_describe(spec.point(i))}): {exc}") from None
+        out[key] = (indices, batch)
+    return out
+
+
+def _worker_init(precision: str, parent: int) -> None:
+    """Planning worker: build at the sweep's precision (JAX_PLATFORMS=cpu keeps it off the accelerator), and
+    die with the sweep process ``parent`` (Linux: the kernel sends SIGKILL when it dies, even by kill -9)."""
+    _die_with_parent(parent)
+    jax.config.update("jax_enable_x64", precision == "float64")
+
+
+def _die_with_parent(parent: int) -> None:
+    if sys.platform.startswith("linux"):
+        import ctypes
+        import signal
+
+        PR_SET_PDEATHSIG = 1
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+    if os.getppid() != parent:  # it died before the line above took effect
+        os._exit(1)
+
+
+@contextlib.contextmanager
+def _cpu_children():
+    """Processes spawned inside see JAX_PLATFORMS=cpu, so that none initialises (and allocates) a GPU."""
+    old = os.environ.get("JAX_PLATFORMS")
+    os.environ["JAX_PLATFORMS"] = "cpu"
+    try:
+        yield
+    finally:
+        if old is None:
+            del os.environ["JAX_PLATFORMS"]
+        else:
+            os.environ["JAX_PLATFORMS"] = old
+
+
+def _spans(spec: Spec, n: int, jobs: int):
+    """The built spans of PLAN_SPAN walks in order, in this process (jobs = 1) or ``jobs`` spawned ones."""
+    bounds = [(lo, min(lo + PLAN_SPAN, n)) for lo in range(0, n, PLAN_SPAN)]
+    if jobs == 1 or len(bounds) == 1:
+        return (_build_span(spec, lo, hi) for lo, hi in bounds)
+    pool = concurrent.futures.ProcessPoolExecutor(
+        min(jobs, len(bounds)), mp_context=multiprocessing.get_context("spawn"),
+        initializer=_worker_init, initargs=(spec.precision, os.getpid()),
+    )
+    with _cpu_children(), pool:  # workers spawn on submission, inside the context
+        return list(pool.map(_build_span, *zip(*[(spec, lo, hi) for lo, hi in bounds])))
+
+
+MAX_WALKS = 1_000_000  # walks a spec may plan without --max-walks (checked before planning)
+
+
+def make_plan(spec: Spec, chunk_size: int, max_walks: int | None = None, jobs: int = 1) -> Plan:
+    """Build and validate every walk (``SpecError`` naming the walk and field), group and chunk them.
+
+    ``jobs`` > 1 builds spans of ``PLAN_SPAN`` walks in that many processes (the same plan; for
+    builders that cost milliseconds a walk, such as the random terrains).
+    """
+    if chunk_size < 1:
+        raise SpecError(f"--chunk-size must be >= 1; got {chunk_size}")
+    if jobs < 1:
+        raise SpecError(f"--jobs must be >= 1; got {jobs}")
+    if max_walks is None and spec.n_walks > MAX_WALKS:
+        raise SpecError(f"the spec has {spec.n_walks} walks, more than {MAX_WALKS} without --max-walks; pass "
+                        "--max-walks N to run the first N")
+    n = spec.n_walks if max_walks is None else min(spec.n_walks, max_walks)
+    if n < 1:
+        raise SpecError(f"--max-walks must be >= 1; got {max_walks}")
+    members: dict[Any, list[int]] = {}
+    parts: dict[Any, list[Any]] = {}
+    for span in _spans(spec, n, jobs):
+        for key, (indices, batch) in span.items():
+            members.setdefault(key, []).extend(indices)
+            parts.setdefault(key, []).append(batch)
+    chunks, batches = [], {}
+    for g, (key, walks) in enumerate(members.items()):
+        stacked = jax.tree.map(lambda *xs: np.concatenate(xs), *parts[key])
+        for start in range(0, len(walks), chunk_size):
+            batches[len(chunks)] = jax.tree.map(lambda x: x[start : start + chunk_size], stacked)
+            chunks.append(Chunk(len(chunks), g, tuple(walks[start : start + chunk_size])))
+    policies = tuple(key[0] for key in members)
+    return Plan(spec, n, chunk_size, tuple(chunks), len(members), column_types(spec), policies, batches)
+
+
+def compiled_size(chunk_size: int, n_devices: int) -> int:
+    """Walks per compiled call: each device's share of a chunk padded to a multiple of ``LANES``.
+
+    XLA's CPU code rounds differently in walks that fall outside full SIMD
+    vectors (float32: a batch of 12 differs from 8 or 16 in the 6th digit),
+    so every device always sees whole vectors; on a given device count rows
+    are then the same bit for bit for any chunk size. Across device counts
+    the sharded program rounds differently (float32: ~1e-4 relative in u_f
+    over 3 cycles); statuses agree, floats only to rounding.
+    """
+    per_device = -(-chunk_size // n_devices)
+    return n_devices * (-(-per_device // LANES) * LANES)
+
+
+def default_chunk_size(n_walks: int) -> int:
+    """The walks in equal chunks of at most ``DEFAULT_MAX_CHUNK`` (900 walks: 4 of 225, not 256 + 256 + 256 + 132,
+    so padding to whole chunks costs less)."""
+    n_chunks = -(-n_walks // DEFAULT_MAX_CHUNK)
+    return -(-n_walks // n_chunks)
