@@ -360,8 +360,12 @@ def test_results_do_not_depend_on_chunk_size_or_device_count(tiny, tmp_path):
         assert len(manifest["completed"]) == N_TINY // chunk
         rows[chunk] = _rows(out)
     pd.testing.assert_frame_equal(rows[4], rows[8])  # bit for bit on one device
-    # 1 device here, 2 in the reference: same statuses, floats to float32 rounding.
-    pd.testing.assert_frame_equal(rows[4], _rows(tiny["ref"]), check_exact=False, rtol=1e-2, atol=1e-5)
+    # 1 device here, 2 in the reference: same statuses and cycles; floats differ by float32 rounding (the
+    # 2-device program fuses differently), which the unstable gait amplifies over the cycles
+    # (docs/mjx-crosscheck.md section 6: 70-120-fold between 0.5 and 1 s): up to 1.1 % in u_f_error_rel on
+    # one walk since the crossing contact onset (053eaa5), hence 3e-2 (it was 1e-2).
+    pd.testing.assert_frame_equal(rows[4], _rows(tiny["ref"]), check_exact=False, rtol=3e-2, atol=1e-5)
+    assert rows[4]["cycles"].tolist() == _rows(tiny["ref"])["cycles"].tolist()
     assert rows[4]["status"].tolist() == _rows(tiny["ref"])["status"].tolist()
 
 
