@@ -16,6 +16,7 @@ import numpy as np
 from afcjax.control.afc import AFCParams
 from afcjax.control.strategy import VARIANTS
 from afcjax.physics.config import CONTACT_MODELS, CONTACT_ONSETS
+from afcjax.sim import status as st
 from afcjax.sweep import cli as sweep_cli
 from afcjax.validation import ParameterError, check_writable
 
@@ -58,6 +59,8 @@ def _add_walk(sub) -> None:
         "walk",
         help="simulate one walk and print a per-cycle table",
         description="Simulate one walk of the UABOT biped and print one row per walking cycle.",
+        epilog=st.help_text(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     g = p.add_argument_group("ground")
     g.add_argument("--stiffness", "-k", type=float, default=48e4, help="ground stiffness k (N/m), default 48e4")
@@ -189,7 +192,6 @@ def _cmd_walk(args) -> int:
 
     from afcjax.physics.config import SimConfig, float64
     from afcjax.physics.params import GaitParams, RobotParams
-    from afcjax.sim import status as st
     from afcjax.sim.batch import simulate
     from afcjax.sim.types import WalkParams
 
@@ -213,19 +215,24 @@ def _cmd_walk(args) -> int:
         params = WalkParams(RobotParams(), terrain, gait, policy_params).validate()
         every = max(1, int(round(0.01 / args.dt))) if args.plot else 0
         result = simulate(params, policy, cfg=cfg, max_cycles=args.cycles, max_time=max_time, trajectory_every=every)
-        rows = _cycle_rows(result)
+        rows = _cycle_rows(result, has_desired_speed=args.controller != "fixed")
+        code = int(result.status)
         summary = {
-            "status": st.name(int(result.status)),
+            "status": st.name(code),
+            "message": st.message(code),
             "cycles": int(result.cycles),
+            "fall_cycle": None if code == st.COMPLETED else int(result.cycles) + 1,
             "time_s": float(result.time),
             "max_penetration_m": float(result.max_penetration),
         }
         if args.json:  # the results first: a failing plot must not lose them
-            print(json.dumps({"summary": summary, "cycles": rows}, indent=1), flush=True)
+            print(json.dumps({"summary": summary, "units": _UNITS, "cycles": rows}, indent=1), flush=True)
         else:
             print(_table(rows))
-            print(f"status: {summary['status']}, cycles: {summary['cycles']}, time: {summary['time_s']:.3f} s, "
-                  f"max penetration: {summary['max_penetration_m'] * 1e3:.2f} mm", flush=True)
+            fell = "" if summary["fall_cycle"] is None else f" in cycle {summary['fall_cycle']}"
+            print(f"status: {summary['status']}{fell} ({summary['message']}), cycles completed: {summary['cycles']}, "
+                  f"time: {summary['time_s']:.3f} s, max penetration: {summary['max_penetration_m'] * 1e3:.2f} mm",
+                  flush=True)
         if args.plot:
             from afcjax.io.plotting import plot_walk
 
@@ -234,18 +241,21 @@ def _cmd_walk(args) -> int:
 
 
 _COLUMNS = ("t", "u_i", "v_i", "x_i", "y_i", "u_f", "v_f", "x_f", "y_f", "step_length", "x_fc", "u_fd", "lam")
+_UNITS = {"cycle": "1-based", "t": "s", "u_i": "m/s", "v_i": "m/s", "x_i": "m", "y_i": "m", "u_f": "m/s", "v_f": "m/s",
+          "x_f": "m", "y_f": "m", "step_length": "m", "x_fc": "m", "u_fd": "m/s", "lam": "1"}
 
 
-def _cycle_rows(result) -> list[dict]:
-    from afcjax.sim import status as st
-
+def _cycle_rows(result, has_desired_speed: bool) -> list[dict]:
+    """One dict per completed cycle (keys ``_COLUMNS``, units ``_UNITS``); u_fd is None for a policy
+    without a desired speed (the fixed gait)."""
     n = int(result.cycles)
     rec = result.records
     rows = []
     for i in range(n):
         row = {"cycle": i + 1}
         row.update({name: float(np.asarray(getattr(rec, name))[i]) for name in _COLUMNS})
-        row["status"] = st.name(int(np.asarray(rec.status)[i]))
+        if not has_desired_speed:
+            row["u_fd"] = None
         rows.append(row)
     return rows
 

@@ -141,9 +141,16 @@ def plot_fig5(per_cycle, walks, path: str, span_cycle: int, color_by: str = "wid
     plt.close(fig)
 
 
+def _outcome(walk) -> str:
+    """'completed, n cycles' or 'STATUS in cycle m' (1-based, the fall_cycle column) for a legend."""
+    if walk.completed:
+        return f"completed, {walk.cycles} cycles"
+    return f"{walk.status} in cycle {int(walk.fall_cycle)}"
+
+
 def plot_success(walks, row: str, col: str, path: str, title: str = "") -> None:
     """Grid of walks (rows: ``row`` values, columns: ``col`` values): green = completed, red = fell,
-    annotated with the status and the cycles completed."""
+    annotated with the status and the 1-based cycle it fell in (``@n``, the ``fall_cycle`` column)."""
     plt = _pyplot()
     rows = list(dict.fromkeys(walks[row]))
     cols = sorted(walks[col].unique())
@@ -153,8 +160,8 @@ def plot_success(walks, row: str, col: str, path: str, title: str = "") -> None:
         for j, c in enumerate(cols):
             w = walks[(walks[row] == r) & (walks[col] == c)].iloc[0]
             grid[i, j] = 1.0 if w.completed else 0.0
-            text = "walks" if w.completed else w.status.replace("_", "\n")
-            ax.text(j, i, f"{text}\n{w.cycles}", ha="center", va="center", fontsize=7)
+            text = "walks" if w.completed else w.status.replace("_", "\n") + f"\n@{int(w.fall_cycle)}"
+            ax.text(j, i, text, ha="center", va="center", fontsize=7)
     ax.imshow(grid, cmap="RdYlGn", vmin=-0.3, vmax=1.3, aspect="auto")
     ax.set_xticks(range(len(cols)), [f"{c:.2f}" if isinstance(c, float) else str(c) for c in cols])
     ax.set_yticks(range(len(rows)), rows)
@@ -182,7 +189,7 @@ def plot_fig6(per_cycle, walks, pothole_steps, path: str) -> None:
             for controller, (color, style) in styles.items():
                 line = per_cycle[(per_cycle.tables == tables) & (per_cycle.controller == controller)]
                 walk = walks[(walks.tables == tables) & (walks.controller == controller)].iloc[0]
-                name = f"{controller} controller: {walk.status}, {walk.cycles} cycles"
+                name = f"{controller} controller: {_outcome(walk)}"
                 ax.plot(line.cycle, line[field], style, ms=3, lw=1.1, color=color, label=name)
                 if not walk.completed and len(line):
                     ax.plot(line.cycle.iloc[-1], line[field].iloc[-1], "x", color="red", ms=9, mew=2)
@@ -214,7 +221,7 @@ def plot_experiment(per_cycle, walks, path: str, span_cycle: int, title: str = "
             walk = walks[walks.run == run].iloc[0]
             color = f"C{k}"
             ax.plot(sub.cycle, sub[field], "-", color=color, lw=1.2,
-                    label=f"{run} ({walk.status}, {walk.cycles} cycles)" if field == "u_f" else None)
+                    label=f"{run} ({_outcome(walk)})" if field == "u_f" else None)
             board = sub.material == "poplar board"
             ax.plot(sub.cycle[board], sub[field][board], "o", color=color, ms=4)
             ax.plot(sub.cycle[~board], sub[field][~board], "o", mfc="white", color=color, ms=4)

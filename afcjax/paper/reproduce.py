@@ -93,6 +93,11 @@ def run_cases(cases: list[tuple[dict, WalkParams]], policy, cycles: int, traject
     return pd.DataFrame(walks), pd.DataFrame(rows), result
 
 
+def _fall(walk) -> str:
+    """A walk's fall cycle for a table: the 1-based cycle it fell in, '-' when it completed."""
+    return "-" if walk.completed else str(int(walk.fall_cycle))
+
+
 def _save(out_dir: str, name: str, walks: pd.DataFrame, cycles: pd.DataFrame) -> None:
     for table, suffix in ((walks, "walks"), (cycles, "cycles")):
         atomic_write(os.path.join(out_dir, f"{name}_{suffix}.csv"), lambda tmp, t=table: t.to_csv(tmp, index=False))
@@ -166,12 +171,17 @@ def reproduce_fig5(out_dir: str, widths: Sequence[float] = FIG5_WIDTHS, cycles: 
     _save(out_dir, "fig5", walks, per_cycle)
     plotting.plot_fig5(per_cycle, walks, os.path.join(out_dir, "fig5_velocity.png"), span_cycle=scenario.FIG5_STEP)
     plotting.plot_success(walks, "variant", "width", os.path.join(out_dir, "fig5_success.png"),
-                          title="Fig. 5: walks completed (cell: status, cycles)")
+                          title=f"Fig. 5, preset {preset!r}: k = {scenario.FIG5_STIFFNESS:.3g} N/m, "
+                          f"c = {scenario.FIG5_DAMPING:.3g} N*s/m, u_fd = {float(np.asarray(afc.desired_speed)):.2f} m/s, "
+                          f"span step {scenario.FIG5_STEP}\n(cell: 'walks' = all {cycles} cycles, else the status "
+                          "@ the 1-based cycle it fell in)")
     lines = [f"# Fig. 5 reproduction ({cycles} cycles, {len(walks)} walks, {seconds:.0f} s)", "",
              f"k = {scenario.FIG5_STIFFNESS:.3g} N/m, c = {scenario.FIG5_DAMPING:.3g} N*s/m, pothole at span step "
              f"{scenario.FIG5_STEP}, AFC u_fd = {float(np.asarray(afc.desired_speed)):.2f} m/s, controller preset "
              f"{preset!r} (docs/potholes.md section 2). "
-             "Figures: fig5_velocity.png, fig5_success.png. Data: fig5_walks.csv, fig5_cycles.csv.", "",
+             "Figures: fig5_velocity.png, fig5_success.png. Data: fig5_walks.csv, fig5_cycles.csv. "
+             "Cells: `walks` = all cycles walked, else the status @ the 1-based cycle the walk fell in "
+             "(fall_cycle = completed cycles + 1; README \"Reading the outputs\").", "",
              "| variant | " + " | ".join(f"{w:.2f}" for w in sorted(walks.width.unique())) + " |",
              "|---|" + "---|" * walks.width.nunique()]
     for variant in VARIANTS:
@@ -219,10 +229,11 @@ def reproduce_fig6(out_dir: str, afc: AFCParams = POTHOLE_AFC, damping_unit: str
              "(u_fd = {:.2f} m/s) and both substrategies, preset {!r}; without: the fixed gait, which only takes the "
              "span steps that clear the potholes. Figure: fig6.png. Data: fig6_walks.csv, fig6_cycles.csv.".format(
                  float(np.asarray(afc.desired_speed)), preset), "",
-             "| tables | controller | status | cycles | min u_f (m/s) |", "|---|---|---|---|---|"]
+             "| tables | controller | status | cycles completed | fell in cycle (1-based) | min u_f (m/s) |",
+             "|---|---|---|---|---|---|"]
     for r in walks.itertuples():
         sub = per_cycle[(per_cycle.tables == r.tables) & (per_cycle.controller == r.controller)]
-        lines.append(f"| {r.tables} | {r.controller} | {r.status} | {r.cycles} | "
+        lines.append(f"| {r.tables} | {r.controller} | {r.status} | {r.cycles} | {_fall(r)} | "
                      f"{sub.u_f.min() if len(sub) else float('nan'):.3f} |")
     write_text(os.path.join(out_dir, "fig6.md"), "\n".join(lines) + "\n")
     return walks
@@ -258,8 +269,10 @@ def reproduce_kappa(out_dir: str, kappa: float = KAPPA, cycles: int = KAPPA_CYCL
                        os.path.join(out_dir, "kappa.png"), span_cycle=KAPPA_STEP, color_by="variant")
     lines = [f"# kappa = {kappa} on the Table 2 materials ({cycles} cycles, preset {preset!r})", "",
              f"Pothole of width {walks.width.iloc[0]:.3f} m at span step {KAPPA_STEP} (span (1 + kappa) L_Sd with "
-             "1 cm margins). Figure: kappa.png.", "", "| material | variant | status | cycles |", "|---|---|---|---|"]
-    lines += [f"| {r.material} | {r.variant} | {r.status} | {r.cycles} |" for r in walks.itertuples()]
+             "1 cm margins). Figure: kappa.png.", "",
+             "| material | variant | status | cycles completed | fell in cycle (1-based) |",
+             "|---|---|---|---|---|"]
+    lines += [f"| {r.material} | {r.variant} | {r.status} | {r.cycles} | {_fall(r)} |" for r in walks.itertuples()]
     write_text(os.path.join(out_dir, "kappa.md"), "\n".join(lines) + "\n")
     return walks
 
@@ -327,10 +340,11 @@ def reproduce_experiment(out_dir: str, kappa: float = KAPPA, cycles: int = EXPER
              f"Pothole of width {walks.width.iloc[0]:.3f} m at span step {KAPPA_STEP}; poplar board "
              f"{KAPPA_GROUNDS['poplar board']} and PVC {KAPPA_GROUNDS['PVC']} (k N/m, c N*s/m). v_sc: the lowest "
              "horizontal CoM speed of the cycle. Figure: experiment.png (u_fc, v_sc, x_i and x_f, L_S per cycle).", "",
-             "| run | status | cycles | min v_sc (m/s) | u_fc range (m/s) |", "|---|---|---|---|---|"]
+             "| run | status | cycles completed | fell in cycle (1-based) | min v_sc (m/s) | u_fc range (m/s) |",
+             "|---|---|---|---|---|---|"]
     for r in walks.itertuples():
         sub = per_cycle[per_cycle.run == r.run]
-        lines.append(f"| {r.run} | {r.status} | {r.cycles} | {sub.v_sc.min():.3f} | "
+        lines.append(f"| {r.run} | {r.status} | {r.cycles} | {_fall(r)} | {sub.v_sc.min():.3f} | "
                      f"{sub.u_f.min():.3f}-{sub.u_f.max():.3f} |")
     write_text(os.path.join(out_dir, "experiment.md"), "\n".join(lines) + "\n")
     return walks

@@ -47,3 +47,11 @@ def message(code: int) -> str:
 def name(code: int) -> str:
     """Human-readable name of a status code."""
     return NAMES.get(int(code), f"unknown({int(code)})")
+
+
+def help_text() -> str:
+    """How a walk ends, for ``--help``: every final status with its meaning, and the cycle convention."""
+    lines = ["cycles are counted from 1; a walk that falls in cycle n (fall_cycle) has completed n - 1 cycles",
+             "", "statuses:"]
+    lines += [f"  {NAMES[code]:<16} {MESSAGES[code]}" for code in NAMES if code != RUNNING]
+    return "\n".join(lines)

@@ -5,9 +5,11 @@ turns them into exit code 2.
 """
 from __future__ import annotations
 
+import argparse
 import os
 import sys
 
+from afcjax.sim import status
 from afcjax.validation import ParameterError, check_writable
 
 
@@ -18,6 +20,8 @@ def add_parsers(sub) -> None:
         help="run a TOML sweep spec (grids, Monte Carlo) into a Parquet dataset",
         description="Run every walk of a sweep spec (sweeps/*.toml, docs/sweeps.md) in fixed-size jitted "
         "chunks and write one Parquet row per walk under OUT/results plus OUT/manifest.json.",
+        epilog=status.help_text(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("spec", metavar="SPEC.toml", nargs="?", help="sweep spec file")
     p.add_argument("--out", metavar="DIR", help="output folder (manifest.json, results/); required with SPEC")
