@@ -192,6 +192,7 @@ def _cmd_walk(args) -> int:
 
     from afcjax.physics.config import SimConfig, float64
     from afcjax.physics.params import GaitParams, RobotParams
+    from afcjax.io.progress import ChunkProgress
     from afcjax.sim.batch import simulate
     from afcjax.sim.types import WalkParams
 
@@ -214,7 +215,8 @@ def _cmd_walk(args) -> int:
         )
         params = WalkParams(RobotParams(), terrain, gait, policy_params).validate()
         every = max(1, int(round(0.01 / args.dt))) if args.plot else 0
-        result = simulate(params, policy, cfg=cfg, max_cycles=args.cycles, max_time=max_time, trajectory_every=every)
+        result = simulate(params, policy, cfg=cfg, max_cycles=args.cycles, max_time=max_time, trajectory_every=every,
+                          progress=ChunkProgress("chunks of the walk"))
         rows = _cycle_rows(result, has_desired_speed=args.controller != "fixed")
         code = int(result.status)
         summary = {

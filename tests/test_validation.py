@@ -1,5 +1,6 @@
 """Bad input is rejected at the boundary with the field and its valid range; the CLI exits 2."""
 import json
+import os
 import subprocess
 import sys
 
@@ -99,7 +100,10 @@ def test_cli_walk_json_and_plot(tmp_path):
     )
     data = json.loads(proc.stdout)
     assert data["summary"]["status"] == "completed" and len(data["cycles"]) == 3
-    assert {"u_f", "x_f", "step_length", "status"} <= set(data["cycles"][0])
+    assert data["summary"]["fall_cycle"] is None and data["summary"]["message"] == afcjax.status.message(1)
+    assert {"u_f", "x_f", "step_length"} <= set(data["cycles"][0]) and "status" not in data["cycles"][0]
+    assert set(data["units"]) == set(data["cycles"][0]) and data["units"]["u_f"] == "m/s"
+    assert data["cycles"][0]["u_fd"] is None  # the fixed gait has no desired speed
     assert plot.stat().st_size > 10_000
     assert [p.name for p in tmp_path.iterdir()] == ["walk.png"]  # no temporary files left
 
@@ -164,3 +168,12 @@ def test_simulate_throw_raises_with_the_status_message(nominal_params):
     with pytest.raises(afcjax.WalkFailure, match="foot_in_pothole in cycle .*fell into a pothole"):
         afcjax.simulate(params, max_cycles=4, throw=True)
     assert all(afcjax.status.message(code) for code in afcjax.status.NAMES)
+
+
+def test_readme_and_help_give_every_status_its_one_meaning():
+    """Issue 17: the README's status table and ``--help`` say what each status means, from one source."""
+    readme = open(os.path.join(os.path.dirname(__file__), "..", "README.md")).read()
+    for code, name in afcjax.status.NAMES.items():
+        if code != afcjax.status.RUNNING:
+            assert f"| `{name}` | {afcjax.status.MESSAGES[code]} |" in readme
+            assert afcjax.status.MESSAGES[code] in afcjax.status.help_text()

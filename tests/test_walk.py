@@ -114,3 +114,14 @@ def test_actuator_work_and_cost_of_transport_on_the_nominal_walk(nominal_params)
     robot = nominal_params.robot
     cot = work / (float(robot.total_mass) * float(robot.gravity) * distance)
     assert 0.3 < cot < 1.5, cot
+
+
+def test_progress_callback_reports_every_chunk_and_changes_nothing(nominal_params):
+    """Issue 17: ``simulate(..., progress=f)`` calls f(done, total) on the host once per chunk of steps
+    (a whole batch at once), and the walk is the same as without it."""
+    calls = []
+    batch = afcjax.broadcast(nominal_params, 2)
+    plain = afcjax.simulate_batch(batch, max_cycles=3, max_time=1.5)
+    watched = afcjax.simulate_batch(batch, max_cycles=3, max_time=1.5, progress=lambda d, t: calls.append((d, t)))
+    assert sorted(calls) == [(i + 1, 60) for i in range(60)]  # 1.5 s / 1e-4 s / 250 steps per chunk
+    np.testing.assert_array_equal(np.asarray(plain.records.u_f), np.asarray(watched.records.u_f))

@@ -58,3 +58,21 @@ class Progress:
         )
         self.stream.write(("\r" + line) if self._tty else line + "\n")
         self.stream.flush()
+
+
+class ChunkProgress:
+    """A ``progress`` callback for ``simulate`` / ``simulate_batch``: a ``Progress`` bar over the walk
+    loop's chunks of steps (walks that have ended skip theirs quickly), redrawn at most ``updates`` times."""
+
+    def __init__(self, label: str = "chunks of steps", stream: TextIO = sys.stderr, updates: int = 10):
+        self.label, self.stream, self.updates, self.bar = label, stream, updates, None
+        stream.write(f"{label}: compiling (the first call of a new shape or setting), then simulating\n")
+        stream.flush()
+
+    def __call__(self, done: int, total: int) -> None:
+        if self.bar is None:
+            self.bar = Progress(total, label=self.label, stream=self.stream)
+        if done * self.updates // total > self.bar.done * self.updates // total or done >= total:
+            self.bar.update(done - self.bar.done)
+        if done >= total:
+            self.bar.close()

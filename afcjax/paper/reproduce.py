@@ -44,6 +44,7 @@ import pandas as pd
 from afcjax.control.afc import AFCParams
 from afcjax.control.strategy import VARIANTS, PotholeStrategy, pothole_gait, preset_params
 from afcjax.io.files import atomic_write, write_text
+from afcjax.io.progress import ChunkProgress
 from afcjax.paper import scenario
 from afcjax.physics.params import RobotParams
 from afcjax.sim import status as st
@@ -78,7 +79,7 @@ def run_cases(cases: list[tuple[dict, WalkParams]], policy, cycles: int, traject
     the leading columns of both tables."""
     labels = [label for label, _ in cases]
     result = simulate_batch(stack([p for _, p in cases]), policy, max_cycles=cycles, max_time=0.6 * cycles + 2.0,
-                            trajectory_every=trajectory_every)
+                            trajectory_every=trajectory_every, progress=ChunkProgress(f"chunks ({len(cases)} walks)"))
     walks, rows = [], []
     rec = {name: np.asarray(getattr(result.records, name)) for name in CycleRecord._fields}
     for j, label in enumerate(labels):

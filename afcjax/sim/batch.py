@@ -8,7 +8,7 @@ with the same shapes reuses the compiled program.
 from __future__ import annotations
 
 import functools
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import jax
 import jax.numpy as jnp
@@ -19,7 +19,7 @@ from afcjax.physics.config import SimConfig
 from afcjax.sim import status as st
 from afcjax.sim.records import WalkResult
 from afcjax.sim.types import RunConfig, WalkParams
-from afcjax.sim.walk import walk
+from afcjax.sim.walk import reporting, walk
 
 
 def stack(trees: Sequence[Any]) -> Any:
@@ -69,14 +69,17 @@ def simulate(
     trajectory_every: int = 0,
     validate: bool = True,
     throw: bool = False,
+    progress: Callable[[int, int], None] | None = None,
 ) -> WalkResult:
     """Validate ``params`` and run one jitted walk (``afcjax.sim.walk.walk`` with a ``RunConfig``).
 
     ``throw``: raise ``WalkFailure`` with the status's message when the walk does not complete (like
-    Diffrax's ``throw``); by default the status is returned and nothing raises.
+    Diffrax's ``throw``); by default the status is returned and nothing raises. ``progress``: called on
+    the host as ``progress(chunks_done, n_chunks)`` while the walk runs (``afcjax.io.progress.ChunkProgress``
+    draws a bar); it compiles a program with the callback, once.
     """
-    run = RunConfig(policy, cfg, max_cycles, max_time, trajectory_every)
-    result = _walk_one(_validated(params, validate), run)
+    run = RunConfig(policy, cfg, max_cycles, max_time, trajectory_every, progress is not None)
+    result = _call(_walk_one, _validated(params, validate), run, progress)
     if throw:
         _raise_failures(result, batched=False)
     return result
@@ -92,19 +95,28 @@ def simulate_batch(
     trajectory_every: int = 0,
     validate: bool = True,
     throw: bool = False,
+    progress: Callable[[int, int], None] | None = None,
 ) -> WalkResult:
     """Run a batch of walks in one jitted, vmapped call.
 
     Every leaf of ``params`` carries a leading batch axis (``stack`` /
     ``broadcast``). A NaN or a fall in one walk is that walk's status; the
-    others are unaffected. ``throw``: raise ``WalkFailure`` naming the walks that did not complete.
+    others are unaffected. ``throw``: raise ``WalkFailure`` naming the walks that did not complete;
+    ``progress``: as in ``simulate``, called once per chunk of steps for the whole batch.
     """
     batch_size(params)
-    run = RunConfig(policy, cfg, max_cycles, max_time, trajectory_every)
-    result = _walk_many(_validated(params, validate), run)
+    run = RunConfig(policy, cfg, max_cycles, max_time, trajectory_every, progress is not None)
+    result = _call(_walk_many, _validated(params, validate), run, progress)
     if throw:
         _raise_failures(result, batched=True)
     return result
+
+
+def _call(jitted, params, run: RunConfig, progress):
+    if progress is None:
+        return jitted(params, run)
+    with reporting(progress):
+        return jax.block_until_ready(jitted(params, run))
 
 
 def _validated(params: WalkParams, validate: bool) -> WalkParams:

@@ -47,7 +47,9 @@ class RunConfig:
     policy: the high-level policy (``afcjax.control.policy.Policy``); sim: the integrator and contact
     settings; max_cycles: walking cycles to simulate (the record buffers are (max_cycles,));
     max_time: simulated time limit (s; a walk that reaches it first ends with TIMEOUT);
-    trajectory_every: sample (t, q, qd) every n steps (0 = no trajectory).
+    trajectory_every: sample (t, q, qd) every n steps (0 = no trajectory); report_progress: call the
+    progress listeners (``afcjax.sim.walk.reporting``) after every chunk of steps (a host callback; off
+    by default, so the default program has none).
     """
 
     policy: Policy = FixedGait()
@@ -55,6 +57,7 @@ class RunConfig:
     max_cycles: int = 30
     max_time: float = 20.0
     trajectory_every: int = 0
+    report_progress: bool = False
 
     def __post_init__(self):
         if not _is_count(self.max_cycles) or not 1 <= self.max_cycles <= MAX_CYCLES_LIMIT:

@@ -26,8 +26,9 @@ records, work). The static run settings are one ``RunConfig``.
 """
 from __future__ import annotations
 
+import contextlib
 import math
-from typing import Any, NamedTuple
+from typing import Any, Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -46,6 +47,23 @@ from afcjax.sim.types import RunConfig, WalkParams
 
 TOUCHDOWN_MIN_PHASE = 0.5
 Array = jax.Array
+_LISTENERS: list[Callable[[int, int], None]] = []
+
+
+@contextlib.contextmanager
+def reporting(listener: Callable[[int, int], None]):
+    """Within the block, walks run with ``RunConfig.report_progress`` call ``listener(chunks_done, n_chunks)``
+    on the host after each chunk of steps (once per chunk for a whole vmapped batch)."""
+    _LISTENERS.append(listener)
+    try:
+        yield
+    finally:
+        _LISTENERS.remove(listener)
+
+
+def _report(done, total) -> None:
+    for listener in list(_LISTENERS):
+        listener(int(done), int(total))
 
 
 class WalkCarry(NamedTuple):
@@ -360,6 +378,8 @@ def walk(params: WalkParams, run: RunConfig = RunConfig()) -> WalkResult:
         target = (index + 1) * chunk
         carry = jax.lax.cond(carry.status == st.RUNNING, jax.checkpoint(run_chunk), lambda c, _: c, carry, target)
         sample = (carry.step * dt, carry.q, carry.qd) if run.trajectory_every > 0 else None
+        if run.report_progress:
+            jax.debug.callback(_report, index + 1, n_chunks)
         return carry, sample
 
     init = init_carry(params, run)

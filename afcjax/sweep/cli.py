@@ -45,6 +45,8 @@ def add_parsers(sub) -> None:
         help="stability maps (heatmaps per cell) and a summary table from a sweep folder",
         description="Aggregate a sweep's rows over two axes (and an optional facet) into a heatmap PNG "
         "with annotated cells and a summary table (Markdown on stdout, CSV next to the PNG).",
+        epilog=_alias_help(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     m.add_argument("dir", metavar="DIR", help="sweep output folder")
     m.add_argument("--x", required=True, help="column on the x axis (a path, or an alias such as k, c, x_fc)")
@@ -58,6 +60,15 @@ def add_parsers(sub) -> None:
     m.add_argument("--table", default=None, metavar="FILE.csv|FILE.md",
                    help="summary table file (default: FILE.csv next to the PNG)")
     m.set_defaults(func=_cmd_map)
+
+
+def _alias_help() -> str:
+    """The short names --x / --y / --facet / --metric accept, for ``map --help``."""
+    from afcjax.sweep.maps import ALIASES
+
+    lines = ["axis aliases (the first of the columns that the sweep has):"]
+    lines += [f"  {alias:<10} {', '.join(columns)}" for alias, columns in ALIASES.items()]
+    return "\n".join(lines)
 
 
 def _cmd_sweep(args) -> int:
