@@ -1,6 +1,6 @@
 """Integration steps per second: afcjax's step and walking loop, and MuJoCo MJX, same batch and dt.
 
-    python benchmarks/throughput.py --batches single 1 64 1024 16384 [--mjx] [--steps 2000] [--json OUT.json]
+    python benchmarks/throughput.py --batches single 1 64 1024 16384 [--mjx] [--mujoco] [--steps 2000] [--json OUT.json]
 
 Three rates per batch size (instance-steps per second, compile excluded, best of ``--repeats``).
 A batch of N is ``jax.vmap`` over N instances (N = 1 included); ``single`` is one simulation without
@@ -11,13 +11,17 @@ loses ~2.7x at batch 1 to that (3.3e3 vs 8.9e3 steps/s on the 2-core CPU).
   implicit 3-pass contact solve, joint PD torques holding a posture on compliant ground), no walking
   logic;
 - ``walk``: the full walking loop (gait controller, events, records, status) of ``afcjax.sim.walk``;
-- ``mjx``: ``mujoco.mjx.step`` on the equivalent MJCF biped (``afcjax.mjx.bench``), if ``--mjx``.
+- ``mjx``: ``mujoco.mjx.step`` on the equivalent MJCF biped (``afcjax.mjx.bench``), if ``--mjx``;
+- ``mujoco``: plain MuJoCo (C, float64) with ``mujoco.rollout`` over ``--threads`` (default: every core),
+  one model per world, the posture hold as position servos in C, if ``--mujoco``: the engine a CPU user
+  would pick. The table's ratios are physics / mujoco and walk / mujoco of the same run.
 Results are printed as a table with the device and appended as JSON if ``--json`` is given.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import time
 
@@ -87,6 +91,13 @@ def mjx_rate(batch, n_steps: int, repeats: int, dt: float = 1e-4) -> float:
     return mjx_steps_per_second(_size(batch), n_steps, dt=dt, repeats=repeats, vmap=batch != SINGLE)
 
 
+def mujoco_rate(batch, n_steps: int, repeats: int, threads: int, dt: float = 1e-4) -> float:
+    from afcjax.mjx.bench import mujoco_steps_per_second
+
+    return mujoco_steps_per_second(_size(batch), n_steps, dt=dt, threads=1 if batch == SINGLE else threads,
+                                   repeats=repeats)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     batch = lambda v: v if v == SINGLE else int(v)
@@ -94,6 +105,8 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=2000, help="integration steps per timed call")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--mjx", action="store_true", help="also time MuJoCo MJX")
+    ap.add_argument("--mujoco", action="store_true", help="also time plain MuJoCo (C) with mujoco.rollout")
+    ap.add_argument("--threads", type=int, default=os.cpu_count(), help="mujoco.rollout threads (default: cores)")
     ap.add_argument("--skip-walk", action="store_true")
     ap.add_argument("--json", help="append results to this JSON-lines file")
     args = ap.parse_args()
@@ -106,15 +119,20 @@ def main() -> None:
         "steps": args.steps,
     }
     print(f"# {info}")
-    print(f"{'batch':>7} {'physics steps/s':>16} {'walk steps/s':>14} {'mjx steps/s':>13} {'physics/mjx':>12}")
+    print(f"{'batch':>7} {'physics steps/s':>16} {'walk steps/s':>14} {'mjx steps/s':>13} {'mujoco steps/s':>15} "
+          f"{'physics/mjx':>12} {'physics/mujoco':>15} {'walk/mujoco':>12}")
     rows = []
+    fmt = lambda v: f"{v:.3g}" if v else "-"
+    ratio = lambda a, b: f"{a / b:.3g}" if a and b else "-"
     for b in args.batches:
         row = {"batch": b, "physics": physics_rate(b, args.steps, args.repeats)}
         row["walk"] = None if args.skip_walk else walk_rate(b, args.steps, args.repeats)
         row["mjx"] = mjx_rate(b, args.steps, args.repeats) if args.mjx else None
-        ratio = row["physics"] / row["mjx"] if row["mjx"] else float("nan")
-        fmt = lambda v: f"{v:.3g}" if v else "-"
-        print(f"{str(b):>7} {fmt(row['physics']):>16} {fmt(row['walk']):>14} {fmt(row['mjx']):>13} {ratio:>12.3g}", flush=True)
+        row["mujoco"] = mujoco_rate(b, args.steps, args.repeats, args.threads) if args.mujoco else None
+        row["mujoco_threads"] = (1 if b == SINGLE else args.threads) if args.mujoco else None
+        print(f"{str(b):>7} {fmt(row['physics']):>16} {fmt(row['walk']):>14} {fmt(row['mjx']):>13} "
+              f"{fmt(row['mujoco']):>15} {ratio(row['physics'], row['mjx']):>12} "
+              f"{ratio(row['physics'], row['mujoco']):>15} {ratio(row['walk'], row['mujoco']):>12}", flush=True)
         rows.append(row)
     if args.json:
         with open(args.json, "a") as fh:

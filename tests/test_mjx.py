@@ -144,3 +144,11 @@ def test_bench_runs():
     from afcjax.mjx import mjx_steps_per_second
 
     assert mjx_steps_per_second(batch=2, n_steps=5) > 0
+
+
+def test_plain_mujoco_bench_runs_and_stands():
+    """The plain-MuJoCo (C, rollout) baseline of benchmarks/throughput.py: it runs on threads and the robot
+    stands for the whole rollout (it raises if a world falls or diverges)."""
+    from afcjax.mjx.bench import mujoco_steps_per_second
+
+    assert mujoco_steps_per_second(batch=3, n_steps=2000, threads=2) > 0

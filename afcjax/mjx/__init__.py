@@ -9,7 +9,7 @@ never does. Modules, one concern each:
 - ``drop``, ``replay``: drop tests (vmapped MJX sweep) and walking replay;
 - ``checks``: ``run_checks(quick)`` -> list of result rows;
 - ``report``: ``format_table(rows)``, ``format_json(rows)``;
-- ``bench``: ``mjx_steps_per_second(batch, n_steps, dt)``.
+- ``bench``: ``mjx_steps_per_second(batch, n_steps, dt)``, ``mujoco_steps_per_second`` (C, rollout).
 
 See docs/mjx-crosscheck.md.
 """
