@@ -98,14 +98,18 @@ def save_atomic(fig, path: str) -> None:
     atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
 
 
-def plot_fig5(per_cycle, walks, path: str, span_cycle: int, color_by: str = "width") -> None:
+def plot_fig5(per_cycle, walks, path: str, span_cycle: int, color_by: str = "width", settings: str = "") -> None:
     """One panel per ``variant``: u_f per cycle, a line per ``color_by`` value (Fig. 5 layout).
 
-    per_cycle / walks: tables of ``afcjax.paper.reproduce``. The span cycle (1-based: the cycle that
-    lands on footstep ``span_cycle``) is shaded; a walk that falls ends in a cross labelled with
-    its status. Dotted: the commanded u_fd.
+    per_cycle / walks: tables of ``afcjax.paper.reproduce``; settings: the run's settings for the title
+    (ground, u_fd, preset, ...). The span cycle (1-based: the cycle that lands on footstep ``span_cycle``)
+    is shaded; a walk that falls ends in a red cross at the cycle it fell in (``fall_cycle``, at its last
+    completed u_f), labelled with its status. Dotted: the commanded u_fd (the largest of the lines).
     """
     plt = _pyplot()
+    from matplotlib.lines import Line2D
+    from matplotlib.ticker import MaxNLocator
+
     variants = list(dict.fromkeys(walks.variant))
     ncols = 2 if len(variants) > 1 else 1
     nrows = (len(variants) + ncols - 1) // ncols
@@ -113,8 +117,9 @@ def plot_fig5(per_cycle, walks, path: str, span_cycle: int, color_by: str = "wid
     values = list(dict.fromkeys(walks[color_by])) if color_by != "variant" else [None]
     colors = plt.cm.viridis(np.linspace(0, 0.9, max(len(values), 1)))
     for ax, variant in zip(axes.flat, variants):
-        ax.axvspan(span_cycle - 0.5, span_cycle + 0.5, color="0.85", label="span cycle")
+        ax.axvspan(span_cycle - 0.5, span_cycle + 0.5, color="0.85", label=f"span cycle ({span_cycle})")
         sub = per_cycle[per_cycle.variant == variant]
+        labelled = []  # (cycle, u_f, status) already written in this panel: one label per cluster of crosses
         for value, col in zip(values, colors):
             line = sub if value is None else sub[sub[color_by] == value]
             if line.empty:
@@ -123,19 +128,28 @@ def plot_fig5(per_cycle, walks, path: str, span_cycle: int, color_by: str = "wid
             ax.plot(line.cycle, line.u_f, "o-", ms=3, lw=1.2, color=col, label=label)
             walk = walks[(walks.variant == variant) & ((walks[color_by] == value) if value is not None else True)].iloc[0]
             if not walk.completed:
-                ax.plot(line.cycle.iloc[-1], line.u_f.iloc[-1], "x", color="red", ms=9, mew=2)
+                x, y = int(walk.fall_cycle), line.u_f.iloc[-1]
+                ax.plot([line.cycle.iloc[-1], x], [y, y], ":", color=col, lw=1)
+                ax.plot(x, y, "x", color="red", ms=9, mew=2)
+                if not any(c == x and st_ == walk.status and abs(u - y) < 0.04 for c, u, st_ in labelled):
+                    ax.annotate(walk.status, (x, y), xytext=(4, -10), textcoords="offset points", fontsize=7, color="red")
+                    labelled.append((x, y, walk.status))
         if len(sub):
-            ax.plot(sub.groupby("cycle").u_fd.max(), "k:", lw=1, label="u_fd (largest)")
+            ax.plot(sub.groupby("cycle").u_fd.max(), "k:", lw=1, label="u_fd commanded")
         ok = walks[walks.variant == variant].completed
         ax.set_title(f"{variant}: {int(ok.sum())}/{len(ok)} walk to the end", fontsize=10)
         ax.grid(alpha=0.3)
-        ax.set_xlabel("cycle")
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.set_xlabel("cycle (1-based)")
         ax.set_ylabel("u_f (m/s)")
     for ax in list(axes.flat)[len(variants):]:
         ax.axis("off")
     handles, labels = axes.flat[0].get_legend_handles_labels()
+    handles.append(Line2D([], [], color="red", marker="x", ls="", mew=2))
+    labels.append("fell in this cycle\n(status beside it)")
     fig.legend(handles, labels, loc="center right", fontsize=8, title=color_by if color_by != "variant" else None)
-    fig.suptitle("CoM end-of-cycle velocity u_f per cycle (x: fall)", fontsize=11)
+    title = "CoM end-of-cycle velocity u_f per cycle"
+    fig.suptitle(title + (f"\n{settings}" if settings else ""), fontsize=11)
     fig.tight_layout(rect=(0, 0, 0.86, 0.97))
     save_atomic(fig, path)
     plt.close(fig)

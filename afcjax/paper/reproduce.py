@@ -170,7 +170,11 @@ def reproduce_fig5(out_dir: str, widths: Sequence[float] = FIG5_WIDTHS, cycles: 
     walks, per_cycle, _ = run_cases(fig5_cases(widths, afc, preset), PotholeStrategy(), cycles)
     seconds = time.time() - t0
     _save(out_dir, "fig5", walks, per_cycle)
-    plotting.plot_fig5(per_cycle, walks, os.path.join(out_dir, "fig5_velocity.png"), span_cycle=scenario.FIG5_STEP)
+    settings = (f"Fig. 5 ground k = {scenario.FIG5_STIFFNESS:.3g} N/m, c = {scenario.FIG5_DAMPING:.3g} N*s/m; one "
+                f"pothole, span step {scenario.FIG5_STEP}; AFC u_fd = {float(np.asarray(afc.desired_speed)):.2f} m/s; "
+                f"preset {preset!r}; {cycles} cycles")
+    plotting.plot_fig5(per_cycle, walks, os.path.join(out_dir, "fig5_velocity.png"), span_cycle=scenario.FIG5_STEP,
+                       settings=settings)
     plotting.plot_success(walks, "variant", "width", os.path.join(out_dir, "fig5_success.png"),
                           title=f"Fig. 5, preset {preset!r}: k = {scenario.FIG5_STIFFNESS:.3g} N/m, "
                           f"c = {scenario.FIG5_DAMPING:.3g} N*s/m, u_fd = {float(np.asarray(afc.desired_speed)):.2f} m/s, "
@@ -267,7 +271,10 @@ def reproduce_kappa(out_dir: str, kappa: float = KAPPA, cycles: int = KAPPA_CYCL
     _save(out_dir, "kappa", walks, per_cycle)
     plotting.plot_fig5(per_cycle.assign(variant=per_cycle.material + ", " + per_cycle.variant),
                        walks.assign(variant=walks.material + ", " + walks.variant),
-                       os.path.join(out_dir, "kappa.png"), span_cycle=KAPPA_STEP, color_by="variant")
+                       os.path.join(out_dir, "kappa.png"), span_cycle=KAPPA_STEP, color_by="variant",
+                       settings=f"kappa = {kappa}: pothole of {walks.width.iloc[0]:.3f} m at span step {KAPPA_STEP} on "
+                                f"the Table 2 materials; AFC u_fd = {float(np.asarray(afc.desired_speed)):.2f} m/s; "
+                                f"preset {preset!r}; {cycles} cycles")
     lines = [f"# kappa = {kappa} on the Table 2 materials ({cycles} cycles, preset {preset!r})", "",
              f"Pothole of width {walks.width.iloc[0]:.3f} m at span step {KAPPA_STEP} (span (1 + kappa) L_Sd with "
              "1 cm margins). Figure: kappa.png.", "",
