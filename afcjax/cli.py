@@ -238,8 +238,21 @@ def _cmd_walk(args) -> int:
         if args.plot:
             from afcjax.io.plotting import plot_walk
 
-            plot_walk(result, params, args.plot)
+            plot_walk(result, params, args.plot, title=_walk_title(args))
     return 0
+
+
+def _walk_title(args) -> str:
+    """The settings of an ``afcjax walk`` for its figure's title."""
+    flat = args.terrain == "flat"
+    ground = f"k = {args.stiffness:g} N/m, c = {args.damping:g} N*s/m" if flat else f"terrain {args.terrain}"
+    holes = ", ".join(f"{a:g} m @ step {b:g}" if kind == "step" else f"{b:g} m from x = {a:g} m"
+                      for kind, a, b in args.pothole)
+    ctrl = "fixed gait" if args.controller == "fixed" else f"AFC u_fd = {args.u_fd:g} m/s"
+    if args.strategy:
+        ctrl += f", strategy {args.strategy} ({args.preset})"
+    holes = f", pothole {holes}" if holes else ""
+    return f"{ground}{holes}; {ctrl}; L_S = {args.step_length:g} m, x_fc = {args.final_com_x:g} m; dt = {args.dt:g} s"
 
 
 _COLUMNS = ("t", "u_i", "v_i", "x_i", "y_i", "u_f", "v_f", "x_f", "y_f", "step_length", "x_fc", "u_fd", "lam")

@@ -37,6 +37,8 @@ def draw_terrain(ax, terrain: Terrain, x_min: float, x_max: float) -> None:
     for lo, hi in zip(np.asarray(terrain.pothole_start), np.asarray(terrain.pothole_end)):
         if hi > x_min and lo < x_max:
             ax.fill_between([lo, hi], -0.05, 0.0, color="0.15")
+            ax.annotate(f"pothole {hi - lo:.2f} m", ((lo + hi) / 2, -0.05), xytext=(0, -2), textcoords="offset points",
+                        ha="center", va="top", fontsize=7)
     starts = np.asarray(terrain.unit_start)
     if terrain.basis == "x":
         for s in starts[1:]:
@@ -44,50 +46,68 @@ def draw_terrain(ax, terrain: Terrain, x_min: float, x_max: float) -> None:
                 ax.axvline(s, color="0.7", lw=0.5, ls=":")
 
 
-def plot_walk(result, params, path: str, title: str = "") -> None:
-    """Write a two-panel PNG: u_i / u_f per cycle, and stick figures along the walk.
+def _span_cycles(terrain: Terrain, n: int) -> list[int]:
+    """1-based cycles that cross a pothole given with a span step (the cycle that lands on footstep P is P)."""
+    steps = np.asarray(terrain.pothole_step).ravel()
+    return sorted({int(p) for p in steps if 1 <= p <= n})
 
-    ``result`` is a single (unbatched) ``WalkResult`` with a trajectory.
-    The file is written atomically (temporary file, then rename).
+
+def plot_walk(result, params, path: str, title: str = "") -> None:
+    """Write a two-panel PNG: u_i / u_f per cycle (span cycles shaded), and stick figures along the walk
+    (colour = time, with a colour bar; potholes labelled with their width).
+
+    ``result`` is a single (unbatched) ``WalkResult`` with a trajectory; ``title``: the run's settings
+    (the outcome line is added below it). The file is written atomically (temporary file, then rename).
     """
     plt = _pyplot()
+    from matplotlib.ticker import MaxNLocator
+
     rec = result.records
     n = int(result.cycles)
-    fig, (ax_v, ax_s) = plt.subplots(2, 1, figsize=(10, 7), gridspec_kw={"height_ratios": [1, 1.3]})
+    fig, (ax_v, ax_s) = plt.subplots(2, 1, figsize=(11, 7.5), gridspec_kw={"height_ratios": [1, 1.2]})
     cycles = np.arange(1, n + 1)
+    for i, c in enumerate(_span_cycles(params.terrain, n)):
+        ax_v.axvspan(c - 0.5, c + 0.5, color="0.85", label="span cycle" if i == 0 else None)
     ax_v.plot(cycles, np.asarray(rec.u_f)[:n], "o-", label="u_f (end of cycle)")
     ax_v.plot(cycles, np.asarray(rec.u_i)[:n], "s--", ms=3, alpha=0.7, label="u_i (start of cycle)")
     if np.any(np.asarray(rec.u_fd)[:n] != 0):
-        ax_v.plot(cycles, np.asarray(rec.u_fd)[:n], "k:", label="u_fd (desired)")
-    ax_v.set_xlabel("cycle")
+        ax_v.plot(cycles, np.asarray(rec.u_fd)[:n], "k:", label="u_fd (commanded)")
+    ax_v.set_xlabel("cycle (1-based)")
+    ax_v.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax_v.set_ylabel("CoM horizontal velocity (m/s)")
     ax_v.grid(alpha=0.3)
     ax_v.legend(loc="best", fontsize=8)
-    ax_v.set_title(title or f"walk: {st.name(int(result.status))} after {n} cycles, t = {float(result.time):.2f} s")
+    code = int(result.status)
+    outcome = (f"{st.name(code)}: {n} cycles, t = {float(result.time):.2f} s" if code == st.COMPLETED else
+               f"{st.name(code)} in cycle {n + 1} ({st.message(code)}), t = {float(result.time):.2f} s")
+    ax_v.set_title((title + "\n" if title else "") + outcome, fontsize=10)
 
     t, q, _ = (np.asarray(a) for a in result.trajectory)
     alive = t <= float(result.time) + 1e-9
-    q = q[alive]
+    q, t = q[alive], t[alive]
     robot = params.robot
     every = max(1, len(q) // 40)
-    frames = q[::every]
+    frames, times = q[::every], t[::every]
     x_all = np.concatenate([stick_points(robot, f)[:, 0] for f in frames])
     x_min, x_max = float(x_all.min()) - 0.1, float(x_all.max()) + 0.1
     draw_terrain(ax_s, params.terrain, x_min, x_max)
-    colors = plt.cm.viridis(np.linspace(0, 1, len(frames)))
-    for f, col in zip(frames, colors):
+    cmap, norm = plt.cm.viridis, plt.Normalize(float(times.min()), float(times.max()))
+    for f, time_s in zip(frames, times):
         pts = stick_points(robot, f)
-        ax_s.plot(pts[:3, 0], pts[:3, 1], color=col, lw=1.2)
-        ax_s.plot(pts[2:, 0], pts[2:, 1], color=col, lw=1.2, ls="--")
+        ax_s.plot(pts[:3, 0], pts[:3, 1], color=cmap(norm(time_s)), lw=1.2)
+        ax_s.plot(pts[2:, 0], pts[2:, 1], color=cmap(norm(time_s)), lw=1.2, ls="--")
     com = np.stack([np.asarray(kin.com_position(robot, f)) for f in q[:: max(1, every // 4)]])
     ax_s.plot(com[:, 0], com[:, 1], "r-", lw=0.8, label="CoM path")
     ax_s.set_aspect("equal")
     ax_s.set_xlim(x_min, x_max)
-    ax_s.set_ylim(-0.06, 0.7)
+    ax_s.set_ylim(-0.09, 0.7)
     ax_s.set_xlabel("x (m)")
     ax_s.set_ylabel("y (m)")
     ax_s.legend(loc="upper right", fontsize=8)
-    ax_s.set_title("stick figures (leg A solid, leg B dashed; colour = time)", fontsize=9)
+    ax_s.set_title("stick figures (leg A solid, leg B dashed), every "
+                   f"{float(times[1] - times[0]) if len(times) > 1 else 0:.2f} s", fontsize=9)
+    bar = fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=cmap), ax=ax_s, fraction=0.025, pad=0.01)
+    bar.set_label("time (s)")
     fig.tight_layout()
     save_atomic(fig, path)
     plt.close(fig)
