@@ -15,7 +15,7 @@ M = 0.01  # default margin
 
 
 def test_presets_have_the_table_unit_starts_and_pothole_positions():
-    assert sc.list_presets() == ("table5-6-7", "table5-8-9")
+    assert {"table5-6-7", "table5-8-9"} <= set(sc.list_presets())  # the paper's pairings (and the cross ones)
     s = sc.preset("table5-6-7")
     t = s.terrain.validate()
     starts = [1, 2, 5, 8, 9, 11, 14, 17, 19, 20, 24, 33, 41, 45, 51]
@@ -43,7 +43,7 @@ def test_preset_options_reach_the_terrain():
     assert 24 not in np.asarray(dropped.unit_start).tolist()  # Table 6 row 6 dropped; row 10 goes on
     assert float(dropped.unit_damping[-1]) == pytest.approx(4.543e5)
     with pytest.raises(afcjax.ParameterError, match="preset must be one of"):
-        sc.preset("table5-6-9")
+        sc.preset("table5-7-9")  # Table 7 is a pothole table, not a damping one
 
 
 def test_scenarios_of_every_kind_stack():
@@ -198,3 +198,17 @@ def test_walk_into_an_unhandled_pothole_falls_in_or_completes():
                         max_cycles=6, max_time=4.0)
     assert int(r.status) in (st.FOOT_IN_POTHOLE, st.COMPLETED), st.name(r.status)
     assert np.all(np.isfinite(np.asarray(r.q))) and np.all(np.isfinite(np.asarray(r.records.u_f)))
+
+
+def test_every_tables_5_to_9_combination_is_a_preset():
+    """Issue 17: the cross pairings of the printed tables (Table 5's stiffness with Table 6 or 8's damping and
+    Table 7 or 9's potholes) are presets too; each takes its potholes from its own pothole table."""
+    from afcjax.paper import tables
+
+    assert set(sc.list_presets()) == {"table5-6-7", "table5-8-9", "table5-6-9", "table5-8-7"}
+    for name in sc.list_presets():
+        pothole_table = int(name[-1])
+        scen = sc.preset(name)
+        printed = tables.interpret(pothole_table)["step"].to_numpy()
+        steps = np.asarray(scen.terrain.pothole_step)
+        assert sorted(steps[steps < sc.NO_POTHOLE].tolist()) == sorted(printed.tolist())

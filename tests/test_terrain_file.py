@@ -197,7 +197,7 @@ def test_shipped_example_spec_plans_the_preset_walks():
 @pytest.mark.parametrize(
     "argv, match",
     [
-        (["--terrain", "no-such-file.toml"], r"--terrain must be flat, a preset \(table5-6-7, table5-8-9\) or a terrain "
+        (["--terrain", "no-such-file.toml"], r"--terrain must be flat, a preset \(table5-6-7, table5-6-9, table5-8-7, table5-8-9\) or a terrain "
                                              r"file .*not a preset, and no such file exists"),
         (["--terrain", "table9"], r"no such file exists"),
         (["--terrain", "{file}", "--pothole", "0.2@6"], r"--pothole cannot be added to --terrain .* \(the file lists"),

@@ -22,7 +22,8 @@ class Progress:
     construction counts items finished earlier, e.g. by a resumed run).
     """
 
-    def __init__(self, total: int, done: int = 0, label: str = "walks", stream: TextIO = sys.stderr, width: int = 30):
+    def __init__(self, total: int, done: int = 0, label: str = "walks", stream: TextIO | None = None, width: int = 30):
+        stream = sys.stderr if stream is None else stream  # resolved now: sys.stderr may have been replaced
         self.total, self.done, self.label, self.stream, self.width = total, done, label, stream, width
         self._start_done = done
         self._t0 = time.perf_counter()
@@ -64,7 +65,8 @@ class ChunkProgress:
     """A ``progress`` callback for ``simulate`` / ``simulate_batch``: a ``Progress`` bar over the walk
     loop's chunks of steps (walks that have ended skip theirs quickly), redrawn at most ``updates`` times."""
 
-    def __init__(self, label: str = "chunks of steps", stream: TextIO = sys.stderr, updates: int = 10):
+    def __init__(self, label: str = "chunks of steps", stream: TextIO | None = None, updates: int = 10):
+        stream = sys.stderr if stream is None else stream  # resolved now: sys.stderr may have been replaced
         self.label, self.stream, self.updates, self.bar = label, stream, updates, None
         stream.write(f"{label}: compiling (the first call of a new shape or setting), then simulating\n")
         stream.flush()

@@ -47,7 +47,9 @@ REACH_FRACTION = 0.98  # of the straight leg: the bound afcjax.physics.params.ch
 FIG5_STIFFNESS = 48e4  # N/m, section 4.2.1
 FIG5_DAMPING = 100.0  # N*s/m, section 4.2.1 ("0.01 x 10^4")
 FIG5_STEP = 6  # span step of the Fig. 5 pothole (our choice: five nominal steps first)
-PRESETS = {f"table{k}-{c}-{p}": (k, c, p) for k, c, p in tables.PAIRINGS.values()}  # name: (k, c, pothole) tables
+# name: (stiffness, damping, pothole) tables. The paper pairs them as Fig. 6 does (tables.PAIRINGS: 5-6-7 and
+# 5-8-9); the two cross pairings (5-6-9, 5-8-7) are further grounds from the same printed data.
+PRESETS = {f"table{k}-{c}-{p}": (k, c, p) for k in (5,) for c in (6, 8) for p in tables.POTHOLE_TABLES}
 
 
 def anchor_for(step_length_control) -> str:
@@ -250,7 +252,8 @@ def fig5(width: float, *, step: int = FIG5_STEP, **kwargs: Any) -> Scenario:
 
 
 def list_presets() -> tuple[str, ...]:
-    """Names accepted by ``preset``: "table5-6-7" and "table5-8-9" (``tables.PAIRINGS``)."""
+    """Names accepted by ``preset``: "table5-6-7" and "table5-8-9" (the paper's Fig. 6 pairings,
+    ``tables.PAIRINGS``) and the cross pairings "table5-6-9" and "table5-8-7"."""
     return tuple(PRESETS)
 
 

@@ -121,7 +121,8 @@ def fig5_terrain(
 def preset_terrain(
     name: str, damping_unit: str = "printed", anchor: str = "landing", order: str = "sort", margin: float = 0.01
 ) -> Terrain:
-    """A Fig. 6 ground (``scenario.preset``: "table5-6-7" or "table5-8-9"), potholes placed by ``anchor``."""
+    """A Tables 5-9 ground (``scenario.preset``: "table5-6-7", "table5-8-9" or a cross pairing), potholes
+    placed by ``anchor``."""
     return scenario.preset(name, damping_unit=damping_unit, order=order, placement=_placement(anchor, margin)).terrain
 
 
