@@ -79,10 +79,7 @@ def simulate(
     draws a bar); it compiles a program with the callback, once.
     """
     run = RunConfig(policy, cfg, max_cycles, max_time, trajectory_every, progress is not None)
-    result = _call(_walk_one, _validated(params, validate), run, progress)
-    if throw:
-        _raise_failures(result, batched=False)
-    return result
+    return _run(_walk_one, params, run, validate, throw, progress)
 
 
 def simulate_batch(
@@ -106,23 +103,21 @@ def simulate_batch(
     """
     batch_size(params)
     run = RunConfig(policy, cfg, max_cycles, max_time, trajectory_every, progress is not None)
-    result = _call(_walk_many, _validated(params, validate), run, progress)
-    if throw:
-        _raise_failures(result, batched=True)
-    return result
+    return _run(_walk_many, params, run, validate, throw, progress)
 
 
-def _call(jitted, params, run: RunConfig, progress):
-    if progress is None:
-        return jitted(params, run)
-    with reporting(progress):
-        return jax.block_until_ready(jitted(params, run))
-
-
-def _validated(params: WalkParams, validate: bool) -> WalkParams:
+def _run(jitted, params: WalkParams, run: RunConfig, validate: bool, throw: bool, progress) -> WalkResult:
+    """Validate, run ``jitted`` (``_walk_one`` / ``_walk_many``) under the progress listener, raise on failure."""
     if validate:
         params.validate()
-    return params
+    if progress is None:
+        result = jitted(params, run)
+    else:
+        with reporting(progress):
+            result = jax.block_until_ready(jitted(params, run))
+    if throw:
+        _raise_failures(result, batched=jitted is _walk_many)
+    return result
 
 
 def _raise_failures(result: WalkResult, batched: bool) -> None:

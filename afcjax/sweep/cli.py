@@ -64,7 +64,7 @@ def add_parsers(sub) -> None:
 
 def _alias_help() -> str:
     """The short names --x / --y / --facet / --metric accept, for ``map --help``."""
-    from afcjax.sweep.maps import ALIASES
+    from afcjax.sweep.map_aliases import ALIASES
 
     lines = ["axis aliases (the first of the columns that the sweep has):"]
     lines += [f"  {alias:<10} {', '.join(columns)}" for alias, columns in ALIASES.items()]

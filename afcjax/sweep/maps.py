@@ -22,20 +22,10 @@ from afcjax.io.plotting import _pyplot, save_atomic
 from afcjax.sweep import store
 from afcjax.sweep.spec import RANDOM_KINDS, value_scale
 from afcjax.sweep.stats import wilson_interval
+from afcjax.sweep.map_aliases import ALIASES
 from afcjax.validation import ParameterError
 
 MAX_DISCRETE = 12
-# Short names accepted for --x / --y / --facet / --metric: the first of the columns that exists.
-ALIASES = {
-    "k": ("terrain.stiffness", "terrain.args.stiffness"),
-    "c": ("terrain.damping", "terrain.args.damping"),
-    "x_fc": ("gait.final_com_x",),
-    "L_S": ("gait.step_length",),
-    "u_fd": ("policy.desired_speed", "policy.afc.desired_speed"),
-    "width": ("terrain.args.width",),
-    "strategy": ("strategy", "controller"),
-    "controller": ("controller",),
-}
 
 
 @dataclasses.dataclass(frozen=True)
