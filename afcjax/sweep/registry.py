@@ -20,7 +20,7 @@ Registered here:
   flat ground, ``scenario.fig5``), ``preset`` (the Fig. 6 table sets,
   ``scenario.preset``), ``file`` (a terrain file, ``terrain_file.load_scenario``;
   a relative ``path`` is read from the spec file's folder, ``PATH_ARGS``) and
-  ``random`` (``terrain_gen.random_scenario``); the scenario builders take the
+  ``random`` (``afcjax.paper.generator.random_scenario``); the scenario builders take the
   pothole placement ``anchor`` and ``margin`` (m);
 - controllers ``fixed`` (``FixedGait``), ``afc`` (``AFC``) and ``strategy``
   (``PotholeStrategy``: options ``base`` = "afc" | "fixed" and ``mode`` of its
@@ -134,7 +134,7 @@ def file_terrain(path: str, anchor: str = "landing", margin: float = 0.01) -> Te
 
 
 def random_terrain(seed: int, anchor: str = "landing", margin: float = 0.01, **dist: Any) -> Terrain:
-    """A seeded random ground (``terrain_gen.random_scenario``); ``dist`` overrides fields of
+    """A seeded random ground (``afcjax.paper.generator.random_scenario``); ``dist`` overrides fields of
     ``TerrainDistribution`` (ranges as [lo, hi] lists: ``stiffness`` in N/m, ``width`` in m ...)."""
     fields = {f.name for f in dataclasses.fields(terrain_gen.TerrainDistribution)}
     unknown = sorted(set(dist) - fields)

@@ -162,7 +162,7 @@ def spec_hash(data: dict) -> str:
 
 def parse(data: dict, folder: str | None = None) -> Spec:
     """Check a spec's keys and types and expand its axes (walk parameters are checked by ``WalkBuilder``).
-    ``folder``: where relative file arguments of builders (``sweep_registry.PATH_ARGS``) resolve; None:
+    ``folder``: where relative file arguments of builders (``afcjax.sweep.registry.PATH_ARGS``) resolve; None:
     the current directory."""
     for key in data:
         if key not in _SECTIONS:
