@@ -1,40 +1,56 @@
-"""Whole walks are differentiable: jax.grad against central finite differences (float64).
+"""Whole walks are C^1 in their parameters, and ``jax.grad`` of them is right (issue 15's first done-when).
 
-Objective: mean end-of-cycle CoM velocity u_f over four cycles, so the
-gradient runs through four touchdown events (interpolated event times, legs
-swapped at the event). Smooth contact model (``SimConfig(contact_model="smooth")``).
-The discretised walk has strong curvature in x_f on the 1e-6 m scale (with the
-swing feed-forward of afcjax.control.gait, a central difference of step 1e-6 m gives -6.9
-where the derivative is 22.5, one of 1e-7 m differs by 0.5 %), so the x_f step is
-1e-7 of the parameter (1e-8 m) and the log k step 1e-6 (float64 resolves both).
+Objective: mean end-of-cycle CoM velocity u_f over ten cycles of the fixed
+gait on the Fig. 5 ground (k = 48e4 N/m, c = 100 N*s/m), smooth contact
+model, float64, so the gradient runs through ten touchdown events. Events are
+located on a C^1 dense output and the walk restarts there
+(``afcjax.sim.events``); with the old linear interpolation and a redone step
+the same sweep had local slopes 12 % (x_fc) and 15 % (log k) off the mean
+slope, and the gradient was 7.7 % off the central difference in x_fc
+(docs/model.md section 8).
 """
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 import afcjax
 
-CFG = afcjax.SimConfig(contact_model="smooth")
+RUN = afcjax.RunConfig(sim=afcjax.SimConfig(contact_model="smooth"), max_cycles=10, max_time=4.0)
+X_FC, K = 0.10, 48e4
 
 
 def _objective(final_com_x, log_stiffness):
-    base = afcjax.WalkParams(afcjax.RobotParams(), afcjax.flat_ground(48e4, 100.0), afcjax.GaitParams())
+    base = afcjax.WalkParams(afcjax.RobotParams(), afcjax.flat_ground(K, 100.0), afcjax.GaitParams())
     params = base.replace(
         gait=base.gait.replace(final_com_x=final_com_x),
         terrain=base.terrain.replace(unit_stiffness=jnp.exp(log_stiffness)[None]),
     )
-    result = afcjax.walk(params, afcjax.RunConfig(sim=CFG, max_cycles=4, max_time=1.6))
+    result = afcjax.walk(params, RUN)
     return jnp.mean(result.records.u_f), result.cycles
 
 
-def test_gradient_matches_central_differences_across_touchdowns(x64):
-    x0, logk0 = jnp.float64(0.10), jnp.log(jnp.float64(48e4))
-    value = jax.jit(lambda a, b: _objective(a, b)[0])
-    _, cycles = jax.jit(_objective)(x0, logk0)
-    assert int(cycles) == 4  # four touchdowns inside the differentiated walk
-    grad = jax.jit(jax.grad(lambda a, b: _objective(a, b)[0], argnums=(0, 1)))(x0, logk0)
-    eps_x, eps_k = 1e-7 * x0, 1e-6 * logk0
-    fd_x = (value(x0 + eps_x, logk0) - value(x0 - eps_x, logk0)) / (2 * eps_x)
-    fd_k = (value(x0, logk0 + eps_k) - value(x0, logk0 - eps_k)) / (2 * eps_k)
-    assert abs(float(grad[0]) - float(fd_x)) < 2e-3 * abs(float(fd_x)), (grad, fd_x)
-    assert abs(float(grad[1]) - float(fd_k)) < 2e-3 * abs(float(fd_k)), (grad, fd_k)
-    assert abs(float(grad[0])) > 1.0  # a real dependence, not a vanishing gradient
+def test_ten_cycle_objective_has_no_jumps_and_its_gradient_matches_central_differences(x64):
+    n = 21
+    offsets = np.arange(n) - n // 2
+    x_sweep = X_FC + 1e-7 * offsets  # steps of 1e-7 m
+    k_sweep = np.log(K) + 1e-4 * offsets  # steps of 1e-4 in log k
+    xs = np.concatenate([x_sweep, np.full(n, X_FC)])
+    ks = np.concatenate([np.full(n, np.log(K)), k_sweep])
+    values, cycles = jax.jit(jax.vmap(_objective))(jnp.asarray(xs), jnp.asarray(ks))
+    assert set(np.asarray(cycles).tolist()) == {10}  # every walk of the sweep has all ten touchdowns
+    values = np.asarray(values)
+    for sweep, step in ((values[:n], 1e-7), (values[n:], 1e-4)):
+        local = np.diff(sweep) / step
+        mean = (sweep[-1] - sweep[0]) / (step * (n - 1))
+        assert abs(mean) > 0  # the sweep resolves a real dependence
+        assert np.max(np.abs(local / mean - 1)) < 0.10, (local, mean)
+
+    x0, k0 = jnp.float64(X_FC), jnp.log(jnp.float64(K))
+    grad = jax.jit(jax.grad(lambda a, b: _objective(a, b)[0], argnums=(0, 1)))(x0, k0)
+    h = 1e-4
+    fd = np.asarray(jax.jit(jax.vmap(lambda a, b: _objective(a, b)[0]))(
+        jnp.stack([x0 + h, x0 - h, x0, x0]), jnp.stack([k0, k0, k0 + h, k0 - h])))
+    fd_x, fd_k = (fd[0] - fd[1]) / (2 * h), (fd[2] - fd[3]) / (2 * h)
+    assert abs(float(grad[0]) - fd_x) < 0.01 * abs(fd_x), (grad, fd_x)
+    assert abs(float(grad[1]) - fd_k) < 0.01 * abs(fd_k), (grad, fd_k)
+    assert abs(float(grad[0])) > 1.0  # m/s per m: a real dependence, not a vanishing gradient

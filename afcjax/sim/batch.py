@@ -19,7 +19,8 @@ from afcjax.physics.config import SimConfig
 from afcjax.sim import status as st
 from afcjax.sim.records import WalkResult
 from afcjax.sim.types import RunConfig, WalkParams
-from afcjax.sim.walk import reporting, walk
+from afcjax.sim.reporting import reporting
+from afcjax.sim.walk import walk
 
 
 def stack(trees: Sequence[Any]) -> Any:

@@ -4,31 +4,29 @@ One function simulates ONE walk (``walk``); batches are a ``vmap`` outside
 (``afcjax.sim.batch``). Events are handled inside the scan with fixed shapes:
 
 - touchdown: the swing foot crosses the ground surface (y = 0 over supported
-  ground) after mid-swing (phase > 0.5). The crossing time is interpolated
-  linearly inside the step (fraction theta in [0, 1]), the cycle record is
-  taken from the interpolated state, the legs swap, and the event step is
-  redone with the torque theta tau_old + (1 - theta) tau_new, so the
-  controller switches at the event time. This makes the outcome continuous
-  when an event moves across a step boundary, so event times, and whole
-  walks, are differentiable. The redo is the next scan iteration (the
-  detecting iteration does not advance the state), so every iteration costs
-  one controller evaluation and one physics step, and the rare event costs
-  one extra iteration instead of a second solve at every step under ``vmap``.
+  ground) after mid-swing (phase > 0.5). The crossing is located inside the
+  step on the C^1 cubic Hermite dense output of the trajectory
+  (``afcjax.sim.events``): fraction theta of the step, event state (q_e, qd_e)
+  and time t_e. The walk restarts there: the cycle record is taken at the
+  event state, the legs swap, and the following steps run from (q_e, qd_e) on
+  a grid that starts at t_e, with the new cycle's controller. So the
+  controller switches exactly at the event, and a touchdown that moves across
+  a step boundary moves the walk C^1 (not only continuously): whole walks are
+  differentiable in every parameter with the smooth contact model
+  (docs/model.md section 8). The event iteration advances by theta dt.
 - falls: status codes (``afcjax.status``); the state freezes at the first
   non-RUNNING code.
 
-One scan iteration (``_advance``) is a chain of named stages: ``_control``
-(gait torques), ``_physics`` (one ``afcjax.physics.integrator.step``),
-``_touchdown`` (event detection and fraction), ``_book_touchdown`` (record,
-policy update, leg swap; only on a touchdown), ``_status`` (falls and
-completion in priority order) and ``_book`` (the next carry: accepted state,
-records, work). The static run settings are one ``RunConfig``.
+One scan iteration (``_advance``): ``_control`` (gait torques), ``_physics``
+(one ``integrator.step``), ``_touchdown`` (detection), ``_book_touchdown``
+(event location, record, policy update, leg swap), ``_status`` (falls and
+completion in priority order), ``_book`` (the next carry). The static run
+settings are one ``RunConfig``.
 """
 from __future__ import annotations
 
-import contextlib
 import math
-from typing import Any, Callable, NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -40,6 +38,8 @@ from afcjax.physics import kinematics as kin
 from afcjax.physics import terrain as terr
 from afcjax.physics.params import hip_above_com
 from afcjax.physics.terrain import Terrain
+from afcjax.sim import events
+from afcjax.sim.reporting import report
 from afcjax.sim import status as st
 from afcjax.sim.records import (UNWRITTEN_SLOTS, CycleRecord, WalkResult, empty_records, pack_record,
                                 unpack_records)
@@ -47,31 +47,14 @@ from afcjax.sim.types import RunConfig, WalkParams
 
 TOUCHDOWN_MIN_PHASE = 0.5
 Array = jax.Array
-_LISTENERS: list[Callable[[int, int], None]] = []
-
-
-@contextlib.contextmanager
-def reporting(listener: Callable[[int, int], None]):
-    """Within the block, walks run with ``RunConfig.report_progress`` call ``listener(chunks_done, n_chunks)``
-    on the host after each chunk of steps (once per chunk for a whole vmapped batch)."""
-    _LISTENERS.append(listener)
-    try:
-        yield
-    finally:
-        _LISTENERS.remove(listener)
-
-
-def _report(done, total) -> None:
-    for listener in list(_LISTENERS):
-        listener(int(done), int(total))
-
-
 class WalkCarry(NamedTuple):
     """The scan carry of one walk (every field for one instance; scalars unless a shape is given)."""
 
     q: Array  # (6,) generalized coordinates
     qd: Array  # (6,) generalized velocities
-    step: Array  # int32 accepted steps so far (time = step * dt)
+    accel: Array  # (6,) slope of qd at this node for the dense output (backward difference, 1/s * qd units)
+    step: Array  # int32 full steps so far (the chunks' and the trajectory's step count)
+    since: Array  # int32 full steps since the last touchdown (time = cycle_t0 + since * dt)
     phase: gaitlib.GaitPhase  # the low-level gait's cycle constants
     start: Array  # (4,) u_i, v_i, x_i, y_i of the current cycle (m/s, m)
     cycle_t0: Array  # s, time of the touchdown that started the current cycle
@@ -86,21 +69,21 @@ class WalkCarry(NamedTuple):
     n_unwritten: Array  # int32 filled slots
     max_penetration: Array  # m, deepest foot penetration over supported ground so far
     actuator_work: Array  # J, accumulated over accepted steps
-    redo: Array  # bool: this iteration redoes the step in which a touchdown was detected
-    theta: Array  # event fraction of that step
-    tau_event: Array  # (3,) torques before the event in that step (N*m)
-    pending: CycleRecord  # scalars: record of the cycle that ended there (status set at the redo)
 
 
 class Touchdown(NamedTuple):
-    """What a touchdown changes (``_book_touchdown``; the carry's values when there is none)."""
+    """What a touchdown changes (``_book_touchdown``); without one, the step's own end state and the
+    carry's values."""
 
+    q: Array  # (6,) state accepted by this iteration: the event state on a touchdown
+    qd: Array
+    accel: Array  # (6,) its dense-output slope of qd
+    fraction: Array  # part of the step advanced (theta on a touchdown, else 1)
     command: Command
     policy_state: Any
     phase: gaitlib.GaitPhase
     start: Array
-    cycle_t0: Array
-    pending: CycleRecord
+    record: CycleRecord  # the record of the cycle that ended (scalars; empty without a touchdown)
 
 
 def _com_and_velocity(robot, q, qd):
@@ -161,7 +144,9 @@ def init_carry(params: WalkParams, run: RunConfig) -> WalkCarry:
     return WalkCarry(
         q=q,
         qd=qd,
+        accel=jnp.zeros_like(qd),
         step=jnp.int32(0),
+        since=jnp.int32(0),
         phase=phase,
         start=jnp.stack([vcom[0], vcom[1], phase.x_i, com[1]]),
         cycle_t0=zero,
@@ -176,11 +161,12 @@ def init_carry(params: WalkParams, run: RunConfig) -> WalkCarry:
         n_unwritten=jnp.int32(0),
         max_penetration=zero,
         actuator_work=zero,
-        redo=jnp.bool_(False),
-        theta=zero,
-        tau_event=jnp.zeros(3, q.dtype),
-        pending=empty_records((), q.dtype),
     )
+
+
+def _time(run: RunConfig, c: WalkCarry):
+    """Simulated time of the carry's state (s): the last touchdown's time plus the full steps since."""
+    return c.cycle_t0 + c.since * run.sim.dt
 
 
 def _foot_coordinates(terrain: Terrain, feet, foot_step):
@@ -193,9 +179,8 @@ def _foot_coordinates(terrain: Terrain, feet, foot_step):
 
 
 def _control(params: WalkParams, c: WalkCarry):
-    """Gait torques (3,) for this step; a redo blends theta tau_event + (1 - theta) tau_now."""
-    tau_now = gaitlib.joint_torques(params.robot, params.gait, c.phase, c.q, c.qd)
-    return jnp.where(c.redo, c.theta * c.tau_event + (1.0 - c.theta) * tau_now, tau_now)
+    """Gait torques (3,) for this step (N*m), held over it."""
+    return gaitlib.joint_torques(params.robot, params.gait, c.phase, c.q, c.qd)
 
 
 def _physics(params: WalkParams, run: RunConfig, c: WalkCarry, tau, feet0) -> integrator.State:
@@ -206,30 +191,38 @@ def _physics(params: WalkParams, run: RunConfig, c: WalkCarry, tau, feet0) -> in
 
 
 def _touchdown(params: WalkParams, c: WalkCarry, new: integrator.State, feet0, feet1):
-    """(touchdown, theta): the swing foot crossed supported ground after mid-swing in this step (never in
-    a redo), and the event fraction of the step by linear interpolation of its height."""
+    """The swing foot crossed supported ground after mid-swing in this step."""
     swing = 1 - c.phase.stance
-    y0, y1 = feet0[swing, 1], feet1[swing, 1]
     supported = ~terr.in_pothole(params.terrain, feet1[swing, 0])
-    touchdown = (
-        ~c.redo & (y0 > 0) & (y1 <= 0) & supported
-        & (gaitlib.phase(params.robot, c.phase, new.q) > TOUCHDOWN_MIN_PHASE)
-    )
-    theta = jnp.clip(y0 / jnp.where(y0 - y1 > 0, y0 - y1, 1.0), 0.0, 1.0)
-    return touchdown, theta
+    return ((feet0[swing, 1] > 0) & (feet1[swing, 1] <= 0) & supported
+            & (gaitlib.phase(params.robot, c.phase, new.q) > TOUCHDOWN_MIN_PHASE))
 
 
-def _book_touchdown(params: WalkParams, run: RunConfig, c: WalkCarry, new: integrator.State, theta) -> Touchdown:
-    """Event state, the finished cycle's record, the policy update and the swapped gait phase."""
+def _event_state(params: WalkParams, run: RunConfig, c: WalkCarry, new: integrator.State):
+    """(theta, q_e, qd_e, accel_e): where in the step the swing foot reaches y = 0, and the state there,
+    on the Hermite dense output (``afcjax.sim.events``; node slopes qd for q, the backward difference
+    for qd, the foot's vertical velocity for its height)."""
     robot, dt = params.robot, run.sim.dt
+    swing = 1 - c.phase.stance
+    height = lambda q: kin.foot_positions(robot, q)[swing, 1]
+    y0, s0 = jax.jvp(height, (c.q,), (c.qd,))
+    y1, s1 = jax.jvp(height, (new.q,), (new.qd,))
+    theta = events.crossing_fraction(y0, s0, y1, s1, dt)
+    accel1 = (new.qd - c.qd) / dt
+    q_e, _ = events.hermite(c.q, c.qd, new.q, new.qd, theta, dt)
+    qd_e, qd_slope = events.hermite(c.qd, c.accel, new.qd, accel1, theta, dt)
+    return theta, q_e, qd_e, qd_slope / dt
+
+
+def _book_touchdown(params: WalkParams, run: RunConfig, c: WalkCarry, new: integrator.State) -> Touchdown:
+    """Event state, the finished cycle's record, the policy update and the swapped gait phase."""
+    robot = params.robot
     stance, swing = c.phase.stance, 1 - c.phase.stance
-    q_e = c.q + theta * (new.q - c.q)
-    qd_e = c.qd + theta * (new.qd - c.qd)
+    theta, q_e, qd_e, accel_e = _event_state(params, run, c, new)
     com_e, vcom_e = _com_and_velocity(robot, q_e, qd_e)
     feet_e = kin.foot_positions(robot, q_e)
-    t_e = (c.step + theta) * dt
     record = CycleRecord(
-        t=t_e,
+        t=_time(run, c) + theta * run.sim.dt,
         u_i=c.start[0],
         v_i=c.start[1],
         x_i=c.start[2],
@@ -255,91 +248,97 @@ def _book_touchdown(params: WalkParams, run: RunConfig, c: WalkCarry, new: integ
         final_com_x=command.final_com_x,
     )
     start = jnp.stack([vcom_e[0], vcom_e[1], new_phase.x_i, com_e[1]])
-    return Touchdown(command, policy_state, new_phase, start, t_e, record)
+    return Touchdown(q_e, qd_e, accel_e, theta, command, policy_state, new_phase, start, record)
 
 
-def _status(params: WalkParams, run: RunConfig, c: WalkCarry, new: integrator.State, feet1, touchdown):
-    """Status after an accepted step: falls and completion in priority order (the event was booked by
-    the detecting iteration: a redo is the touchdown step); RUNNING while a touchdown is detected."""
-    gait = params.gait
-    _, vcom1 = _com_and_velocity(params.robot, new.q, new.qd)
-    t1 = (c.step + 1) * run.sim.dt
-    finite = jnp.all(jnp.isfinite(new.q)) & jnp.all(jnp.isfinite(new.qd))
+def _no_touchdown(run: RunConfig, c: WalkCarry, new: integrator.State) -> Touchdown:
+    """The ``Touchdown`` of an ordinary step: its end state, the carry's cycle values."""
+    return Touchdown(new.q, new.qd, (new.qd - c.qd) / run.sim.dt, jnp.ones((), c.q.dtype), c.command,
+                     c.policy_state, c.phase, c.start, empty_records((), c.q.dtype))
+
+
+def _status(params: WalkParams, run: RunConfig, c: WalkCarry, event: Touchdown, touchdown):
+    """Status of the state this iteration accepts (the event state on a touchdown): falls and completion
+    in priority order; a touchdown is not checked for a stall (its next step is)."""
+    gait, robot = params.gait, params.robot
+    q, qd = event.q, event.qd
+    _, vcom = _com_and_velocity(robot, q, qd)
+    feet = kin.foot_positions(robot, q)
+    t = _time(run, c) + event.fraction * run.sim.dt
+    finite = jnp.all(jnp.isfinite(q)) & jnp.all(jnp.isfinite(qd))
+    cycles = c.cycle + touchdown.astype(jnp.int32)
     conditions = [
         (~finite, st.NONFINITE),
-        (jnp.minimum(feet1[0, 1], feet1[1, 1]) < -params.terrain.pothole_depth, st.FOOT_IN_POTHOLE),
-        (new.q[1] < gait.min_hip_height, st.HIP_COLLAPSE),
-        ((vcom1[0] < 0) & ~c.redo, st.STALL),
-        (t1 - c.cycle_t0 > gait.max_cycle_time, st.TIMEOUT),
-        (c.redo & (c.command.status != 0), st.POLICY_FAILURE),
-        (c.cycle >= run.max_cycles, st.COMPLETED),
+        (jnp.minimum(feet[0, 1], feet[1, 1]) < -params.terrain.pothole_depth, st.FOOT_IN_POTHOLE),
+        (q[1] < gait.min_hip_height, st.HIP_COLLAPSE),
+        ((vcom[0] < 0) & ~touchdown, st.STALL),
+        (t - c.cycle_t0 > gait.max_cycle_time, st.TIMEOUT),
+        (touchdown & (event.command.status != 0), st.POLICY_FAILURE),
+        (cycles >= run.max_cycles, st.COMPLETED),
     ]
     status = jnp.int32(st.RUNNING)
     for cond, code in reversed(conditions):
         status = jnp.where(cond, jnp.int32(code), status)
-    return jnp.where(touchdown, jnp.int32(st.RUNNING), status)
+    return status
 
 
-def _book(run: RunConfig, c: WalkCarry, new: integrator.State, tau, touchdown, theta, event: Touchdown,
+def _book(run: RunConfig, c: WalkCarry, new: integrator.State, tau, touchdown, event: Touchdown,
           status) -> WalkCarry:
-    """The next carry: the step accepted unless a touchdown was detected or the walk fell (a fall freezes
-    the last good state, so a NaN never leaks into the carry); the finished cycle's row into a slot; work."""
+    """The next carry: the accepted state (the step's end, or the event state on a touchdown) unless
+    the walk fell (a fall freezes the last good state, so a NaN never leaks into the carry); the
+    finished cycle's row into a slot; work over the part of the step advanced."""
     max_cycles = run.max_cycles
-    stance = c.phase.stance
+    swing = 1 - c.phase.stance
     fell = (status != st.RUNNING) & (status != st.COMPLETED)
-    accept = ~touchdown & ~fell
+    accept = ~fell
     # the cycle that ended at this touchdown is complete even when the policy then fails
-    write = c.redo & (c.status == st.RUNNING) & (~fell | (status == st.POLICY_FAILURE))
+    write = touchdown & (~fell | (status == st.POLICY_FAILURE))
     fill = write & (jnp.arange(UNWRITTEN_SLOTS) == c.n_unwritten)
-    done = pack_record(c.pending._replace(status=status), c.unwritten.dtype)
+    done = pack_record(event.record._replace(status=status), c.unwritten.dtype)
     power = jnp.abs(tau * _joint_velocities(new.qd))
-    work = run.sim.dt * (power[0] + power[1] + power[2])
+    work = event.fraction * run.sim.dt * (power[0] + power[1] + power[2])
     deepest = jnp.maximum(c.max_penetration, jnp.maximum(new.info.penetration[0], new.info.penetration[1]))
+    keep = lambda a, b: jnp.where(accept, a, b)
     return WalkCarry(
-        q=jnp.where(accept, new.q, c.q),
-        qd=jnp.where(accept, new.qd, c.qd),
+        q=keep(event.q, c.q),
+        qd=keep(event.qd, c.qd),
+        accel=keep(event.accel, c.accel),
         step=c.step + (~touchdown).astype(jnp.int32),
+        since=jnp.where(touchdown, 0, c.since + 1),
         phase=event.phase,
         start=event.start,
-        cycle_t0=event.cycle_t0,
+        cycle_t0=jnp.where(touchdown, event.record.t, c.cycle_t0),
         cycle=c.cycle + touchdown.astype(jnp.int32),
-        foot_step=jnp.where(c.redo, c.foot_step.at[stance].set(c.cycle), c.foot_step),
+        foot_step=jnp.where(touchdown, c.foot_step.at[swing].set(c.cycle + 1), c.foot_step),
         status=status,
         command=event.command,
         policy_state=event.policy_state,
         records=c.records,
         unwritten=jnp.where(fill[:, None], done[None, :], c.unwritten),
-        unwritten_rows=jnp.where(fill, jnp.minimum(c.cycle - 1, max_cycles - 1), c.unwritten_rows),
+        unwritten_rows=jnp.where(fill, jnp.minimum(c.cycle, max_cycles - 1), c.unwritten_rows),
         n_unwritten=c.n_unwritten + write.astype(jnp.int32),
-        max_penetration=jnp.where(accept, deepest, c.max_penetration),
-        actuator_work=jnp.where(accept, c.actuator_work + work, c.actuator_work),
-        redo=touchdown,
-        theta=theta,
-        tau_event=tau,
-        pending=event.pending,
+        max_penetration=keep(deepest, c.max_penetration),
+        actuator_work=keep(c.actuator_work + work, c.actuator_work),
     )
 
 
 def _advance(params: WalkParams, run: RunConfig, c: WalkCarry) -> WalkCarry:
     """One scan iteration (only meaningful while RUNNING): one controller evaluation, one physics step.
 
-    Normally the step is accepted. If it detects a touchdown, the state stays
-    put, the event is booked (record, policy update, leg swap) and the next
-    iteration (``c.redo``) redoes the same step with the blended torque.
+    Normally the step is accepted. If the swing foot lands in it, the walk
+    advances only to the event inside the step, where the event is booked
+    (record, policy update, leg swap); the next iteration starts from there.
     """
     tau = _control(params, c)
     feet0 = kin.foot_positions(params.robot, c.q)
     new = _physics(params, run, c, tau, feet0)
     feet1 = kin.foot_positions(params.robot, new.q)
-    touchdown, theta = _touchdown(params, c, new, feet0, feet1)
+    touchdown = _touchdown(params, c, new, feet0, feet1)
     # Only a touchdown iteration pays for the bookkeeping (under vmap the cond is a select of both).
-    event = jax.lax.cond(
-        touchdown,
-        lambda: _book_touchdown(params, run, c, new, theta),
-        lambda: Touchdown(c.command, c.policy_state, c.phase, c.start, c.cycle_t0, c.pending),
-    )
-    status = _status(params, run, c, new, feet1, touchdown)
-    return _book(run, c, new, tau, touchdown, theta, event, status)
+    event = jax.lax.cond(touchdown, lambda: _book_touchdown(params, run, c, new),
+                         lambda: _no_touchdown(run, c, new))
+    status = _status(params, run, c, event, touchdown)
+    return _book(run, c, new, tau, touchdown, event, status)
 
 
 def walk(params: WalkParams, run: RunConfig = RunConfig()) -> WalkResult:
@@ -349,10 +348,11 @@ def walk(params: WalkParams, run: RunConfig = RunConfig()) -> WalkResult:
     the result holds (t, q, qd) every n steps. A walk that reaches
     ``max_time`` before ``max_cycles`` ends with status TIMEOUT.
 
-    The scan runs in chunks of n (or 250) steps, each chunk n + 1 iterations
-    (one spare for a touchdown's redo iteration); a chunk with two touchdowns
-    hands its last step to the next chunk, one with more than
-    ``UNWRITTEN_SLOTS`` its remaining steps (records are written per chunk).
+    The scan runs in chunks of n (or 250) full steps, each chunk n + 1
+    iterations (one spare for a touchdown's partial step); a chunk with two
+    touchdowns hands its last step to the next chunk, and one whose record
+    slots (``UNWRITTEN_SLOTS``) are full holds its next touchdown and the
+    remaining steps for the next chunk (records are written per chunk).
     """
     max_cycles, dt = run.max_cycles, run.sim.dt
     chunk = run.trajectory_every if run.trajectory_every > 0 else 250
@@ -360,9 +360,9 @@ def walk(params: WalkParams, run: RunConfig = RunConfig()) -> WalkResult:
 
     def run_chunk(carry: WalkCarry, target) -> WalkCarry:
         def body(c, _):
-            slots_full = c.redo & (c.n_unwritten >= UNWRITTEN_SLOTS)
-            active = (c.status == st.RUNNING) & (c.step < target) & ~slots_full
             new = _advance(params, run, c)
+            blocked = (new.cycle > c.cycle) & (c.n_unwritten >= UNWRITTEN_SLOTS)
+            active = (c.status == st.RUNNING) & (c.step < target) & ~blocked
             # _advance leaves the record buffer alone: no per-step select of it.
             held = jax.tree.map(lambda a, b: jnp.where(active, a, b), new._replace(records=()), c._replace(records=()))
             return held._replace(records=c.records), None
@@ -377,9 +377,9 @@ def walk(params: WalkParams, run: RunConfig = RunConfig()) -> WalkResult:
     def frame(carry: WalkCarry, index):
         target = (index + 1) * chunk
         carry = jax.lax.cond(carry.status == st.RUNNING, jax.checkpoint(run_chunk), lambda c, _: c, carry, target)
-        sample = (carry.step * dt, carry.q, carry.qd) if run.trajectory_every > 0 else None
+        sample = (_time(run, carry), carry.q, carry.qd) if run.trajectory_every > 0 else None
         if run.report_progress:
-            jax.debug.callback(_report, index + 1, n_chunks)
+            jax.debug.callback(report, index + 1, n_chunks)
         return carry, sample
 
     init = init_carry(params, run)
@@ -389,7 +389,7 @@ def walk(params: WalkParams, run: RunConfig = RunConfig()) -> WalkResult:
     return WalkResult(
         status=final_status,
         cycles=carry.cycle,
-        time=carry.step * dt,
+        time=_time(run, carry),
         records=unpack_records(carry.records),
         q=carry.q,
         qd=carry.qd,
