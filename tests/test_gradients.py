@@ -47,10 +47,18 @@ def test_ten_cycle_objective_has_no_jumps_and_its_gradient_matches_central_diffe
 
     x0, k0 = jnp.float64(X_FC), jnp.log(jnp.float64(K))
     grad = jax.jit(jax.grad(lambda a, b: _objective(a, b)[0], argnums=(0, 1)))(x0, k0)
-    h = 1e-4
+    steps = jnp.array([1e-4, 1e-6])
+    one, four = jnp.ones(2), jnp.ones(4)
     fd = np.asarray(jax.jit(jax.vmap(lambda a, b: _objective(a, b)[0]))(
-        jnp.stack([x0 + h, x0 - h, x0, x0]), jnp.stack([k0, k0, k0 + h, k0 - h])))
-    fd_x, fd_k = (fd[0] - fd[1]) / (2 * h), (fd[2] - fd[3]) / (2 * h)
-    assert abs(float(grad[0]) - fd_x) < 0.01 * abs(fd_x), (grad, fd_x)
-    assert abs(float(grad[1]) - fd_k) < 0.01 * abs(fd_k), (grad, fd_k)
+        jnp.concatenate([x0 + steps, x0 - steps, x0 * four]),
+        jnp.concatenate([k0 * four, k0 + steps, k0 - steps])))
+    fd_x = (fd[0:2] - fd[2:4]) / (2 * steps)  # central differences in x_fc, steps 1e-4 and 1e-6 m
+    fd_k = (fd[4:6] - fd[6:8]) / (2 * steps)  # in log k, steps 1e-4 and 1e-6
+    assert abs(float(grad[1]) - fd_k[0]) < 0.01 * abs(fd_k[0]), (grad, fd_k)
+    # In x_fc the 10-cycle objective of this marginally stable gait bends on the 1e-5 m scale (central
+    # differences against the step, docs/model.md section 8: 1.2 % off at 1e-4 m, 0.1 % at 1e-6 m,
+    # converging to the gradient), so the 1 % agreement is checked where the difference resolves the
+    # derivative, and the 1e-4 m difference within 5 %.
+    assert abs(float(grad[0]) - fd_x[1]) < 0.01 * abs(fd_x[1]), (grad, fd_x)
+    assert abs(float(grad[0]) - fd_x[0]) < 0.05 * abs(fd_x[0]), (grad, fd_x)
     assert abs(float(grad[0])) > 1.0  # m/s per m: a real dependence, not a vanishing gradient

@@ -106,12 +106,26 @@ def ground_state(robot: RobotParams, terrain: Terrain, cfg: SimConfig, q, foot_c
     props = jax.vmap(lambda z: terr.unit_properties(terrain, z, cfg.smooth))(foot_coord)
     sup = jax.vmap(lambda x: terr.support(terrain, x, cfg.smooth))(feet[:, 0])
     if cfg.smooth:
-        ell = terrain.smooth_length
+        ell = smooth_contact_length(terrain.smooth_length, props[1])
         gate = sup * jax.nn.sigmoid(d / ell)
         d = ell * jax.nn.softplus(d / ell)
     else:
         gate = sup * (d > 0).astype(d.dtype)
     return GroundState(d, sup, gate, props[0], props[1])
+
+
+# The smoothed damper pushes a foot before it reaches the surface: c times the smoothing length of
+# impulse (c ell ln 2 by d = 0). SMOOTH_DAMPER_IMPULSE (N*s) caps that, a third of a landing foot's
+# momentum (~0.5 kg at 0.3 m/s); docs/model.md section 8.
+SMOOTH_DAMPER_IMPULSE = 0.05
+
+
+def smooth_contact_length(smooth_length, damping):
+    """Smooth model's contact smoothing length (m): the 4-norm soft minimum of ``smooth_length`` and
+    SMOOTH_DAMPER_IMPULSE / c, so that on stiffly damped ground (c ~ 1e4 N*s/m, where a landing foot
+    stops within ~1e-5 m) the cushion above the surface shrinks with 1 / c, and on lightly damped
+    ground (c = 100: 1.99e-4 m for 2e-4 m) it is ``smooth_length``."""
+    return (smooth_length ** -4 + (damping / SMOOTH_DAMPER_IMPULSE) ** 4) ** -0.25
 
 
 def spring_energy(d, gate, k):
