@@ -15,6 +15,7 @@ LAYERS = (
     ("afcjax.io",),
     ("afcjax.paper",),
     ("afcjax.sweep",),
+    ("afcjax.tune",),
     ("afcjax.mjx", "afcjax.cli", "afcjax"),
 )
 MAX_LINES = 400

@@ -72,8 +72,7 @@ class WalkCarry(NamedTuple):
 
 
 class Touchdown(NamedTuple):
-    """What a touchdown changes (``_book_touchdown``); without one, the step's own end state and the
-    carry's values."""
+    """What a touchdown changes (``_book_touchdown``); without one, the step's end and the carry's values."""
 
     q: Array  # (6,) state accepted by this iteration: the event state on a touchdown
     qd: Array
@@ -125,10 +124,10 @@ def _joint_velocities(qd):
     return jnp.stack([qd[4] - qd[2], qd[3], qd[5]])
 
 
-def init_carry(params: WalkParams, run: RunConfig) -> WalkCarry:
-    """Carry of the scan at t = 0."""
+def init_carry(params: WalkParams, run: RunConfig, start=None) -> WalkCarry:
+    """Carry of the scan at t = 0 (``start``: see ``walk``)."""
     command, policy_state = run.policy.init(params)
-    q, qd = initial_state(params, command)
+    q, qd = initial_state(params, command) if start is None else start
     robot = params.robot
     feet = kin.foot_positions(robot, q)
     com, vcom = _com_and_velocity(robot, q, qd)
@@ -341,12 +340,13 @@ def _advance(params: WalkParams, run: RunConfig, c: WalkCarry) -> WalkCarry:
     return _book(run, c, new, tau, touchdown, event, status)
 
 
-def walk(params: WalkParams, run: RunConfig = RunConfig()) -> WalkResult:
+def walk(params: WalkParams, run: RunConfig = RunConfig(), start=None) -> WalkResult:
     """Simulate one walk of up to ``run.max_cycles`` cycles or ``run.max_time`` seconds.
 
     Pure and jittable (``run`` is static). With ``run.trajectory_every = n > 0``
     the result holds (t, q, qd) every n steps. A walk that reaches
-    ``max_time`` before ``max_cycles`` ends with status TIMEOUT.
+    ``max_time`` before ``max_cycles`` ends with status TIMEOUT. ``start`` = (q, qd): a touchdown state
+    with leg A in stance to start from instead of ``initial_state`` (``afcjax.tune.floquet``).
 
     The scan runs in chunks of n (or 250) full steps, each chunk n + 1
     iterations (one spare for a touchdown's partial step); a chunk with two
@@ -360,7 +360,7 @@ def walk(params: WalkParams, run: RunConfig = RunConfig()) -> WalkResult:
 
     def run_chunk(carry: WalkCarry, target) -> WalkCarry:
         def body(c, _):
-            new = _advance(params, run, c)
+            new = jax.checkpoint(_advance, static_argnums=(1,))(params, run, c)
             blocked = (new.cycle > c.cycle) & (c.n_unwritten >= UNWRITTEN_SLOTS)
             active = (c.status == st.RUNNING) & (c.step < target) & ~blocked
             # _advance leaves the record buffer alone: no per-step select of it.
@@ -382,7 +382,7 @@ def walk(params: WalkParams, run: RunConfig = RunConfig()) -> WalkResult:
             jax.debug.callback(report, index + 1, n_chunks)
         return carry, sample
 
-    init = init_carry(params, run)
+    init = init_carry(params, run, start)
     carry, samples = jax.lax.scan(frame, init, jnp.arange(n_chunks, dtype=jnp.int32))
     final_status = jnp.where(carry.status == st.RUNNING, jnp.int32(st.TIMEOUT), carry.status)
     com_x = lambda q: kin.com_position(params.robot, q)[0]

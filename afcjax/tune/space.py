@@ -52,7 +52,8 @@ class Knob:
         return float(np.log(u / (1 - u)))
 
 
-def _leaf(tree: Any, parts: Sequence[str], path: str):
+def leaf_at(tree: Any, parts: Sequence[str], path: str):
+    """The leaf of ``tree`` at the dotted path split into ``parts`` (``ParameterError`` naming ``path``)."""
     for part in parts:
         if not dataclasses.is_dataclass(tree) or part not in {f.name for f in dataclasses.fields(tree)}:
             raise ParameterError(f"knob {path}: {type(tree).__name__} has no field {part!r}")
@@ -60,11 +61,12 @@ def _leaf(tree: Any, parts: Sequence[str], path: str):
     return tree
 
 
-def _replace(tree: Any, parts: Sequence[str], value):
+def replace_at(tree: Any, parts: Sequence[str], value):
+    """``tree`` with the leaf at ``parts`` replaced by ``value`` broadcast to its shape and dtype (traceable)."""
     if len(parts) == 1:
         current = getattr(tree, parts[0])
         return tree.replace(**{parts[0]: jnp.broadcast_to(value, jnp.shape(current)).astype(jnp.result_type(current))})
-    return tree.replace(**{parts[0]: _replace(getattr(tree, parts[0]), parts[1:], value)})
+    return tree.replace(**{parts[0]: replace_at(getattr(tree, parts[0]), parts[1:], value)})
 
 
 @dataclasses.dataclass(frozen=True)
@@ -85,7 +87,7 @@ class ParameterSpace:
     def check(self, params: Any) -> "ParameterSpace":
         """Raise ``ParameterError`` unless every knob names a numeric leaf of ``params``."""
         for k in self.knobs:
-            leaf = _leaf(params, k.path.split("."), k.path)
+            leaf = leaf_at(params, k.path.split("."), k.path)
             if not np.issubdtype(np.result_type(leaf), np.floating):
                 raise ParameterError(f"knob {k.path}: the leaf is not a float array ({np.result_type(leaf)})")
         return self
@@ -93,7 +95,7 @@ class ParameterSpace:
     def apply(self, params: Any, z) -> Any:
         """``params`` with every knob set to its value at z (n,), broadcast over the leaf's shape."""
         for i, k in enumerate(self.knobs):
-            params = _replace(params, k.path.split("."), k.value(z[i]))
+            params = replace_at(params, k.path.split("."), k.value(z[i]))
         return params
 
     def values(self, z) -> dict[str, float]:
@@ -103,5 +105,5 @@ class ParameterSpace:
     def encode(self, params: Any) -> np.ndarray:
         """z (n,) of the knobs' current values in ``params`` (their mean over a batch)."""
         self.check(params)
-        return np.array([k.coordinate(float(np.mean(_leaf(params, k.path.split("."), k.path))))
+        return np.array([k.coordinate(float(np.mean(leaf_at(params, k.path.split("."), k.path))))
                          for k in self.knobs])

@@ -1,0 +1,60 @@
+"""Sensitivities of per-walk outcomes to parameters, by forward-mode autodiff and by central differences.
+
+A parameter is a dotted path into ``WalkParams`` (``terrain.unit_stiffness``,
+``terrain.pothole_end``, ...) and a perturbation ``delta`` of it, either
+multiplicative (``log=True``: leaf * exp(delta), so d/d delta = d/d log p) or
+additive (leaf + delta). ``derivatives`` evaluates d outcome / d delta at
+delta = 0 with one ``jax.jvp`` per parameter; ``central_differences`` the
+same from [f(+h) - f(-h)] / 2h, so the two can be checked against each other
+with exactly the same perturbation. Both take one walk's ``outcome(params)``
+and a batched ``WalkParams`` and ``vmap`` over it.
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable, Sequence
+
+import jax
+import jax.numpy as jnp
+
+from afcjax.tune.space import leaf_at, replace_at
+
+
+@dataclasses.dataclass(frozen=True)
+class Direction:
+    """A perturbation of the leaf at ``path``: leaf * exp(delta) (``log``) or leaf + delta; ``mask`` (the
+    leaf's shape, or None = all) picks which entries move."""
+
+    path: str
+    log: bool = False
+    mask: Sequence[float] | None = None
+
+    def apply(self, params, delta):
+        parts = self.path.split(".")
+        leaf = leaf_at(params, parts, self.path)
+        mask = jnp.ones_like(leaf) if self.mask is None else jnp.asarray(self.mask, leaf.dtype)
+        moved = leaf * jnp.exp(delta * mask) if self.log else leaf + delta * mask
+        return replace_at(params, parts, moved)
+
+
+def derivatives(outcome: Callable, params, directions: Sequence[Direction]):
+    """(values (B,), derivatives (B, D)) of ``outcome`` over the batch ``params`` along each direction."""
+    def one(p):
+        zero = jnp.zeros((), jnp.result_type(float))
+        columns = []
+        value = None
+        for d in directions:
+            value, slope = jax.jvp(lambda delta: outcome(d.apply(p, delta)), (zero,), (jnp.ones_like(zero),))
+            columns.append(slope)
+        return value, jnp.stack(columns)
+
+    return jax.vmap(one)(params)
+
+
+def central_differences(outcome: Callable, params, directions: Sequence[Direction], step: float):
+    """(B, D) central differences [f(+step) - f(-step)] / (2 step) along each direction."""
+    def one(p):
+        h = jnp.asarray(step, jnp.result_type(float))
+        return jnp.stack([(outcome(d.apply(p, h)) - outcome(d.apply(p, -h))) / (2 * h) for d in directions])
+
+    return jax.vmap(one)(params)

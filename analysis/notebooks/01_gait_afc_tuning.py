@@ -1,0 +1,125 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: py:percent
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 1. Tuning the gait and the AFC with gradients through whole walks
+#
+# Eight continuous knobs of the low-level gait and of the AFC (`afcjax.tune.problems.GAIT_AND_AFC`:
+# CoM height, swing clearance, virtual-leg stiffness and damping, the AFC's relaxation, its x_fc
+# bounds, and the step-timing exponent L_S ~ u_fd^e) are tuned for speed tracking at u_fd = 0.6 m/s
+# plus 0.1 x cost of transport, over a batch of grounds drawn log-uniformly from Tables 3 and 4's
+# ranges. Gradients run through whole walks (smooth contact model, every touchdown located on a
+# C^1 dense output, `afcjax.sim.events`). A gradient-free baseline, CMA-ES (`cma`), gets the same
+# budget in forward walk-steps. Train and held-out grounds are disjoint draws; the held-out ones are
+# also walked with the sharp contact model, to see whether what was tuned on the smooth model holds.
+#
+# Run: `AFCJAX_NOTEBOOK_SIZE=smoke|full python analysis/notebooks/01_gait_afc_tuning.py` (or open it
+# with jupytext). Full size writes `docs/figures/notebook1-*.png`.
+
+# %%
+import time
+
+import jax
+import jax.numpy as jnp
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+import optax
+
+from _size import FIGURES, FULL, SIZE, pick
+from afcjax.tune import optimize
+from afcjax.tune.problems import GaitTuning, table34_grounds
+
+N_TRAIN, N_HELD = pick(2, 64), pick(2, 64)
+CYCLES = pick(3, 8)
+ITERATIONS = pick(2, 16)
+POPSIZE = pick(4, 8)
+MODE = "forward"  # jax.jacfwd: 8 tangents cost less than reverse mode on the CPU (benchmarks/gradient_cost.py)
+print(f"size {SIZE}: {N_TRAIN} train / {N_HELD} held-out grounds, {CYCLES} cycles, {ITERATIONS} gradient steps")
+
+train = GaitTuning(*map(tuple, table34_grounds(N_TRAIN, seed=0)), cycles=CYCLES, skip=min(2, CYCLES - 1),
+                   max_time=0.45 * CYCLES)
+held = train.with_grounds(*table34_grounds(N_HELD, seed=1))
+held_sharp = GaitTuning(held.stiffness, held.damping, cycles=CYCLES, skip=train.skip, max_time=train.max_time,
+                        smooth=False)
+base_train, base_held = train.base(), held.base()
+z0 = jnp.asarray(train.space.encode(base_train))
+
+# %% [markdown]
+# ## Cost of one gradient against one forward pass
+# The budget of both optimisers is counted in forward walk-steps; a gradient step is charged the
+# measured gradient / forward time ratio.
+
+# %%
+loss_train = jax.jit(lambda z: train.loss(z, base_train)[0])
+grad_train = jax.jit(optimize.value_and_gradient(lambda z: train.loss(z, base_train)[0], MODE))
+
+
+def timed(fn, *args):
+    jax.block_until_ready(fn(*args))  # compile
+    t0 = time.perf_counter()
+    jax.block_until_ready(fn(*args))
+    return time.perf_counter() - t0
+
+
+t_forward, t_gradient = timed(loss_train, z0), timed(grad_train, z0)
+ratio = t_gradient / t_forward
+print(f"forward {t_forward:.2f} s, gradient ({MODE} mode) {t_gradient:.2f} s: ratio {ratio:.1f}")
+
+# %% [markdown]
+# ## Gradient descent (Adam) and CMA-ES at the same budget
+
+# %%
+steps = train.steps_per_evaluation
+adam = optimize.gradient_descent(grad_train, z0, optax.adam(0.15), ITERATIONS, steps_per_iteration=ratio * steps,
+                                 report=lambda i, v: print(f"adam {i:3d}: loss {v:.4f}", flush=True))
+candidates = optimize.vmap_over_candidates(lambda z: train.loss(z, base_train)[0])
+cmaes = optimize.cma_es(candidates, z0, sigma0=0.5, popsize=POPSIZE, budget=adam.budget[-1], steps_per_candidate=steps,
+                        report=lambda i, v: print(f"cma-es generation {i:3d}: best {v:.4f}", flush=True))
+
+# %%
+fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+for trace, label in ((adam, f"Adam on {MODE}-mode gradients"), (cmaes, f"CMA-ES, population {POPSIZE}")):
+    axes[0].plot(np.asarray(trace.budget) / 1e6, trace.best, marker="o", ms=3, label=label)
+    axes[1].plot(trace.seconds, trace.best, marker="o", ms=3, label=label)
+axes[0].set_xlabel("budget spent (millions of forward walk-steps; a gradient counts ratio x forward)")
+axes[1].set_xlabel("wall time (s, this machine)")
+for ax in axes:
+    ax.set_ylabel("best training loss so far")
+    ax.grid(alpha=0.3)
+    ax.legend()
+fig.suptitle(f"Gait + AFC tuning, {N_TRAIN} Table 3x4 grounds, u_fd = 0.6 m/s, {CYCLES} cycles, smooth contact\n"
+             f"loss = tracking error (cycles {train.skip + 1}-{CYCLES}) + 0.1 CoT; gradient/forward cost ratio {ratio:.1f}")
+fig.tight_layout()
+fig.savefig(FIGURES / "notebook1-gradient-vs-cmaes.png", dpi=120)
+
+# %% [markdown]
+# ## Before and after on the held-out grounds (smooth and sharp contact)
+
+# %%
+def summary(problem, base, z):
+    terms = jax.jit(lambda zz: problem.terms(zz, base))(z)
+    return {"tracking": float(np.mean(terms["tracking"])), "cot": float(np.mean(terms["cot"])),
+            "completed": int(np.sum(np.asarray(terms["status"]) == 1)), "walks": len(problem.stiffness)}
+
+
+rows = []
+for name, z in (("defaults", z0), ("Adam", adam.best_z), ("CMA-ES", cmaes.best_z)):
+    for contact, problem, base in (("smooth", held, base_held), ("sharp", held_sharp, base_held)):
+        rows.append({"parameters": name, "contact": contact, **summary(problem, base, jnp.asarray(z))})
+for r in rows:
+    print(f"{r['parameters']:9s} {r['contact']:6s} tracking {r['tracking']:.4f}  CoT {r['cot']:.3f}  "
+          f"completed {r['completed']}/{r['walks']}")
+before = next(r for r in rows if r["parameters"] == "defaults" and r["contact"] == "sharp")["tracking"]
+after = next(r for r in rows if r["parameters"] == "Adam" and r["contact"] == "sharp")["tracking"]
+print(f"held-out tracking error (sharp contact) reduced by a factor {before / after:.2f}")
+print({k: round(v, 4) for k, v in train.space.values(adam.best_z).items()})
