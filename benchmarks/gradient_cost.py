@@ -3,7 +3,7 @@
     python benchmarks/gradient_cost.py [--batch 64] [--cycles 10] [--float64] [--repeats 2] [--json OUT.json]
 
 The loss is ``afcjax.tune.problems.GaitTuning``: the AFC on a batch of grounds from Tables 3 and 4
-(smooth contact), speed-tracking error plus 0.1 x cost of transport, as a function of the eight knobs
+(smooth contact), speed-tracking error plus 0.01 x cost of transport, as a function of the eight knobs
 of ``GAIT_AND_AFC``. Times are wall seconds of the compiled programs (compile excluded, best of
 ``--repeats``); memory is XLA's own account of each compiled program (``memory_analysis``: arguments,
 outputs and the temporaries at their peak) and the process's peak resident set.

@@ -48,7 +48,7 @@ def test_ten_cycle_objective_has_no_jumps_and_its_gradient_matches_central_diffe
     x0, k0 = jnp.float64(X_FC), jnp.log(jnp.float64(K))
     grad = jax.jit(jax.grad(lambda a, b: _objective(a, b)[0], argnums=(0, 1)))(x0, k0)
     steps = jnp.array([1e-4, 1e-6])
-    one, four = jnp.ones(2), jnp.ones(4)
+    four = jnp.ones(4)
     fd = np.asarray(jax.jit(jax.vmap(lambda a, b: _objective(a, b)[0]))(
         jnp.concatenate([x0 + steps, x0 - steps, x0 * four]),
         jnp.concatenate([k0 * four, k0 + steps, k0 - steps])))

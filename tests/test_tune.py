@@ -23,7 +23,7 @@ def test_space_round_trips_and_never_leaves_its_box():
     params = _params()
     z = GAIT_AND_AFC.encode(params)
     assert np.allclose(list(GAIT_AND_AFC.values(z).values()),
-                       [0.40, 0.04, 8000.0, 300.0, 0.75, 0.16, 0.31, 1.0], rtol=1e-5)
+                       [0.40, 0.04, 8000.0, 300.0, 0.75, 0.16, 0.31, 0.18], rtol=1e-5)
     for extreme in (-50.0, 50.0):
         moved = GAIT_AND_AFC.apply(params, jnp.full(len(GAIT_AND_AFC.knobs), extreme))
         for knob in GAIT_AND_AFC.knobs:

@@ -38,7 +38,7 @@ GAIT_AND_AFC = ParameterSpace((
     Knob("policy.relaxation", 0.3, 1.0),  # AFC relaxation alpha
     Knob("policy.final_x_max", 0.10, 0.20),  # m, upper bound of x_fc
     Knob("policy.final_x_min_fraction", 0.1, 0.5),  # lower bound of x_fc as a fraction of L_S
-    Knob("policy.step_exponent", 0.0, 2.0),  # step timing: L_S ~ u_fd^exponent
+    Knob("gait.step_length", 0.14, 0.24),  # m, L_S at the AFC's step_speed: the step timing
 ))
 
 
@@ -63,7 +63,7 @@ class GaitTuning:
     desired_speed: float = 0.6
     cycles: int = 10
     skip: int = 2
-    cot_weight: float = 0.1
+    cot_weight: float = 0.01
     max_time: float = 4.5  # s: 10 cycles at 0.6 m/s take ~3.3 s
     smooth: bool = True
 

@@ -13,8 +13,8 @@
 #
 # Eight continuous knobs of the low-level gait and of the AFC (`afcjax.tune.problems.GAIT_AND_AFC`:
 # CoM height, swing clearance, virtual-leg stiffness and damping, the AFC's relaxation, its x_fc
-# bounds, and the step-timing exponent L_S ~ u_fd^e) are tuned for speed tracking at u_fd = 0.6 m/s
-# plus 0.1 x cost of transport, over a batch of grounds drawn log-uniformly from Tables 3 and 4's
+# bounds, and the step length L_S, which sets the step timing) are tuned for speed tracking at u_fd = 0.6 m/s
+# plus 0.01 x cost of transport, over a batch of grounds drawn log-uniformly from Tables 3 and 4's
 # ranges. Gradients run through whole walks (smooth contact model, every touchdown located on a
 # C^1 dense output, `afcjax.sim.events`). A gradient-free baseline, CMA-ES (`cma`), gets the same
 # budget in forward walk-steps. Train and held-out grounds are disjoint draws; the held-out ones are
@@ -35,7 +35,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import optax
 
-from _size import FIGURES, FULL, SIZE, pick
+from _size import FIGURES, SIZE, pick
 from afcjax.tune import optimize
 from afcjax.tune.problems import GaitTuning, table34_grounds
 
@@ -98,7 +98,7 @@ for ax in axes:
     ax.grid(alpha=0.3)
     ax.legend()
 fig.suptitle(f"Gait + AFC tuning, {N_TRAIN} Table 3x4 grounds, u_fd = 0.6 m/s, {CYCLES} cycles, smooth contact\n"
-             f"loss = tracking error (cycles {train.skip + 1}-{CYCLES}) + 0.1 CoT; gradient/forward cost ratio {ratio:.1f}")
+             f"loss = tracking error (cycles {train.skip + 1}-{CYCLES}) + {train.cot_weight:g} CoT; gradient/forward cost ratio {ratio:.1f}")
 fig.tight_layout()
 fig.savefig(FIGURES / "notebook1-gradient-vs-cmaes.png", dpi=120)
 
@@ -106,20 +106,26 @@ fig.savefig(FIGURES / "notebook1-gradient-vs-cmaes.png", dpi=120)
 # ## Before and after on the held-out grounds (smooth and sharp contact)
 
 # %%
-def summary(problem, base, z):
-    terms = jax.jit(lambda zz: problem.terms(zz, base))(z)
+evaluate = {"smooth": jax.jit(lambda z: held.terms(z, base_held)),
+            "sharp": jax.jit(lambda z: held_sharp.terms(z, base_held))}
+
+
+def summary(contact, z):
+    terms = evaluate[contact](jnp.asarray(z))
     return {"tracking": float(np.mean(terms["tracking"])), "cot": float(np.mean(terms["cot"])),
-            "completed": int(np.sum(np.asarray(terms["status"]) == 1)), "walks": len(problem.stiffness)}
+            "completed": int(np.sum(np.asarray(terms["status"]) == 1)), "walks": len(held.stiffness)}
 
 
-rows = []
-for name, z in (("defaults", z0), ("Adam", adam.best_z), ("CMA-ES", cmaes.best_z)):
-    for contact, problem, base in (("smooth", held, base_held), ("sharp", held_sharp, base_held)):
-        rows.append({"parameters": name, "contact": contact, **summary(problem, base, jnp.asarray(z))})
+rows = [{"parameters": name, "contact": contact, **summary(contact, z)}
+        for name, z in (("defaults", z0), ("Adam", adam.best_z), ("CMA-ES", cmaes.best_z))
+        for contact in ("smooth", "sharp")]
 for r in rows:
     print(f"{r['parameters']:9s} {r['contact']:6s} tracking {r['tracking']:.4f}  CoT {r['cot']:.3f}  "
-          f"completed {r['completed']}/{r['walks']}")
-before = next(r for r in rows if r["parameters"] == "defaults" and r["contact"] == "sharp")["tracking"]
-after = next(r for r in rows if r["parameters"] == "Adam" and r["contact"] == "sharp")["tracking"]
-print(f"held-out tracking error (sharp contact) reduced by a factor {before / after:.2f}")
-print({k: round(v, 4) for k, v in train.space.values(adam.best_z).items()})
+          f"loss {r['tracking'] + train.cot_weight * r['cot']:.4f}  completed {r['completed']}/{r['walks']}")
+for name in ("Adam", "CMA-ES"):
+    before, after = (next(r for r in rows if r["parameters"] == n and r["contact"] == "sharp")["tracking"]
+                     for n in ("defaults", name))
+    print(f"{name}: held-out tracking error with sharp contact {before:.4f} -> {after:.4f} "
+          f"(divided by {before / after:.2f})")
+print("Adam's best:", {k: round(v, 4) for k, v in train.space.values(adam.best_z).items()})
+print("CMA-ES's best:", {k: round(v, 4) for k, v in train.space.values(cmaes.best_z).items()})

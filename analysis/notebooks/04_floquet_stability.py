@@ -48,7 +48,7 @@ with afcjax.float64():
                           for k, c in grounds])
     warm = afcjax.simulate_batch(batch, afcjax.FixedGait(), sim, max_cycles=WARM_CYCLES, max_time=0.6 * WARM_CYCLES + 1)
     r0 = jax.vmap(lambda q, qd: floquet.reduce(q, qd, kin.LEG_A))(warm.q, warm.qd)  # an even touchdown: leg A stands
-    stride = afcjax.RunConfig(sim=sim, max_cycles=1, max_time=2.0)
+    stride = afcjax.RunConfig(sim=sim, max_cycles=1, max_time=0.8)  # s: a stride takes 0.2-0.4 s; under vmap every walk runs it all
     fixed = jax.jit(jax.vmap(lambda p, r: floquet.fixed_point(p, stride, r, NEWTON)))(batch, r0)
     direction = np.random.default_rng(0).normal(size=(len(grounds), len(floquet.STATE_NAMES)))
     direction /= np.linalg.norm(direction, axis=1, keepdims=True)
