@@ -71,8 +71,9 @@ class FixedPoint(NamedTuple):
     ok: jax.Array
 
 
-def fixed_point(params: WalkParams, run: RunConfig, r0, iterations: int = 6) -> FixedPoint:
-    """Newton on P(r) - r from r0 (a fixed number of iterations, jittable; vmap over grounds)."""
+def fixed_point(params: WalkParams, run: RunConfig, r0, iterations: int = 12, max_step: float = 0.05) -> FixedPoint:
+    """Damped Newton on P(r) - r from r0: a fixed number of iterations (jittable; vmap over grounds),
+    each step scaled down to at most ``max_step`` in every component (m, rad, m/s, rad/s)."""
     P = stride_map(params, run)
 
     def with_aux(x):
@@ -87,6 +88,7 @@ def fixed_point(params: WalkParams, run: RunConfig, r0, iterations: int = 6) -> 
         r, ok = carry
         value, code, jac = with_jacobian(r)
         step = jnp.linalg.solve(jac - jnp.eye(r.shape[0], dtype=r.dtype), value - r)
+        step = step * jnp.minimum(1.0, max_step / jnp.maximum(jnp.max(jnp.abs(step)), 1e-30))
         ok = ok & (code == st.COMPLETED)
         return (jnp.where(ok, r - step, r), ok), None
 
