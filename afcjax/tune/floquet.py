@@ -71,7 +71,7 @@ class FixedPoint(NamedTuple):
     ok: jax.Array
 
 
-def fixed_point(params: WalkParams, run: RunConfig, r0, iterations: int = 12, max_step: float = 0.05) -> FixedPoint:
+def fixed_point(params: WalkParams, run: RunConfig, r0, iterations: int = 8, max_step: float = 1.0) -> FixedPoint:
     """Damped Newton on P(r) - r from r0: a fixed number of iterations (jittable; vmap over grounds),
     each step scaled down to at most ``max_step`` in every component (m, rad, m/s, rad/s)."""
     P = stride_map(params, run)

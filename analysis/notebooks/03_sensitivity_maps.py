@@ -12,9 +12,12 @@
 # # 3. Sensitivity maps by autodiff, checked against finite differences
 #
 # (a) The fixed gait's steady speed (mean u_f over cycles 3-10) on each Table 3 x 4 ground, and its
-# derivatives with respect to log k and log c (forward-mode autodiff through whole walks, smooth
-# contact, float64), each checked against a central difference of the same perturbation (step 1e-4
-# in log), drawn as heatmaps. (b) The Fig. 5 walk's outcome margin, the soft minimum of u_f over the
+# derivatives with respect to log k and log c (forward-mode autodiff through whole walks, float64),
+# each checked against a central difference of the same perturbation (step 1e-4 in log), drawn as
+# heatmaps. Sharp contact: with the smooth model the fixed gait, which speeds up to ~1 m/s, sinks a
+# foot 2 cm on the most damped grounds in cycle 7-8 (a defect of the smooth model's single stick
+# solve, docs/tuning.md); the sharp walk's derivatives exist except where a contact switch moves,
+# and the difference check shows where that matters. (b) The Fig. 5 walk's outcome margin, the soft minimum of u_f over the
 # walk (`afcjax.tune.objectives.soft_min_speed`, T = 0.05 m/s: near 0 when the walk stalls), and its
 # derivative with respect to the pothole width.
 #
@@ -44,7 +47,7 @@ print(f"size {SIZE}: {len(K_GRID)} x {len(C_GRID)} grounds, {CYCLES} cycles")
 
 # %%
 with afcjax.float64():
-    run = afcjax.RunConfig(sim=afcjax.SimConfig(contact_model="smooth"), max_cycles=CYCLES, max_time=0.4 * CYCLES + 0.5)
+    run = afcjax.RunConfig(max_cycles=CYCLES, max_time=0.4 * CYCLES + 0.5)
     grounds = [(k, c) for k in K_GRID for c in C_GRID]
     batch = afcjax.stack([afcjax.WalkParams(afcjax.RobotParams(), afcjax.flat_ground(k, c), afcjax.GaitParams())
                           for k, c in grounds])
@@ -55,31 +58,38 @@ with afcjax.float64():
     directions = [Direction("terrain.unit_stiffness", log=True), Direction("terrain.unit_damping", log=True)]
     values, ad = map(np.asarray, derivatives(steady_speed, batch, directions))
     fd = np.asarray(central_differences(steady_speed, batch, directions, STEP))
+    walked = np.asarray(afcjax.simulate_batch(batch, run.policy, run.sim, max_cycles=CYCLES,
+                                              max_time=run.max_time).status) == afcjax.status.COMPLETED
 rel = np.abs(ad - fd) / np.maximum(np.abs(fd), 1e-12)
-print(f"autodiff vs central difference (step {STEP:g} in log): worst relative difference {rel.max():.2e}; "
-      f"within 2 % on {np.sum(rel.max(axis=1) < 0.02)}/{len(grounds)} grounds")
+within = rel.max(axis=1) < 0.02
+print(f"{walked.sum()}/{len(grounds)} walks complete {CYCLES} cycles; autodiff vs central difference (step {STEP:g} in "
+      f"log) within 2 % on {np.sum(within & walked)}/{walked.sum()} of them")
+for (k, c), w, r, a, f in zip(grounds, walked, rel.max(axis=1), ad, fd):
+    print(f"k {k:8.0f} c {c:7.0f}: {'walks' if w else 'falls'}, d/dlog k {a[0]:+.4f} (difference {f[0]:+.4f}), "
+          f"d/dlog c {a[1]:+.4f} ({f[1]:+.4f}), worst {100 * r:.2g} %")
 
 # %%
 shape = (len(K_GRID), len(C_GRID))
-fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+fig, axes = plt.subplots(1, 3, figsize=(16, 5.2))
 panels = [(values, "steady u_f (m/s)"), (ad[:, 0], "d u_f / d log k (m/s)"), (ad[:, 1], "d u_f / d log c (m/s)")]
 for ax, (data, title) in zip(axes, panels):
-    grid = data.reshape(shape)
-    limit = np.max(np.abs(grid)) if "d u_f" in title else None
+    grid = np.where(walked, data, np.nan).reshape(shape)  # a walk that fell has no steady speed
+    limit = np.nanmax(np.abs(grid)) if "d u_f" in title else None
     image = ax.imshow(grid, origin="lower", cmap="RdBu_r" if limit else "viridis",
                       vmin=-limit if limit else None, vmax=limit)
     ax.set_xticks(range(len(C_GRID)), [f"{c:g}" for c in C_GRID])
-    ax.set_yticks(range(len(K_GRID)), [f"{k:.0e}" for k in K_GRID])
+    ax.set_yticks(range(len(K_GRID)), [f"{k:.3g}" for k in K_GRID])
     ax.set_xlabel("ground damping c (N*s/m, log-spaced)")
     ax.set_ylabel("ground stiffness k (N/m, log-spaced)")
     ax.set_title(title)
     for i in range(shape[0]):
         for j in range(shape[1]):
-            ax.text(j, i, f"{grid[i, j]:.3g}", ha="center", va="center", fontsize=7)
+            mark = "fell" if np.isnan(grid[i, j]) else f"{grid[i, j]:.3g}" + ("" if within[i * shape[1] + j] else "*")
+            ax.text(j, i, mark, ha="center", va="center", fontsize=7)
     fig.colorbar(image, ax=ax, shrink=0.8)
 fig.suptitle(f"Fixed gait on Table 3 x 4: steady speed (mean u_f, cycles 3-{CYCLES}) and its sensitivities by "
-             f"forward-mode autodiff\nsmooth contact, float64; central differences (step {STEP:g} in log) agree "
-             f"within {100 * rel.max():.2g} % on every cell")
+             f"forward-mode autodiff (sharp contact, float64)\ncentral differences (step {STEP:g} in log) agree within "
+             f"2 % on {np.sum(within & walked)} of {walked.sum()} walking cells; * = they differ by more")
 fig.tight_layout()
 fig.savefig(FIGURES / "notebook3-ground-sensitivity.png", dpi=120)
 

@@ -36,7 +36,7 @@ from afcjax.tune import floquet
 
 K_GRID = pick((3e4, 48e4), (3e4, 6e4, 12e4, 24e4, 48e4))  # N/m, Table 3
 C_GRID = pick((200.0, 51200.0), (200.0, 800.0, 3200.0, 12800.0, 51200.0))  # N*s/m, Table 4
-WARM_CYCLES, NEWTON, STRIDES = 12, pick(6, 16), pick(4, 20)
+WARM_CYCLES, NEWTON, STRIDES = 12, pick(6, 8), pick(4, 20)
 PERTURBATION = 1e-6  # size of the perturbation of r* (the state's own units: m, rad, m/s, rad/s)
 print(f"size {SIZE}: {len(K_GRID)} x {len(C_GRID)} grounds; Newton from the touchdown after {WARM_CYCLES} cycles")
 
@@ -81,7 +81,7 @@ for i in range(shape[0]):
     for j in range(shape[1]):
         axes[0].text(j, i, "n/a" if np.isnan(grid[i, j]) else f"{grid[i, j]:.3f}", ha="center", va="center", fontsize=8)
 axes[0].set_xticks(range(len(C_GRID)), [f"{c:g}" for c in C_GRID])
-axes[0].set_yticks(range(len(K_GRID)), [f"{k:.0e}" for k in K_GRID])
+axes[0].set_yticks(range(len(K_GRID)), [f"{k:.3g}" for k in K_GRID])
 axes[0].set_xlabel("ground damping c (N*s/m, log-spaced)")
 axes[0].set_ylabel("ground stiffness k (N/m, log-spaced)")
 axes[0].set_title("largest |Floquet multiplier| of the period-1 gait (< 1: stable)")
@@ -95,7 +95,7 @@ axes[1].set_xlabel("stride after the perturbation")
 axes[1].set_ylabel("|r - r*| (mixed units, log)")
 axes[1].set_title(f"walks {PERTURBATION:g} off r* along the top eigenvector\n(green: largest |mult.| < 1, red: > 1; dotted: J^n delta)")
 axes[1].grid(alpha=0.3)
-fig.suptitle(f"Fixed gait (L_S = 0.18 m, x_fc = 0.10 m) on Table 3 x 4, sharp contact, float64; "
+fig.suptitle(f"Fixed gait (L_S = 0.18 m, x_fc = 0.10 m) on Table 3 x 4, sharp contact, float64\n"
              f"damped Newton ({NEWTON} iterations) from the touchdown after {WARM_CYCLES} cycles; n/a: no fixed point found")
 fig.tight_layout()
 fig.savefig(FIGURES / "notebook4-floquet.png", dpi=120)
