@@ -13,23 +13,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-import afcjax
+from analysis import gradient_check
 
-RUN = afcjax.RunConfig(sim=afcjax.SimConfig(contact_model="smooth"), max_cycles=10, max_time=4.0)
-X_FC, K = 0.10, 48e4
-
-
-def _objective(final_com_x, log_stiffness):
-    base = afcjax.WalkParams(afcjax.RobotParams(), afcjax.flat_ground(K, 100.0), afcjax.GaitParams())
-    params = base.replace(
-        gait=base.gait.replace(final_com_x=final_com_x),
-        terrain=base.terrain.replace(unit_stiffness=jnp.exp(log_stiffness)[None]),
-    )
-    result = afcjax.walk(params, RUN)
-    return jnp.mean(result.records.u_f), result.cycles
+X_FC, K = gradient_check.X_FC, gradient_check.K
 
 
 def test_ten_cycle_objective_has_no_jumps_and_its_gradient_matches_central_differences(x64):
+    _objective = gradient_check.objective("fixed")  # (x_fc, log k) -> (mean u_f over 10 cycles, cycles), float64
     n = 21
     offsets = np.arange(n) - n // 2
     x_sweep = X_FC + 1e-7 * offsets  # steps of 1e-7 m

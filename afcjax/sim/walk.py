@@ -39,10 +39,10 @@ from afcjax.physics import terrain as terr
 from afcjax.physics.params import hip_above_com
 from afcjax.physics.terrain import Terrain
 from afcjax.sim import events
-from afcjax.sim.reporting import report
 from afcjax.sim import status as st
 from afcjax.sim.records import (UNWRITTEN_SLOTS, CycleRecord, WalkResult, empty_records, pack_record,
                                 unpack_records)
+from afcjax.sim.reporting import report
 from afcjax.sim.types import RunConfig, WalkParams
 
 TOUCHDOWN_MIN_PHASE = 0.5
@@ -360,7 +360,7 @@ def walk(params: WalkParams, run: RunConfig = RunConfig(), start=None) -> WalkRe
 
     def run_chunk(carry: WalkCarry, target) -> WalkCarry:
         def body(c, _):
-            new = jax.checkpoint(_advance, static_argnums=(1,))(params, run, c)
+            new = jax.checkpoint(_advance, static_argnums=(1,))(params, run, c)  # reverse mode keeps only carries
             blocked = (new.cycle > c.cycle) & (c.n_unwritten >= UNWRITTEN_SLOTS)
             active = (c.status == st.RUNNING) & (c.step < target) & ~blocked
             # _advance leaves the record buffer alone: no per-step select of it.

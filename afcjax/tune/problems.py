@@ -92,9 +92,8 @@ class GaitTuning:
         base = self.base() if base is None else base
         params = self.space.apply(base, z)
         results = jax.vmap(lambda p: walk(p, self.run))(params)
-        robot = RobotParams()
         tracking = jax.vmap(lambda r: objectives.tracking_error(r, self.desired_speed, self.skip))(results)
-        cot = jax.vmap(lambda r: objectives.cost_of_transport(r, robot))(results)
+        cot = jax.vmap(lambda r, p: objectives.cost_of_transport(r, p.robot))(results, params)
         loss = jnp.mean(tracking) + self.cot_weight * jnp.mean(cot)
         return {"loss": loss, "tracking": tracking, "cot": cot, "status": results.status, "cycles": results.cycles}
 

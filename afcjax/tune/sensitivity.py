@@ -4,7 +4,7 @@ A parameter is a dotted path into ``WalkParams`` (``terrain.unit_stiffness``,
 ``terrain.pothole_end``, ...) and a perturbation ``delta`` of it, either
 multiplicative (``log=True``: leaf * exp(delta), so d/d delta = d/d log p) or
 additive (leaf + delta). ``derivatives`` evaluates d outcome / d delta at
-delta = 0 with one ``jax.jvp`` per parameter; ``central_differences`` the
+delta = 0 in one forward-mode pass (``jax.jacfwd``); ``central_differences`` the
 same from [f(+h) - f(-h)] / 2h, so the two can be checked against each other
 with exactly the same perturbation. Both take one walk's ``outcome(params)``
 and a batched ``WalkParams`` and ``vmap`` over it.
@@ -38,15 +38,18 @@ class Direction:
 
 
 def derivatives(outcome: Callable, params, directions: Sequence[Direction]):
-    """(values (B,), derivatives (B, D)) of ``outcome`` over the batch ``params`` along each direction."""
+    """(values (B,), derivatives (B, D)) of ``outcome`` over the batch ``params`` along each direction
+    (one forward-mode pass with D tangents per walk)."""
     def one(p):
-        zero = jnp.zeros((), jnp.result_type(float))
-        columns = []
-        value = None
-        for d in directions:
-            value, slope = jax.jvp(lambda delta: outcome(d.apply(p, delta)), (zero,), (jnp.ones_like(zero),))
-            columns.append(slope)
-        return value, jnp.stack(columns)
+        def moved(deltas):
+            q = p
+            for d, delta in zip(directions, deltas):
+                q = d.apply(q, delta)
+            value = outcome(q)
+            return value, value
+
+        slopes, value = jax.jacfwd(moved, has_aux=True)(jnp.zeros(len(directions), jnp.result_type(float)))
+        return value, slopes
 
     return jax.vmap(one)(params)
 
