@@ -21,7 +21,7 @@ import pandas as pd
 import afcjax
 from afcjax.control import rod
 from afcjax.sim import status as st
-from afcjax.sim.walk import initial_state
+from afcjax.sim.initial import initial_state
 
 TABLE34 = [(k * 1e4, c * 1e4) for k in (3, 6, 12, 24, 48) for c in (0.02, 0.08, 0.32, 1.28, 5.12)]
 TABLE2 = [("PVC", 9.7e4, 115.0), ("poplar board", 69e4, 35.0)]
@@ -35,7 +35,7 @@ def grounds() -> list[tuple[str, float, float]]:
 def matched_initial_speed(afc_params) -> float:
     """Hip speed (m/s) at the first touchdown for which the CoM starts at u_fd.
 
-    The initial state (``walk.initial_state``: feet at rest, hip moving) is linear in the hip speed,
+    The initial state (``afcjax.sim.initial.initial_state``: feet at rest, hip moving) is linear in the hip speed,
     so the CoM speed per unit hip speed is evaluated once for the AFC's first command.
     """
     gait = afcjax.GaitParams(initial_speed=1.0)

@@ -30,7 +30,7 @@ import jax.numpy as jnp
 
 import afcjax
 from afcjax.physics import integrator
-from afcjax.sim.walk import initial_state
+from afcjax.sim.initial import initial_state
 
 
 def best_seconds(fn, *args, repeats: int) -> float:

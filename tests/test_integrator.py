@@ -51,7 +51,7 @@ def test_first_order_in_persistent_compliant_contact(x64):
     by joint PD: the scheme's own order with the implicit contact dampers active."""
     ground = afcjax.flat_ground(3e4, 200.0)
     params = afcjax.WalkParams(ROBOT, ground, afcjax.GaitParams(initial_speed=0.0))
-    from afcjax.sim.walk import initial_state
+    from afcjax.sim.initial import initial_state
 
     q0, _ = initial_state(params, afcjax.FixedGait().init(params)[0])
     q0 = q0.at[1].add(-0.002)  # 2 mm into the ground: about twice the static sinkage
@@ -63,7 +63,7 @@ def test_posture_hold_keeps_both_feet_loaded(x64):
     """Guard for the test above: its normal forces never drop to zero."""
     ground = afcjax.flat_ground(3e4, 200.0)
     params = afcjax.WalkParams(ROBOT, ground, afcjax.GaitParams(initial_speed=0.0))
-    from afcjax.sim.walk import initial_state
+    from afcjax.sim.initial import initial_state
 
     q0, _ = initial_state(params, afcjax.FixedGait().init(params)[0])
     q0 = q0.at[1].add(-0.002)

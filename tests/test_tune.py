@@ -47,7 +47,7 @@ def test_bad_knobs_are_rejected_with_their_path(knob, message):
 
 def test_missing_cycles_cost_one_each_and_pull_the_soft_minimum_to_zero():
     records = empty_records((4,), jnp.float32)._replace(u_f=jnp.array([0.6, 0.6, 0.0, 0.0]))
-    result = WalkResult(1, 2, 1.0, records, None, None, 0.0, None, 10.0, 1.0)
+    result = WalkResult(1, 2, 1.0, records, None, None, 0.0, None, 10.0, 1.0, None, None)
     assert float(objectives.tracking_error(result, 0.6)) == pytest.approx(0.5)
     assert float(objectives.soft_min_speed(result, 0.01)) < 0.01
     assert float(objectives.cost_of_transport(result, afcjax.RobotParams())) == pytest.approx(

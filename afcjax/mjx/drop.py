@@ -1,7 +1,7 @@
 """Passive drop tests on a sweep of grounds: ours (vmapped) against MJX (vmapped solref).
 
 The robot starts in the walking touchdown posture (both feet level, from
-``afcjax.sim.walk.initial_state``) with its feet ``DROP_HEIGHT`` above the ground
+``afcjax.sim.initial.initial_state``) with its feet ``DROP_HEIGHT`` above the ground
 and at rest, and falls onto a frictionless ground (condim 1). The posture is
 held by PD torques on the actuated coordinates B^T q = [theta_B - theta_A,
 psi_A, psi_B] (gains ``HOLD_KP`` N*m/rad, ``HOLD_KD`` N*m*s/rad), evaluated
@@ -30,7 +30,7 @@ from afcjax.physics import terrain as terr
 from afcjax.physics.config import SimConfig
 from afcjax.physics.params import GaitParams, RobotParams
 from afcjax.sim.types import WalkParams
-from afcjax.sim.walk import initial_state
+from afcjax.sim.initial import initial_state
 
 DROP_HEIGHT = 0.01  # m, feet above the ground at release
 HOLD_KP, HOLD_KD = 300.0, 6.0

@@ -22,7 +22,7 @@ from afcjax.physics import integrator
 from afcjax.physics import kinematics as kin
 from afcjax.physics.config import SimConfig
 from afcjax.sim.types import WalkParams
-from afcjax.sim.walk import initial_state
+from afcjax.sim.initial import initial_state
 
 DIVERGENCE = 0.01  # m, CoM distance defining divergence
 

@@ -52,7 +52,9 @@ class WalkResult(NamedTuple):
     velocity at the end of the step (the one that moves the joint in the
     semi-implicit update), so braking counts as positive work too: the usual
     cost-of-transport numerator, COT = actuator_work / (m g distance);
-    distance: CoM x travelled from the start to the end or the fall (m).
+    distance: CoM x travelled from the start to the end or the fall (m);
+    command, policy_state: the controller's command and memory in force at the end (after a last
+    touchdown: those for the next cycle), so a walk can be continued (``walk(..., start=)``).
     """
 
     status: Any
@@ -65,6 +67,8 @@ class WalkResult(NamedTuple):
     trajectory: Any
     actuator_work: Any
     distance: Any
+    command: Any
+    policy_state: Any
 
 
 def empty_records(shape, dtype) -> CycleRecord:

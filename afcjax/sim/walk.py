@@ -36,10 +36,10 @@ from afcjax.control.policy import Command
 from afcjax.physics import integrator
 from afcjax.physics import kinematics as kin
 from afcjax.physics import terrain as terr
-from afcjax.physics.params import hip_above_com
 from afcjax.physics.terrain import Terrain
 from afcjax.sim import events
 from afcjax.sim import status as st
+from afcjax.sim.initial import initial_state
 from afcjax.sim.records import (UNWRITTEN_SLOTS, CycleRecord, WalkResult, empty_records, pack_record,
                                 unpack_records)
 from afcjax.sim.reporting import report
@@ -89,36 +89,6 @@ def _com_and_velocity(robot, q, qd):
     return jax.jvp(lambda qq: kin.com_position(robot, qq), (q,), (qd,))
 
 
-def initial_state(params: WalkParams, command: Command):
-    """Touchdown configuration for cycle 0: leg A's foot at x = 0 (stance), leg B's at -L_S.
-
-    The CoM is x_i = L_S - x_fc behind the stance foot at ``gait.com_height``;
-    the hip moves forward at ``gait.initial_speed`` with both feet at rest.
-    Returns (q, qd).
-    """
-    robot, gait = params.robot, params.gait
-    x_i = command.step_length - command.final_com_x
-    target = jnp.stack([-x_i, jnp.asarray(gait.com_height)])
-    front = jnp.zeros(2)
-    rear = jnp.stack([-command.step_length, jnp.zeros_like(command.step_length)])
-    hip = target + jnp.stack([jnp.zeros_like(x_i), hip_above_com(robot)])
-
-    def config(hip):
-        ta, pa = kin.leg_inverse_kinematics(robot, front - hip)
-        tb, pb = kin.leg_inverse_kinematics(robot, rear - hip)
-        return jnp.stack([hip[0], hip[1], ta, pa, tb, pb])
-
-    for _ in range(8):  # fixed-point on the hip so the CoM lands on target
-        hip = hip + target - kin.com_position(robot, config(hip))
-    q = config(hip)
-    hip_velocity = jnp.stack([jnp.asarray(gait.initial_speed), jnp.zeros_like(x_i)])
-    jac = jax.jacfwd(lambda qq: kin.foot_positions(robot, qq))(q)  # (2, 2, 6)
-    rates_a = jnp.linalg.solve(jac[0][:, 2:4], -hip_velocity)
-    rates_b = jnp.linalg.solve(jac[1][:, 4:6], -hip_velocity)
-    qd = jnp.concatenate([hip_velocity, rates_a, rates_b])
-    return q, qd
-
-
 def _joint_velocities(qd):
     """Joint velocities (3,) [hip = theta_B - theta_A, knee A, knee B] (rad/s): ``ACTUATION.T @ qd``."""
     return jnp.stack([qd[4] - qd[2], qd[3], qd[5]])
@@ -127,7 +97,11 @@ def _joint_velocities(qd):
 def init_carry(params: WalkParams, run: RunConfig, start=None) -> WalkCarry:
     """Carry of the scan at t = 0 (``start``: see ``walk``)."""
     command, policy_state = run.policy.init(params)
-    q, qd = initial_state(params, command) if start is None else start
+    if start is None:
+        q, qd = initial_state(params, command)
+    else:
+        q, qd, *memory = start
+        command, policy_state = memory or (command, policy_state)
     robot = params.robot
     feet = kin.foot_positions(robot, q)
     com, vcom = _com_and_velocity(robot, q, qd)
@@ -345,8 +319,9 @@ def walk(params: WalkParams, run: RunConfig = RunConfig(), start=None) -> WalkRe
 
     Pure and jittable (``run`` is static). With ``run.trajectory_every = n > 0``
     the result holds (t, q, qd) every n steps. A walk that reaches
-    ``max_time`` before ``max_cycles`` ends with status TIMEOUT. ``start`` = (q, qd): a touchdown state
-    with leg A in stance to start from instead of ``initial_state`` (``afcjax.tune.floquet``).
+    ``max_time`` before ``max_cycles`` ends with status TIMEOUT. ``start`` = (q, qd) or (q, qd, command,
+    policy_state): a touchdown state with leg A in stance to start from instead of ``initial_state``, and
+    optionally the controller's command and memory (``afcjax.tune.floquet``; else ``run.policy.init``).
 
     The scan runs in chunks of n (or 250) full steps, each chunk n + 1
     iterations (one spare for a touchdown's partial step); a chunk with two
@@ -397,4 +372,6 @@ def walk(params: WalkParams, run: RunConfig = RunConfig(), start=None) -> WalkRe
         trajectory=samples,
         actuator_work=carry.actuator_work,
         distance=com_x(carry.q) - com_x(init.q),
+        command=carry.command,
+        policy_state=carry.policy_state,
     )

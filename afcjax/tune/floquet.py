@@ -13,9 +13,15 @@ state of ``afcjax.sim.events``) and mirrors the legs back, so a period-1 gait
 is a fixed point r* = P(r*). ``fixed_point`` finds it by Newton's method on
 P(r) - r with J = dP/dr from ``jax.jacfwd``; the Floquet multipliers are the
 eigenvalues of J at r*. The gait is locally stable when every |multiplier| < 1
-(beyond the paper, which has no stability analysis). For a policy with its
-own state (the AFC) the map would need that state too; only the fixed gait is
-covered here.
+(beyond the paper, which has no stability analysis).
+
+A policy with memory (the AFC) is part of the loop: its continuous memory
+(dotted paths into the pair (command, policy_state), ``AFC_MEMORY``) is appended
+to r, so the map is that of the closed loop, robot plus controller. For the AFC
+these are the commanded x_fc of the next cycle and the relaxation's last
+model-level x_fc (m). Its lambda and its tracking offset x_fc - x_f are computed
+anew from every cycle's record, and its no-root counter is an integer, so none
+of them is a state of the map.
 """
 from __future__ import annotations
 
@@ -31,6 +37,7 @@ from afcjax.sim.walk import walk
 
 STATE_NAMES = ("y_hip", "theta_st", "psi_st", "theta_sw", "psi_sw", "xdot_hip", "ydot_hip",
                "thetadot_st", "psidot_st", "thetadot_sw", "psidot_sw")
+N_ROBOT = len(STATE_NAMES)
 
 
 def reduce(q, qd, stance: int):
@@ -46,20 +53,57 @@ def expand(robot, r):
     return q, jnp.concatenate([r[5:7], r[7:11]])
 
 
-def stride_map(params: WalkParams, run: RunConfig) -> Callable:
-    """r -> (P(r), status of the stride); ``run.max_cycles`` must be 1."""
+AFC_MEMORY = ("command.final_com_x", "policy_state.final_x")
+
+
+class Memory(NamedTuple):
+    """What a controller carries from one touchdown to the next (the root of the ``memory`` paths)."""
+
+    command: object
+    policy_state: object
+
+
+def _get(tree, path: str):
+    for part in path.split("."):
+        tree = getattr(tree, part)
+    return tree
+
+
+def _set(tree, path: str, value):
+    head, _, rest = path.partition(".")
+    child = getattr(tree, head)
+    new = _set(child, rest, value) if rest else jnp.broadcast_to(value, jnp.shape(child)).astype(jnp.result_type(child))
+    return tree._replace(**{head: new}) if hasattr(tree, "_replace") else tree.replace(**{head: new})
+
+
+def memory_of(memory: tuple[str, ...], command, policy_state):
+    """The controller's memory (len(memory),) at the given paths of (command, policy_state)."""
+    root = Memory(command, policy_state)
+    return jnp.stack([jnp.asarray(_get(root, path)) for path in memory]) if memory else jnp.zeros(0)
+
+
+def stride_map(params: WalkParams, run: RunConfig, memory: tuple[str, ...] = ()) -> Callable:
+    """r -> (P(r), status of the stride); r is (11 + len(memory),): the reduced robot state, then the
+    controller's memory at the paths ``memory`` (``AFC_MEMORY`` for the AFC, () for the fixed gait).
+    ``run.max_cycles`` must be 1."""
     if run.max_cycles != 1:
         raise ValueError(f"stride_map needs a RunConfig with max_cycles = 1; got {run.max_cycles}")
+    template = Memory(*run.policy.init(params))
 
     def one(r):
-        result = walk(params, run, start=expand(params.robot, r))
-        return reduce(result.q, result.qd, kin.LEG_B), result.status
+        q, qd = expand(params.robot, r[:N_ROBOT])
+        root = template
+        for i, path in enumerate(memory):
+            root = _set(root, path, r[N_ROBOT + i])
+        result = walk(params, run, start=(q, qd, root.command, root.policy_state))
+        after = memory_of(memory, result.command, result.policy_state).astype(r.dtype)
+        return jnp.concatenate([reduce(result.q, result.qd, kin.LEG_B), after]), result.status
 
     return one
 
 
 class FixedPoint(NamedTuple):
-    """Newton's result: r* (11,), the residual |P(r*) - r*| (inf-norm), J (11, 11) at r*, its
+    """Newton's result: r* (n,), the residual |P(r*) - r*| (inf-norm), J (n, n) at r*, its
     eigenvalues (the Floquet multipliers, complex), the largest |multiplier|, and whether every
     Newton stride completed."""
 
@@ -71,10 +115,11 @@ class FixedPoint(NamedTuple):
     ok: jax.Array
 
 
-def fixed_point(params: WalkParams, run: RunConfig, r0, iterations: int = 8, max_step: float = 1.0) -> FixedPoint:
+def fixed_point(params: WalkParams, run: RunConfig, r0, iterations: int = 8, max_step: float = 1.0,
+                memory: tuple[str, ...] = ()) -> FixedPoint:
     """Damped Newton on P(r) - r from r0: a fixed number of iterations (jittable; vmap over grounds),
     each step scaled down to at most ``max_step`` in every component (m, rad, m/s, rad/s)."""
-    P = stride_map(params, run)
+    P = stride_map(params, run, memory)
 
     def with_aux(x):
         value, code = P(x)
@@ -99,9 +144,9 @@ def fixed_point(params: WalkParams, run: RunConfig, r0, iterations: int = 8, max
                       ok & (code == st.COMPLETED))
 
 
-def iterate(params: WalkParams, run: RunConfig, r0, strides: int):
-    """(strides + 1, 11) states r0, P(r0), P(P(r0)), ... (a perturbed walk, stride by stride)."""
-    P = stride_map(params, run)
+def iterate(params: WalkParams, run: RunConfig, r0, strides: int, memory: tuple[str, ...] = ()):
+    """(strides + 1, 11 + len(memory)) states r0, P(r0), P(P(r0)), ... (a perturbed walk, stride by stride)."""
+    P = stride_map(params, run, memory)
 
     def body(r, _):
         nxt = P(r)[0]

@@ -92,7 +92,7 @@ for trace, label in ((adam, f"Adam on {MODE}-mode gradients"), (cmaes, f"CMA-ES,
     axes[0].plot(np.asarray(trace.budget) / 1e6, trace.best, marker="o", ms=3, label=label)
     axes[1].plot(trace.seconds, trace.best, marker="o", ms=3, label=label)
 axes[0].set_xlabel("budget spent (millions of forward walk-steps; a gradient counts ratio x forward)")
-axes[1].set_xlabel("wall time (s, this machine)")
+axes[1].set_xlabel(f"wall time (s, {jax.devices()[0].device_kind})")
 for ax in axes:
     ax.set_ylabel("best training loss so far")
     ax.grid(alpha=0.3)

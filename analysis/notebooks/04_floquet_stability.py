@@ -9,14 +9,20 @@
 # ---
 
 # %% [markdown]
-# # 4. Stability of the fixed gait by Floquet analysis (beyond the paper)
+# # 4. Stability by Floquet analysis (beyond the paper): the AFC closed loop and the fixed gait
 #
 # For each Table 3 x 4 ground: the period-1 fixed point r* of the stride-to-stride map at touchdown
-# (`afcjax.tune.floquet`: 11 reduced state variables; Newton on P(r) - r with `jax.jacfwd`, sharp
-# contact, float64), its Floquet multipliers (the eigenvalues of dP/dr at r*) and a map of the largest
-# |multiplier|. Checked in simulation: a walk started at r* plus a perturbation of 1e-6 along the
-# eigenvector of the largest multiplier, stride by stride, against the linearisation J^n delta; its
-# distance from r* shrinks where the largest |multiplier| is below 1 and grows where it is above.
+# (`afcjax.tune.floquet`; Newton on P(r) - r with `jax.jacfwd`, sharp contact, float64), its Floquet
+# multipliers (the eigenvalues of dP/dr at r*) and a map of the largest |multiplier|, for two controllers:
+#
+# - the AFC (u_fd = 0.6 m/s): the map of the closed loop, 11 reduced robot states plus the AFC's memory
+#   (the commanded x_fc and the relaxation's last x_fc, `floquet.AFC_MEMORY`), 13 in all;
+# - the fixed gait (L_S = 0.18 m, x_fc = 0.10 m, no feedback): 11 states.
+#
+# Newton starts from the touchdown reached after a warm-up walk. Checked in simulation: a walk started
+# at r* plus 1e-6 along the eigenvector of the largest multiplier, stride by stride, against the
+# linearisation J^n delta; its distance from r* shrinks where the largest |multiplier| is below 1 and
+# grows where it is above.
 #
 # Run: `AFCJAX_NOTEBOOK_SIZE=smoke|full python analysis/notebooks/04_floquet_stability.py`.
 
@@ -36,66 +42,88 @@ from afcjax.tune import floquet
 
 K_GRID = pick((3e4, 48e4), (3e4, 6e4, 12e4, 24e4, 48e4))  # N/m, Table 3
 C_GRID = pick((200.0, 51200.0), (200.0, 800.0, 3200.0, 12800.0, 51200.0))  # N*s/m, Table 4
-WARM_CYCLES, NEWTON, STRIDES = 12, pick(6, 8), pick(4, 20)
+WARM_CYCLES, NEWTON, STRIDES = pick(6, 30), pick(4, 12), pick(4, 20)
 PERTURBATION = 1e-6  # size of the perturbation of r* (the state's own units: m, rad, m/s, rad/s)
-print(f"size {SIZE}: {len(K_GRID)} x {len(C_GRID)} grounds; Newton from the touchdown after {WARM_CYCLES} cycles")
+CONVERGED = 1e-8  # Newton residual |P(r*) - r*| (inf-norm) below which r* counts as a fixed point
+CONTROLLERS = {  # name: (policy, policy parameters, memory paths)
+    "AFC closed loop (u_fd = 0.6 m/s)": (afcjax.AFC(), afcjax.AFCParams(), floquet.AFC_MEMORY),
+    "fixed gait (L_S = 0.18 m, x_fc = 0.10 m)": (afcjax.FixedGait(), None, ()),
+}
+print(f"size {SIZE}: {len(K_GRID)} x {len(C_GRID)} grounds; Newton ({NEWTON} iterations) from the touchdown "
+      f"after {WARM_CYCLES} cycles")
+
 
 # %%
-with afcjax.float64():
+def analyse(policy, policy_params, memory):
+    """Fixed points, multipliers and the perturbed walks of one controller on every ground."""
     sim = afcjax.SimConfig()
-    grounds = [(k, c) for k in K_GRID for c in C_GRID]
-    batch = afcjax.stack([afcjax.WalkParams(afcjax.RobotParams(), afcjax.flat_ground(k, c), afcjax.GaitParams())
-                          for k, c in grounds])
-    warm = afcjax.simulate_batch(batch, afcjax.FixedGait(), sim, max_cycles=WARM_CYCLES, max_time=0.6 * WARM_CYCLES + 1)
-    r0 = jax.vmap(lambda q, qd: floquet.reduce(q, qd, kin.LEG_A))(warm.q, warm.qd)  # an even touchdown: leg A stands
-    stride = afcjax.RunConfig(sim=sim, max_cycles=1, max_time=0.8)  # s: a stride takes 0.2-0.4 s; under vmap every walk runs it all
-    fixed = jax.jit(jax.vmap(lambda p, r: floquet.fixed_point(p, stride, r, NEWTON)))(batch, r0)
+    batch = afcjax.stack([afcjax.WalkParams(afcjax.RobotParams(), afcjax.flat_ground(k, c), afcjax.GaitParams(),
+                                            policy_params) for k, c in grounds])
+    warm = afcjax.simulate_batch(batch, policy, sim, max_cycles=WARM_CYCLES, max_time=0.6 * WARM_CYCLES + 1)
+    assert WARM_CYCLES % 2 == 0, "an even touchdown: leg A stands, as floquet.expand expects"
+    robot = jax.vmap(lambda q, qd: floquet.reduce(q, qd, kin.LEG_A))(warm.q, warm.qd)
+    held = jax.vmap(lambda c, s: floquet.memory_of(memory, c, s))(warm.command, warm.policy_state)
+    r0 = jnp.concatenate([robot, held.astype(robot.dtype)], axis=1)
+    stride = afcjax.RunConfig(policy=policy, sim=sim, max_cycles=1, max_time=0.8)  # s: a stride takes 0.2-0.4 s
+    fixed = jax.jit(jax.vmap(lambda p, r: floquet.fixed_point(p, stride, r, NEWTON, memory=memory)))(batch, r0)
     jac = np.asarray(fixed.jacobian)
     eigenvalues, vectors = np.linalg.eig(jac)
     top = np.argmax(np.abs(eigenvalues), axis=1)
     direction = np.real(vectors[np.arange(len(grounds)), :, top])
     direction /= np.linalg.norm(direction, axis=1, keepdims=True)
     start = fixed.state + PERTURBATION * jnp.asarray(direction)
-    paths = jax.jit(jax.vmap(lambda p, r: floquet.iterate(p, stride, r, STRIDES)))(batch, start)
-distance = np.linalg.norm(np.asarray(paths) - np.asarray(fixed.state)[:, None, :], axis=2)
-linear = np.stack([np.linalg.norm(np.einsum("bij,bj->bi", np.linalg.matrix_power(jac, n), PERTURBATION * direction), axis=1)
-                   for n in range(STRIDES + 1)], axis=1)  # |J^n delta|
-largest = np.asarray(fixed.largest)
-ok = np.asarray(fixed.ok) & (np.asarray(fixed.residual) < 1e-8)
-growth = (distance[:, -1] / distance[:, 0]) ** (1.0 / STRIDES)  # mean change per stride, simulated
-match = np.max(np.abs(distance / linear - 1), axis=1)  # simulated vs linearised distance, worst stride
-for (k, c), lam, g, m, good, res in zip(grounds, largest, growth, match, ok, np.asarray(fixed.residual)):
-    print(f"k {k:8.0f} N/m  c {c:7.0f} N*s/m: largest |multiplier| {lam:.3f}, perturbed walk x{g:.3f} per stride, "
-          f"simulated vs J^n delta within {100 * m:.2g} %, Newton residual {res:.1e}"
-          f"{'' if good else ' (no fixed point found)'}")
-agree = np.sum(ok & ((largest < 1) == (growth < 1)))
-print(f"fixed points found on {np.sum(ok)}/{len(grounds)} grounds; the perturbed walk shrinks where the largest "
-      f"|multiplier| < 1 and grows where > 1 on {agree}/{np.sum(ok)}")
+    paths = jax.jit(jax.vmap(lambda p, r: floquet.iterate(p, stride, r, STRIDES, memory=memory)))(batch, start)
+    distance = np.linalg.norm(np.asarray(paths) - np.asarray(fixed.state)[:, None, :], axis=2)
+    linear = np.stack([np.linalg.norm(np.einsum("bij,bj->bi", np.linalg.matrix_power(jac, n), PERTURBATION * direction),
+                                      axis=1) for n in range(STRIDES + 1)], axis=1)  # |J^n delta|
+    residual = np.asarray(fixed.residual)
+    return dict(largest=np.asarray(fixed.largest), residual=residual, distance=distance, linear=linear,
+                ok=np.asarray(fixed.ok) & (residual < CONVERGED), speed=np.asarray(fixed.state)[:, 5],
+                growth=(distance[:, -1] / distance[:, 0]) ** (1.0 / STRIDES),  # mean change per stride, simulated
+                match=np.max(np.abs(distance / linear - 1), axis=1))  # simulated vs linearised, worst stride
+
+
+grounds = [(k, c) for k in K_GRID for c in C_GRID]
+with afcjax.float64():
+    results = {name: analyse(*spec) for name, spec in CONTROLLERS.items()}
+for name, res in results.items():
+    print(f"\n{name}")
+    for i, (k, c) in enumerate(grounds):
+        found = (f"largest |multiplier| {res['largest'][i]:.3f}, hip speed at touchdown {res['speed'][i]:.3f} m/s, "
+                 f"perturbed walk x{res['growth'][i]:.3f} per stride, simulated vs J^n delta within "
+                 f"{100 * res['match'][i]:.2g} %" if res["ok"][i] else "no fixed point found")
+        print(f"  k {k:8.0f} N/m  c {c:7.0f} N*s/m: Newton residual {res['residual'][i]:.1e}, {found}")
+    ok, largest, growth = res["ok"], res["largest"], res["growth"]
+    print(f"  fixed points on {np.sum(ok)}/{len(grounds)} grounds ({np.sum(ok & (largest < 1))} stable); the perturbed "
+          f"walk shrinks where the largest |multiplier| < 1 and grows where > 1 on "
+          f"{np.sum(ok & ((largest < 1) == (growth < 1)))}/{np.sum(ok)}")
 
 # %%
 shape = (len(K_GRID), len(C_GRID))
-fig, axes = plt.subplots(1, 2, figsize=(12, 4.4))
-grid = np.where(ok, largest, np.nan).reshape(shape)
-image = axes[0].imshow(grid, origin="lower", cmap="RdYlGn_r", vmin=0.5, vmax=1.5)
-for i in range(shape[0]):
-    for j in range(shape[1]):
-        axes[0].text(j, i, "n/a" if np.isnan(grid[i, j]) else f"{grid[i, j]:.3f}", ha="center", va="center", fontsize=8)
-axes[0].set_xticks(range(len(C_GRID)), [f"{c:g}" for c in C_GRID])
-axes[0].set_yticks(range(len(K_GRID)), [f"{k:.3g}" for k in K_GRID])
-axes[0].set_xlabel("ground damping c (N*s/m, log-spaced)")
-axes[0].set_ylabel("ground stiffness k (N/m, log-spaced)")
-axes[0].set_title("largest |Floquet multiplier| of the period-1 gait (< 1: stable)")
-fig.colorbar(image, ax=axes[0], shrink=0.8)
-for i, (k, c) in enumerate(grounds):
-    if ok[i]:
-        colour = "tab:green" if largest[i] < 1 else "tab:red"
-        axes[1].semilogy(distance[i], color=colour, alpha=0.7)
-        axes[1].semilogy(linear[i], color=colour, ls=":", alpha=0.7)
-axes[1].set_xlabel("stride after the perturbation")
-axes[1].set_ylabel("|r - r*| (mixed units, log)")
-axes[1].set_title(f"walks {PERTURBATION:g} off r* along the top eigenvector\n(green: largest |mult.| < 1, red: > 1; dotted: J^n delta)")
-axes[1].grid(alpha=0.3)
-fig.suptitle(f"Fixed gait (L_S = 0.18 m, x_fc = 0.10 m) on Table 3 x 4, sharp contact, float64\n"
-             f"damped Newton ({NEWTON} iterations) from the touchdown after {WARM_CYCLES} cycles; n/a: no fixed point found")
+fig, axes = plt.subplots(1, 3, figsize=(18, 5.2))
+for ax, (name, res) in zip(axes[:2], results.items()):
+    grid = np.where(res["ok"], res["largest"], np.nan).reshape(shape)
+    image = ax.imshow(grid, origin="lower", cmap="RdYlGn_r", vmin=0.5, vmax=1.5)
+    for i in range(shape[0]):
+        for j in range(shape[1]):
+            ax.text(j, i, "none" if np.isnan(grid[i, j]) else f"{grid[i, j]:.3f}", ha="center", va="center", fontsize=8)
+    ax.set_xticks(range(len(C_GRID)), [f"{c:g}" for c in C_GRID])
+    ax.set_yticks(range(len(K_GRID)), [f"{k:.3g}" for k in K_GRID])
+    ax.set_xlabel("ground damping c (N*s/m, log-spaced)")
+    ax.set_ylabel("ground stiffness k (N/m, log-spaced)")
+    ax.set_title(f"{name}\nlargest |Floquet multiplier| (< 1 stable; none: no period-1 fixed point found)", fontsize=10)
+    fig.colorbar(image, ax=ax, shrink=0.8, label="largest |multiplier| (colours clipped to 0.5-1.5)")
+for (name, res), style in zip(results.items(), ("-", "--")):
+    for i in np.flatnonzero(res["ok"]):
+        colour = "tab:green" if res["largest"][i] < 1 else "tab:red"
+        axes[2].semilogy(res["distance"][i], color=colour, ls=style, alpha=0.7)
+        axes[2].semilogy(res["linear"][i], color=colour, ls=":", alpha=0.5)
+axes[2].set_xlabel("stride after the perturbation")
+axes[2].set_ylabel("|r - r*| (mixed units: m, rad, m/s, rad/s; log)")
+axes[2].set_title(f"walks {PERTURBATION:g} off r* along the top eigenvector, every fixed point found\n"
+                  "solid: AFC, dashed: fixed gait, dotted: J^n delta; green: largest |mult.| < 1, red: > 1", fontsize=10)
+axes[2].grid(alpha=0.3)
+fig.suptitle(f"Floquet analysis of the stride map at touchdown on Table 3 x 4 grounds (sharp contact, float64): damped "
+             f"Newton ({NEWTON} iterations, residual < {CONVERGED:g}) from the touchdown after {WARM_CYCLES} cycles")
 fig.tight_layout()
 fig.savefig(FIGURES / "notebook4-floquet.png", dpi=120)
