@@ -39,8 +39,7 @@ SPEEDS = (0.45, 0.6, 0.75)  # m/s
 WIDE = tuple(round(0.19 + 0.01 * i, 2) for i in range(13))  # m, 0.19 ... 0.31
 FIG5 = WIDE[:9]  # 0.19 ... 0.27
 POTHOLE_SPEED = 0.45  # m/s, u_fd of the grid and the Monte Carlo (as ``afcjax reproduce``)
-MC_DIST = terrain_gen.TerrainDistribution(stiffness=(3e4, 6.9e5), damping=(35.0, 5.12e4))
-MC_CYCLES = MC_DIST.last_step + 8  # the series' potholes lie up to step 37; the walk goes 8 steps beyond
+MC_DIST, MC_CYCLES = terrain_gen.MONTE_CARLO, terrain_gen.MONTE_CARLO_CYCLES
 # The improved preset with one departure put back to the paper's reading:
 # name -> (field overrides, preset whose gait and placement the walks use)
 ABLATIONS = {

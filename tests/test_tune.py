@@ -73,3 +73,22 @@ def test_both_optimisers_descend_a_quadratic_and_account_their_budget():
     cma_trace = optimize.cma_es(optimize.vmap_over_candidates(loss), np.zeros(2), sigma0=1.0, popsize=6,
                                 budget=600.0, steps_per_candidate=1.0)
     assert cma_trace.best[-1] < 0.01 * 5.0 and cma_trace.budget[-1] <= 600.0
+
+
+def test_a_walk_continued_from_another_walks_end_with_its_controller_memory_is_the_same_walk():
+    """``walk(start=(q, qd, command, policy_state))`` of a WalkResult's end state: what the Floquet map of
+    the AFC closed loop (``floquet.AFC_MEMORY``) is built on."""
+    with afcjax.float64():
+        params = afcjax.WalkParams(afcjax.RobotParams(), afcjax.flat_ground(12e4, 800.0), afcjax.GaitParams(),
+                                   afcjax.AFCParams())
+        run = lambda n: afcjax.RunConfig(policy=afcjax.AFC(), max_cycles=n, max_time=0.5 * n + 1)
+        whole = afcjax.walk(params, run(4))
+        first = afcjax.walk(params, run(2))
+        rest = afcjax.walk(params, run(2), start=(first.q, first.qd, first.command, first.policy_state))
+        np.testing.assert_allclose(rest.records.u_f, whole.records.u_f[2:], rtol=1e-9)
+        np.testing.assert_allclose(rest.records.x_fc, whole.records.x_fc[2:], rtol=1e-9)
+        memory = floquet.memory_of(floquet.AFC_MEMORY, first.command, first.policy_state)
+        assert memory.shape == (2,) and float(memory[0]) == float(first.command.final_com_x)
+        # without the memory the AFC starts afresh, and the walk differs
+        fresh = afcjax.walk(params, run(2), start=(first.q, first.qd))
+        assert abs(float(fresh.records.x_fc[0]) - float(whole.records.x_fc[2])) > 1e-4

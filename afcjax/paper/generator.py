@@ -85,6 +85,13 @@ class TerrainDistribution:
         return self
 
 
+# The Monte Carlo studies' series (docs/pothole-montecarlo.md): Table 2's stiffness range up to
+# 6.9e5 N/m and damping from 35 N*s/m, the rest as the paper's defaults; walked MONTE_CARLO_CYCLES cycles
+# (the potholes lie up to step 37, the walk goes 8 steps beyond).
+MONTE_CARLO = TerrainDistribution(stiffness=(3e4, 6.9e5), damping=(35.0, 5.12e4))
+MONTE_CARLO_CYCLES = MONTE_CARLO.last_step + 8
+
+
 def _log_uniform(rng: np.random.Generator, lo: float, hi: float, n: int) -> np.ndarray:
     return np.exp(rng.uniform(np.log(lo), np.log(hi), n))
 

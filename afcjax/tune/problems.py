@@ -4,8 +4,16 @@
 speed; loss = mean over walks of the speed-tracking error (``objectives.tracking_error``,
 cycles ``skip``..) plus ``cot_weight`` times the cost of transport. Grounds are
 drawn log-uniformly over Tables 3 and 4's ranges (``table34_grounds``).
+
+``StrategyTuning`` (notebook 2): the improved pothole strategy walks random
+pothole series (``afcjax.paper.generator.MONTE_CARLO``, one per seed); loss =
+mean over walks of 1 - margin / u_fd, the margin being the soft minimum of u_f
+over the walk (``objectives.soft_min_speed``): a smooth surrogate of walking
+through (a walk that stalls or falls has margin near 0 and costs about 1).
+
 Everything is one vmapped, jittable function of z; walks use the smooth
-contact model (``SimConfig(contact_model="smooth")``) so the loss is C^1 in z.
+contact model (``SimConfig(contact_model="smooth")``) by default, so the loss is
+C^1 in z wherever no touchdown jumps.
 """
 from __future__ import annotations
 
@@ -17,9 +25,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from afcjax.control.afc import AFC, AFCParams
+from afcjax.control.strategy import PotholeStrategy
 from afcjax.physics.config import SimConfig
 from afcjax.physics.params import GaitParams, RobotParams
 from afcjax.physics.terrain import flat
+from afcjax.paper import generator
+from afcjax.paper.reproduce import pothole_placement, strategy_walk
 from afcjax.sim.batch import stack
 from afcjax.sim.types import RunConfig, WalkParams
 from afcjax.sim.walk import walk
@@ -39,6 +50,18 @@ GAIT_AND_AFC = ParameterSpace((
     Knob("policy.final_x_max", 0.10, 0.20),  # m, upper bound of x_fc
     Knob("policy.final_x_min_fraction", 0.1, 0.5),  # lower bound of x_fc as a fraction of L_S
     Knob("gait.step_length", 0.14, 0.24),  # m, L_S at the AFC's step_speed: the step timing
+))
+
+# Eight continuous knobs of the pothole strategy (``StrategyParams``; the improved preset's values inside).
+POTHOLE_STRATEGY = ParameterSpace((
+    Knob("policy.span_landing", 0.015, 0.06),  # m past the far edge that the span step aims at
+    Knob("policy.span_com_fraction", 0.3, 0.7),  # least x_fc of the span cycle / the span
+    Knob("policy.adjust_com_fraction", 0.4, 0.9),  # largest x_fc of the adjustment cycle / its step
+    Knob("policy.span_x_max", 0.16, 0.28),  # m, largest x_fc of a span cycle
+    Knob("policy.brake_x_min", 0.04, 0.10),  # m, least x_fc of the other cycles
+    Knob("policy.afc.relaxation", 0.3, 1.0),  # AFC relaxation alpha
+    Knob("policy.loss_rate", 0.2, 1.0),  # weight of the newest cycle in the look-ahead's energy-loss estimate
+    Knob("policy.vault_speed", 0.2, 0.4),  # m/s, least CoM speed over the foot the look-ahead keeps
 ))
 
 
@@ -101,3 +124,58 @@ class GaitTuning:
         """(loss, terms): for ``jax.value_and_grad(..., has_aux=True)``."""
         terms = self.terms(z, base)
         return terms["loss"], terms
+
+
+@dataclasses.dataclass(frozen=True)
+class StrategyTuning:
+    """The improved pothole strategy on random series; ``loss(z)`` and ``terms(z)`` are pure and jittable.
+
+    seeds: one random series each (``generator.random_scenario`` with ``generator.MONTE_CARLO``, the
+    potholes placed for the improved gait at ``desired_speed``, m/s); cycles and max_time (s) as the Monte
+    Carlo study walks them; temperature: of the soft minimum (m/s).
+    """
+
+    seeds: tuple
+    space: ParameterSpace = POTHOLE_STRATEGY
+    desired_speed: float = 0.6
+    cycles: int = generator.MONTE_CARLO_CYCLES
+    temperature: float = 0.05
+    smooth: bool = True
+
+    @property
+    def max_time(self) -> float:
+        return 0.6 * self.cycles + 2.0
+
+    @property
+    def run(self) -> RunConfig:
+        model = "smooth" if self.smooth else "sharp"
+        return RunConfig(policy=PotholeStrategy(), sim=SimConfig(contact_model=model), max_cycles=self.cycles,
+                         max_time=self.max_time)
+
+    def base(self) -> WalkParams:
+        """The batch of (B,) walks with the improved preset (the precision in force)."""
+        afc = AFCParams(desired_speed=self.desired_speed)
+        placement = pothole_placement(self.desired_speed, "improved", "landing")
+        return stack([strategy_walk(generator.random_scenario(int(s), generator.MONTE_CARLO, placement=placement).terrain,
+                                    afc, "improved") for s in self.seeds])
+
+    def with_seeds(self, seeds) -> "StrategyTuning":
+        return dataclasses.replace(self, seeds=tuple(map(int, seeds)))
+
+    @property
+    def steps_per_evaluation(self) -> int:
+        return len(self.seeds) * int(np.ceil(self.max_time / self.run.sim.dt))
+
+    def terms(self, z, base: Any = None) -> dict:
+        """Per-walk margin (B,, m/s), status, cycles, and the loss."""
+        base = self.base() if base is None else base
+        results = jax.vmap(lambda p: walk(p, self.run))(self.space.apply(base, z))
+        margin = jax.vmap(lambda r: objectives.soft_min_speed(r, self.temperature))(results)
+        loss = jnp.mean(1.0 - margin / self.desired_speed)
+        return {"loss": loss, "margin": margin, "status": results.status, "cycles": results.cycles}
+
+    def loss(self, z, base: Any = None):
+        """(loss, terms): for ``jax.value_and_grad(..., has_aux=True)``."""
+        terms = self.terms(z, base)
+        return terms["loss"], terms
+
