@@ -73,6 +73,13 @@ def test_both_optimisers_descend_a_quadratic_and_account_their_budget():
     cma_trace = optimize.cma_es(optimize.vmap_over_candidates(loss), np.zeros(2), sigma0=1.0, popsize=6,
                                 budget=600.0, steps_per_candidate=1.0)
     assert cma_trace.best[-1] < 0.01 * 5.0 and cma_trace.budget[-1] <= 600.0
+    lines = []
+    gradient, evolution = optimize.at_equal_budget(jax.jit(optimize.value_and_gradient(loss, "forward")), loss,
+                                                   jnp.zeros(2), optimizer=optax.adam(0.3), iterations=10,
+                                                   gradient_cost=4.0, steps_per_evaluation=2.0, popsize=4,
+                                                   report=lines.append)
+    assert gradient.budget[-1] == 80.0 and evolution.budget[-1] <= 80.0 < evolution.budget[-1] + 4 * 2.0
+    assert len(lines) == len(gradient.loss) + len(evolution.loss)
 
 
 def test_a_walk_continued_from_another_walks_end_with_its_controller_memory_is_the_same_walk():

@@ -88,6 +88,30 @@ def cma_es(batch_loss: Callable, z0, *, sigma0: float, popsize: int, budget: flo
     return trace
 
 
+def at_equal_budget(value_and_grad: Callable, loss: Callable, z0, *, optimizer: optax.GradientTransformation,
+                    iterations: int, gradient_cost: float, steps_per_evaluation: float, popsize: int,
+                    sigma0: float = 0.5, report: Callable[[str], None] = print) -> tuple[Trace, Trace]:
+    """``iterations`` steps of ``optimizer`` with the jitted ``value_and_grad(z)`` (each charged
+    ``gradient_cost`` x ``steps_per_evaluation`` forward walk-steps), then CMA-ES on ``loss(z)`` (vmapped over
+    its candidates, each costing ``steps_per_evaluation``) with the same budget: the (gradient, CMA-ES)
+    traces. ``report`` gets a line per iteration."""
+    gradient = gradient_descent(value_and_grad, z0, optimizer, iterations,
+                                steps_per_iteration=gradient_cost * steps_per_evaluation,
+                                report=lambda i, v: report(f"gradient step {i:3d}: loss {v:.4f}"))
+    evolution = cma_es(vmap_over_candidates(loss), z0, sigma0=sigma0, popsize=popsize, budget=gradient.budget[-1],
+                       steps_per_candidate=steps_per_evaluation,
+                       report=lambda i, v: report(f"cma-es generation {i:3d}: best {v:.4f}"))
+    return gradient, evolution
+
+
+def timed(fn: Callable, *args) -> tuple[float, object]:
+    """(wall seconds of one call of the jitted ``fn(*args)`` after a first call that compiles it, its value)."""
+    jax.block_until_ready(fn(*args))
+    t0 = time.perf_counter()
+    value = jax.block_until_ready(fn(*args))
+    return time.perf_counter() - t0, value
+
+
 def value_and_gradient(loss: Callable, mode: str = "reverse") -> Callable:
     """``z -> (loss(z), d loss / dz)`` by reverse mode (``jax.value_and_grad``) or forward mode
     (``jax.jacfwd``, one tangent per knob: cheaper than reverse mode for a few knobs on the CPU,

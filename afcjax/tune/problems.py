@@ -72,8 +72,17 @@ def table34_grounds(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
     return log_uniform(*TABLE34_STIFFNESS), log_uniform(*TABLE34_DAMPING)
 
 
+class _Problem:
+    """What both problems share: ``loss`` from ``terms``."""
+
+    def loss(self, z, base: Any = None):
+        """(loss, terms): for ``jax.value_and_grad(..., has_aux=True)``."""
+        terms = self.terms(z, base)
+        return terms["loss"], terms
+
+
 @dataclasses.dataclass(frozen=True)
-class GaitTuning:
+class GaitTuning(_Problem):
     """The AFC on a batch of flat grounds; ``loss(z)`` and ``terms(z)`` are pure and jittable.
 
     stiffness, damping: (B,) grounds (N/m, N*s/m); desired_speed (m/s); cycles: walked per evaluation;
@@ -120,14 +129,9 @@ class GaitTuning:
         loss = jnp.mean(tracking) + self.cot_weight * jnp.mean(cot)
         return {"loss": loss, "tracking": tracking, "cot": cot, "status": results.status, "cycles": results.cycles}
 
-    def loss(self, z, base: Any = None):
-        """(loss, terms): for ``jax.value_and_grad(..., has_aux=True)``."""
-        terms = self.terms(z, base)
-        return terms["loss"], terms
-
 
 @dataclasses.dataclass(frozen=True)
-class StrategyTuning:
+class StrategyTuning(_Problem):
     """The improved pothole strategy on random series; ``loss(z)`` and ``terms(z)`` are pure and jittable.
 
     seeds: one random series each (``generator.random_scenario`` with ``generator.MONTE_CARLO``, the
@@ -173,9 +177,3 @@ class StrategyTuning:
         margin = jax.vmap(lambda r: objectives.soft_min_speed(r, self.temperature))(results)
         loss = jnp.mean(1.0 - margin / self.desired_speed)
         return {"loss": loss, "margin": margin, "status": results.status, "cycles": results.cycles}
-
-    def loss(self, z, base: Any = None):
-        """(loss, terms): for ``jax.value_and_grad(..., has_aux=True)``."""
-        terms = self.terms(z, base)
-        return terms["loss"], terms
-

@@ -24,8 +24,6 @@
 # with jupytext). Full size writes `docs/figures/notebook1-*.png`.
 
 # %%
-import time
-
 import jax
 import jax.numpy as jnp
 import matplotlib
@@ -62,16 +60,7 @@ z0 = jnp.asarray(train.space.encode(base_train))
 # %%
 loss_train = jax.jit(lambda z: train.loss(z, base_train)[0])
 grad_train = jax.jit(optimize.value_and_gradient(lambda z: train.loss(z, base_train)[0], MODE))
-
-
-def timed(fn, *args):
-    jax.block_until_ready(fn(*args))  # compile
-    t0 = time.perf_counter()
-    jax.block_until_ready(fn(*args))
-    return time.perf_counter() - t0
-
-
-t_forward, t_gradient = timed(loss_train, z0), timed(grad_train, z0)
+(t_forward, _), (t_gradient, _) = optimize.timed(loss_train, z0), optimize.timed(grad_train, z0)
 ratio = t_gradient / t_forward
 print(f"forward {t_forward:.2f} s, gradient ({MODE} mode) {t_gradient:.2f} s: ratio {ratio:.1f}")
 
@@ -79,12 +68,10 @@ print(f"forward {t_forward:.2f} s, gradient ({MODE} mode) {t_gradient:.2f} s: ra
 # ## Gradient descent (Adam) and CMA-ES at the same budget
 
 # %%
-steps = train.steps_per_evaluation
-adam = optimize.gradient_descent(grad_train, z0, optax.adam(0.15), ITERATIONS, steps_per_iteration=ratio * steps,
-                                 report=lambda i, v: print(f"adam {i:3d}: loss {v:.4f}", flush=True))
-candidates = optimize.vmap_over_candidates(lambda z: train.loss(z, base_train)[0])
-cmaes = optimize.cma_es(candidates, z0, sigma0=0.5, popsize=POPSIZE, budget=adam.budget[-1], steps_per_candidate=steps,
-                        report=lambda i, v: print(f"cma-es generation {i:3d}: best {v:.4f}", flush=True))
+adam, cmaes = optimize.at_equal_budget(grad_train, lambda z: train.loss(z, base_train)[0], z0, optimizer=optax.adam(0.15),
+                                       iterations=ITERATIONS, gradient_cost=ratio,
+                                       steps_per_evaluation=train.steps_per_evaluation, popsize=POPSIZE,
+                                       report=lambda line: print(line, flush=True))
 
 # %%
 fig, axes = plt.subplots(1, 2, figsize=(11, 4))

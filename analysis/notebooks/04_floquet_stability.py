@@ -21,8 +21,8 @@
 #
 # Newton starts from the touchdown reached after a warm-up walk. Checked in simulation: a walk started
 # at r* plus 1e-6 along the eigenvector of the largest multiplier, stride by stride, against the
-# linearisation J^n delta; its distance from r* shrinks where the largest |multiplier| is below 1 and
-# grows where it is above.
+# linearisation J^n delta (over the strides where |J^n delta| stays below 1e-4, the linear regime); its
+# distance from r* shrinks where the largest |multiplier| is below 1 and grows where it is above.
 #
 # Run: `AFCJAX_NOTEBOOK_SIZE=smoke|full python analysis/notebooks/04_floquet_stability.py`.
 
@@ -42,9 +42,10 @@ from afcjax.tune import floquet
 
 K_GRID = pick((3e4, 48e4), (3e4, 6e4, 12e4, 24e4, 48e4))  # N/m, Table 3
 C_GRID = pick((200.0, 51200.0), (200.0, 800.0, 3200.0, 12800.0, 51200.0))  # N*s/m, Table 4
-WARM_CYCLES, NEWTON, STRIDES = pick(6, 30), pick(4, 12), pick(4, 20)
+WARM_CYCLES, NEWTON, STRIDES = pick(12, 30), pick(6, 12), pick(4, 40)
 PERTURBATION = 1e-6  # size of the perturbation of r* (the state's own units: m, rad, m/s, rad/s)
 CONVERGED = 1e-8  # Newton residual |P(r*) - r*| (inf-norm) below which r* counts as a fixed point
+LINEAR = 1e-4  # |J^n delta| up to which the perturbed walk is compared with the linearisation (mixed units)
 CONTROLLERS = {  # name: (policy, policy parameters, memory paths)
     "AFC closed loop (u_fd = 0.6 m/s)": (afcjax.AFC(), afcjax.AFCParams(), floquet.AFC_MEMORY),
     "fixed gait (L_S = 0.18 m, x_fc = 0.10 m)": (afcjax.FixedGait(), None, ()),
@@ -77,10 +78,14 @@ def analyse(policy, policy_params, memory):
     linear = np.stack([np.linalg.norm(np.einsum("bij,bj->bi", np.linalg.matrix_power(jac, n), PERTURBATION * direction),
                                       axis=1) for n in range(STRIDES + 1)], axis=1)  # |J^n delta|
     residual = np.asarray(fixed.residual)
-    return dict(largest=np.asarray(fixed.largest), residual=residual, distance=distance, linear=linear,
+    # strides 0..n of each walk while |J^n delta| <= LINEAR (an unstable one leaves the linear regime)
+    n = np.maximum(np.sum(np.cumprod(linear <= LINEAR, axis=1), axis=1) - 1, 1)
+    within = np.arange(STRIDES + 1)[None, :] <= n[:, None]
+    return dict(largest=np.asarray(fixed.largest), residual=residual, distance=distance, linear=linear, strides=n,
                 ok=np.asarray(fixed.ok) & (residual < CONVERGED), speed=np.asarray(fixed.state)[:, 5],
-                growth=(distance[:, -1] / distance[:, 0]) ** (1.0 / STRIDES),  # mean change per stride, simulated
-                match=np.max(np.abs(distance / linear - 1), axis=1))  # simulated vs linearised, worst stride
+                growth=np.array([np.exp(np.polyfit(np.arange(m + 1), np.log(d[:m + 1]), 1)[0])  # per stride,
+                                 for d, m in zip(distance, n)]),  # the slope of log |r - r*| over the linear regime
+                match=np.max(np.where(within, np.abs(distance / linear - 1), 0.0), axis=1))  # worst stride there
 
 
 grounds = [(k, c) for k in K_GRID for c in C_GRID]
@@ -90,8 +95,8 @@ for name, res in results.items():
     print(f"\n{name}")
     for i, (k, c) in enumerate(grounds):
         found = (f"largest |multiplier| {res['largest'][i]:.3f}, hip speed at touchdown {res['speed'][i]:.3f} m/s, "
-                 f"perturbed walk x{res['growth'][i]:.3f} per stride, simulated vs J^n delta within "
-                 f"{100 * res['match'][i]:.2g} %" if res["ok"][i] else "no fixed point found")
+                 f"perturbed walk x{res['growth'][i]:.3f} per stride and within {100 * res['match'][i]:.2g} % of "
+                 f"J^n delta over strides 0-{res['strides'][i]}" if res["ok"][i] else "no fixed point found")
         print(f"  k {k:8.0f} N/m  c {c:7.0f} N*s/m: Newton residual {res['residual'][i]:.1e}, {found}")
     ok, largest, growth = res["ok"], res["largest"], res["growth"]
     print(f"  fixed points on {np.sum(ok)}/{len(grounds)} grounds ({np.sum(ok & (largest < 1))} stable); the perturbed "
@@ -100,7 +105,7 @@ for name, res in results.items():
 
 # %%
 shape = (len(K_GRID), len(C_GRID))
-fig, axes = plt.subplots(1, 3, figsize=(18, 5.2))
+fig, axes = plt.subplots(1, 3, figsize=(18, 5.6))
 for ax, (name, res) in zip(axes[:2], results.items()):
     grid = np.where(res["ok"], res["largest"], np.nan).reshape(shape)
     image = ax.imshow(grid, origin="lower", cmap="RdYlGn_r", vmin=0.5, vmax=1.5)
@@ -111,17 +116,18 @@ for ax, (name, res) in zip(axes[:2], results.items()):
     ax.set_yticks(range(len(K_GRID)), [f"{k:.3g}" for k in K_GRID])
     ax.set_xlabel("ground damping c (N*s/m, log-spaced)")
     ax.set_ylabel("ground stiffness k (N/m, log-spaced)")
-    ax.set_title(f"{name}\nlargest |Floquet multiplier| (< 1 stable; none: no period-1 fixed point found)", fontsize=10)
+    ax.set_title(f"{name}\nlargest |Floquet multiplier| (< 1: stable)\nnone: no period-1 fixed point found", fontsize=10)
     fig.colorbar(image, ax=ax, shrink=0.8, label="largest |multiplier| (colours clipped to 0.5-1.5)")
 for (name, res), style in zip(results.items(), ("-", "--")):
     for i in np.flatnonzero(res["ok"]):
         colour = "tab:green" if res["largest"][i] < 1 else "tab:red"
         axes[2].semilogy(res["distance"][i], color=colour, ls=style, alpha=0.7)
-        axes[2].semilogy(res["linear"][i], color=colour, ls=":", alpha=0.5)
+        axes[2].semilogy(np.where(res["linear"][i] <= 1e-2, res["linear"][i], np.nan), color=colour, ls=":", alpha=0.5)
 axes[2].set_xlabel("stride after the perturbation")
 axes[2].set_ylabel("|r - r*| (mixed units: m, rad, m/s, rad/s; log)")
-axes[2].set_title(f"walks {PERTURBATION:g} off r* along the top eigenvector, every fixed point found\n"
-                  "solid: AFC, dashed: fixed gait, dotted: J^n delta; green: largest |mult.| < 1, red: > 1", fontsize=10)
+axes[2].set_title(f"walks {PERTURBATION:g} off r* along the top eigenvector (every fixed point found)\n"
+                  "solid: AFC, dashed: fixed gait, dotted: J^n delta (up to 1e-2)\n"
+                  "green: largest |multiplier| < 1, red: > 1", fontsize=10)
 axes[2].grid(alpha=0.3)
 fig.suptitle(f"Floquet analysis of the stride map at touchdown on Table 3 x 4 grounds (sharp contact, float64): damped "
              f"Newton ({NEWTON} iterations, residual < {CONVERGED:g}) from the touchdown after {WARM_CYCLES} cycles")
