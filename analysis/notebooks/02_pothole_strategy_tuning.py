@@ -21,7 +21,8 @@
 # margin being the soft minimum of u_f over the walk (T = 0.05 m/s; near 0 when the walk stalls or falls).
 # Adam on forward-mode gradients through whole 45-cycle walks (smooth contact) against CMA-ES at the
 # same budget in forward walk-steps; then the success rate on fresh seeds before and after, with 95 %
-# Wilson intervals, with the sharp contact model that the Monte Carlo study uses and with the smooth one.
+# Wilson intervals, with the sharp contact model that the Monte Carlo study uses (so what was tuned on the
+# smooth model must transfer).
 #
 # Run: `AFCJAX_NOTEBOOK_SIZE=smoke|full python analysis/notebooks/02_pothole_strategy_tuning.py`.
 
@@ -41,10 +42,10 @@ from afcjax.sweep.stats import wilson_interval
 from afcjax.tune import optimize
 from afcjax.tune.problems import StrategyTuning
 
-N_TRAIN, N_FRESH = pick(1, 24), pick(2, 150)
+N_TRAIN, N_FRESH = pick(1, 16), pick(2, 100)
 CYCLES = pick(6, StrategyTuning(()).cycles)  # smoke: the first pothole's span step is 5 or later
-CONTACTS = pick(("sharp",), ("sharp", "smooth"))
-ITERATIONS = pick(1, 3)
+CONTACTS = ("sharp",)  # the fresh series' contact model (the Monte Carlo study's); add "smooth" for the training model
+ITERATIONS = pick(1, 2)
 POPSIZE = pick(4, 8)
 TRAIN_SEED0, FRESH_SEED0 = 1000, 5000  # disjoint from each other and from the Monte Carlo study's seeds (20261214 on)
 MODE = "forward"  # jax.jacfwd: 8 tangents cost less than reverse mode on the CPU (benchmarks/gradient_cost.py)
@@ -77,7 +78,7 @@ adam, cmaes = optimize.at_equal_budget(grad_train, lambda z: train.loss(z, base_
                                        report=lambda line: print(line, flush=True))
 
 # %% [markdown]
-# ## Success on fresh series before and after (sharp contact, as the Monte Carlo study; and smooth)
+# ## Success on fresh series before and after (sharp contact, as the Monte Carlo study)
 
 # %%
 fresh_seeds = range(FRESH_SEED0, FRESH_SEED0 + N_FRESH)

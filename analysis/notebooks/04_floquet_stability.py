@@ -21,7 +21,8 @@
 #
 # Newton starts from the touchdown reached after a warm-up walk. Checked in simulation: a walk started
 # at r* plus 1e-6 along the eigenvector of the largest multiplier, stride by stride, against the
-# linearisation J^n delta (over the strides where |J^n delta| stays below 1e-4, the linear regime); its
+# linearisation J^n delta (over the strides where |J^n delta| stays within 1e-9 to 1e-4: the linear regime,
+# above the rounding of r*); its
 # distance from r* shrinks where the largest |multiplier| is below 1 and grows where it is above.
 #
 # Run: `AFCJAX_NOTEBOOK_SIZE=smoke|full python analysis/notebooks/04_floquet_stability.py`.
@@ -45,7 +46,8 @@ C_GRID = pick((200.0, 51200.0), (200.0, 800.0, 3200.0, 12800.0, 51200.0))  # N*s
 WARM_CYCLES, NEWTON, STRIDES = pick(12, 30), pick(6, 12), pick(4, 40)
 PERTURBATION = 1e-6  # size of the perturbation of r* (the state's own units: m, rad, m/s, rad/s)
 CONVERGED = 1e-8  # Newton residual |P(r*) - r*| (inf-norm) below which r* counts as a fixed point
-LINEAR = 1e-4  # |J^n delta| up to which the perturbed walk is compared with the linearisation (mixed units)
+LINEAR = (1e-9, 1e-4)  # |J^n delta| over which the perturbed walk is compared with the linearisation (mixed
+# units): above, a growing walk leaves the linear regime; below, a shrinking one reaches the rounding of r*
 CONTROLLERS = {  # name: (policy, policy parameters, memory paths)
     "AFC closed loop (u_fd = 0.6 m/s)": (afcjax.AFC(), afcjax.AFCParams(), floquet.AFC_MEMORY),
     "fixed gait (L_S = 0.18 m, x_fc = 0.10 m)": (afcjax.FixedGait(), None, ()),
@@ -78,8 +80,8 @@ def analyse(policy, policy_params, memory):
     linear = np.stack([np.linalg.norm(np.einsum("bij,bj->bi", np.linalg.matrix_power(jac, n), PERTURBATION * direction),
                                       axis=1) for n in range(STRIDES + 1)], axis=1)  # |J^n delta|
     residual = np.asarray(fixed.residual)
-    # strides 0..n of each walk while |J^n delta| <= LINEAR (an unstable one leaves the linear regime)
-    n = np.maximum(np.sum(np.cumprod(linear <= LINEAR, axis=1), axis=1) - 1, 1)
+    # strides 0..n of each walk while |J^n delta| stays within LINEAR
+    n = np.maximum(np.sum(np.cumprod((linear >= LINEAR[0]) & (linear <= LINEAR[1]), axis=1), axis=1) - 1, 1)
     within = np.arange(STRIDES + 1)[None, :] <= n[:, None]
     return dict(largest=np.asarray(fixed.largest), residual=residual, distance=distance, linear=linear, strides=n,
                 ok=np.asarray(fixed.ok) & (residual < CONVERGED), speed=np.asarray(fixed.state)[:, 5],
