@@ -34,6 +34,7 @@ from afcjax.physics import kinematics as kin
 from afcjax.sim import status as st
 from afcjax.sim.types import RunConfig, WalkParams
 from afcjax.sim.walk import walk
+from afcjax.tune.space import leaf_at, replace_at
 
 STATE_NAMES = ("y_hip", "theta_st", "psi_st", "theta_sw", "psi_sw", "xdot_hip", "ydot_hip",
                "thetadot_st", "psidot_st", "thetadot_sw", "psidot_sw")
@@ -63,23 +64,10 @@ class Memory(NamedTuple):
     policy_state: object
 
 
-def _get(tree, path: str):
-    for part in path.split("."):
-        tree = getattr(tree, part)
-    return tree
-
-
-def _set(tree, path: str, value):
-    head, _, rest = path.partition(".")
-    child = getattr(tree, head)
-    new = _set(child, rest, value) if rest else jnp.broadcast_to(value, jnp.shape(child)).astype(jnp.result_type(child))
-    return tree._replace(**{head: new}) if hasattr(tree, "_replace") else tree.replace(**{head: new})
-
-
 def memory_of(memory: tuple[str, ...], command, policy_state):
     """The controller's memory (len(memory),) at the given paths of (command, policy_state)."""
     root = Memory(command, policy_state)
-    return jnp.stack([jnp.asarray(_get(root, path)) for path in memory]) if memory else jnp.zeros(0)
+    return jnp.stack([jnp.asarray(leaf_at(root, path.split("."), path)) for path in memory]) if memory else jnp.zeros(0)
 
 
 def stride_map(params: WalkParams, run: RunConfig, memory: tuple[str, ...] = ()) -> Callable:
@@ -94,7 +82,7 @@ def stride_map(params: WalkParams, run: RunConfig, memory: tuple[str, ...] = ())
         q, qd = expand(params.robot, r[:N_ROBOT])
         root = template
         for i, path in enumerate(memory):
-            root = _set(root, path, r[N_ROBOT + i])
+            root = replace_at(root, path.split("."), r[N_ROBOT + i])
         result = walk(params, run, start=(q, qd, root.command, root.policy_state))
         after = memory_of(memory, result.command, result.policy_state).astype(r.dtype)
         return jnp.concatenate([reduce(result.q, result.qd, kin.LEG_B), after]), result.status

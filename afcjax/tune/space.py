@@ -55,18 +55,21 @@ class Knob:
 def leaf_at(tree: Any, parts: Sequence[str], path: str):
     """The leaf of ``tree`` at the dotted path split into ``parts`` (``ParameterError`` naming ``path``)."""
     for part in parts:
-        if not dataclasses.is_dataclass(tree) or part not in {f.name for f in dataclasses.fields(tree)}:
+        fields = getattr(tree, "_fields", None) or (
+            [f.name for f in dataclasses.fields(tree)] if dataclasses.is_dataclass(tree) else ())
+        if part not in fields:
             raise ParameterError(f"knob {path}: {type(tree).__name__} has no field {part!r}")
         tree = getattr(tree, part)
     return tree
 
 
 def replace_at(tree: Any, parts: Sequence[str], value):
-    """``tree`` with the leaf at ``parts`` replaced by ``value`` broadcast to its shape and dtype (traceable)."""
-    if len(parts) == 1:
-        current = getattr(tree, parts[0])
-        return tree.replace(**{parts[0]: jnp.broadcast_to(value, jnp.shape(current)).astype(jnp.result_type(current))})
-    return tree.replace(**{parts[0]: replace_at(getattr(tree, parts[0]), parts[1:], value)})
+    """``tree`` (dataclasses or NamedTuples) with the leaf at ``parts`` replaced by ``value`` broadcast to its
+    shape and dtype (traceable)."""
+    current = getattr(tree, parts[0])
+    new = (jnp.broadcast_to(value, jnp.shape(current)).astype(jnp.result_type(current)) if len(parts) == 1
+           else replace_at(current, parts[1:], value))
+    return tree._replace(**{parts[0]: new}) if hasattr(tree, "_replace") else tree.replace(**{parts[0]: new})
 
 
 @dataclasses.dataclass(frozen=True)
