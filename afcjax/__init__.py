@@ -27,10 +27,10 @@ from afcjax.physics.params import GaitParams, RobotParams, uabot
 from afcjax.physics.terrain import Terrain, ground
 from afcjax.physics.terrain import flat as flat_ground
 from afcjax.sim import status
-from afcjax.sim.batch import WalkFailure, broadcast, simulate, simulate_batch, stack, unstack
+from afcjax.sim.batch import WalkFailure, broadcast, simulate, simulate_batch, stack, unstack, use_cpu_cores
 from afcjax.sim.records import CycleRecord, WalkResult
 from afcjax.sim.types import RunConfig, WalkParams
-from afcjax.sim.walk import walk
+from afcjax.sim.walk import walk, walk_batch
 from afcjax.validation import ParameterError
 
 __version__ = "0.1.0"
@@ -72,4 +72,6 @@ __all__ = [
     "uabot",
     "unstack",
     "walk",
+    "walk_batch",
+    "use_cpu_cores",
 ]

@@ -17,6 +17,7 @@ from afcjax.control.afc import AFCParams
 from afcjax.control.strategy import VARIANTS
 from afcjax.physics.config import CONTACT_MODELS, CONTACT_ONSETS
 from afcjax.sim import status as st
+from afcjax.sim.batch import use_cpu_cores
 from afcjax.sweep import cli as sweep_cli
 from afcjax.validation import ParameterError, check_writable
 
@@ -373,6 +374,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="afcjax: differentiable batch simulator of the UABOT planar biped on compliant, "
         "discontinuous ground.",
     )
+    parser.add_argument("--cpu-devices", type=int, default=None, metavar="N", help="split the CPU into N XLA devices "
+                        "so that batches use N cores (default: every core; 1 = one, as plain JAX). No effect on a GPU")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     _add_walk(sub)
@@ -386,6 +389,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        use_cpu_cores(args.cpu_devices)
         return args.func(args)
     except ParameterError as exc:
         print(f"afcjax {args.command}: error: {exc}", file=sys.stderr)

@@ -24,7 +24,7 @@ import afcjax
 from afcjax.control import gait as gaitlib
 from afcjax.control.strategy import PotholeStrategy, StrategyParams
 from afcjax.physics import integrator
-from afcjax.sim.walk import init_carry
+from afcjax.sim.stages import init_carry
 from throughput import best_seconds  # same folder: run as python benchmarks/policy_cost.py
 
 

@@ -1,6 +1,11 @@
 """Integration steps per second: afcjax's step and walking loop, and MuJoCo MJX, same batch and dt.
 
-    python benchmarks/throughput.py --batches single 1 64 1024 16384 [--mjx] [--mujoco] [--steps 2000] [--json OUT.json]
+    python benchmarks/throughput.py --batches single 1 64 1024 16384 [--mjx] [--mujoco] [--vmap-walk]
+                                    [--cpu-devices N] [--steps 2000] [--json OUT.json]
+
+On the CPU the batch is split over ``--cpu-devices`` XLA devices (default: every core,
+``afcjax.sim.batch.use_cpu_cores``), as ``simulate_batch`` and the command-line tools do; the
+``single`` row is one walk on one device.
 
 Three rates per batch size (instance-steps per second, compile excluded, best of ``--repeats``).
 A batch of N is ``jax.vmap`` over N instances (N = 1 included); ``single`` is one simulation without
@@ -10,7 +15,10 @@ loses ~2.7x at batch 1 to that (3.3e3 vs 8.9e3 steps/s on the 2-core CPU).
 - ``physics``: one ``afcjax.step`` per instance per step (closed-form mass matrix and bias forces,
   implicit 3-pass contact solve, joint PD torques holding a posture on compliant ground), no walking
   logic;
-- ``walk``: the full walking loop (gait controller, events, records, status) of ``afcjax.sim.walk``;
+- ``walk``: the full walking loop (gait controller, events, records, status): ``afcjax.simulate_batch``
+  (``walk_batch`` over the local devices);
+- ``walk_vmap``: the same walks as ``jax.vmap(walk)`` on one device, if ``--vmap-walk`` (the loop before
+  session 11: its touchdown bookkeeping runs in every step under ``vmap``);
 - ``mjx``: ``mujoco.mjx.step`` on the equivalent MJCF biped (``afcjax.mjx.bench``), if ``--mjx``;
 - ``mujoco``: plain MuJoCo (C, float64) with ``mujoco.rollout`` over ``--threads`` (default: every core),
   one model per world, the posture hold as position servos in C, if ``--mujoco``: the engine a CPU user
@@ -25,12 +33,23 @@ import os
 import platform
 import time
 
-import jax
-import jax.numpy as jnp
+import functools
 
 import afcjax
-from afcjax.physics import integrator
-from afcjax.sim.initial import initial_state
+from afcjax.sim.batch import use_cpu_cores
+
+if __name__ == "__main__":  # before the first JAX computation
+    _devices = argparse.ArgumentParser(add_help=False)
+    _devices.add_argument("--cpu-devices", type=int, default=None)
+    use_cpu_cores(_devices.parse_known_args()[0].cpu_devices)
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+from afcjax.physics import integrator  # noqa: E402
+from afcjax.sim.initial import initial_state  # noqa: E402
+from afcjax.sim.walk import walk  # noqa: E402
 
 
 def best_seconds(fn, *args, repeats: int) -> float:
@@ -75,7 +94,18 @@ def physics_rate(batch, n_steps: int, repeats: int, dt: float = 1e-4) -> float:
 
     if batch == SINGLE:
         return n_steps / best_seconds(jax.jit(one), base, repeats=repeats)
-    return _size(batch) * n_steps / best_seconds(jax.jit(jax.vmap(one)), params, repeats=repeats)
+    return _size(batch) * n_steps / best_seconds(jax.jit(_over_devices(jax.vmap(one), _size(batch))), params,
+                                                 repeats=repeats)
+
+
+def _over_devices(batched_fn, size: int):
+    """``batched_fn`` split along the batch over the local devices (``shard_map``) when they divide it."""
+    devices = jax.local_devices()
+    if len(devices) == 1 or size % len(devices):
+        return batched_fn
+    spec = jax.sharding.PartitionSpec("walks")
+    return jax.shard_map(batched_fn, mesh=jax.sharding.Mesh(np.array(devices), ("walks",)), in_specs=spec,
+                         out_specs=spec, check_vma=False)
 
 
 def walk_rate(batch, n_steps: int, repeats: int, dt: float = 1e-4) -> float:
@@ -83,6 +113,13 @@ def walk_rate(batch, n_steps: int, repeats: int, dt: float = 1e-4) -> float:
     run = afcjax.simulate if batch == SINGLE else afcjax.simulate_batch
     fn = lambda p: run(p, cfg=afcjax.SimConfig(dt=dt), max_cycles=1000, max_time=n_steps * dt, validate=False)
     return _size(batch) * n_steps / best_seconds(fn, base if batch == SINGLE else params, repeats=repeats)
+
+
+def walk_vmap_rate(batch, n_steps: int, repeats: int, dt: float = 1e-4) -> float:
+    _, params = _params(_size(batch))
+    run = afcjax.RunConfig(sim=afcjax.SimConfig(dt=dt), max_cycles=1000, max_time=n_steps * dt)
+    fn = jax.jit(jax.vmap(functools.partial(walk, run=run)))  # one device: the default one
+    return _size(batch) * n_steps / best_seconds(fn, params, repeats=repeats)
 
 
 def mjx_rate(batch, n_steps: int, repeats: int, dt: float = 1e-4) -> float:
@@ -108,6 +145,8 @@ def main() -> None:
     ap.add_argument("--mujoco", action="store_true", help="also time plain MuJoCo (C) with mujoco.rollout")
     ap.add_argument("--threads", type=int, default=os.cpu_count(), help="mujoco.rollout threads (default: cores)")
     ap.add_argument("--skip-walk", action="store_true")
+    ap.add_argument("--vmap-walk", action="store_true", help="also time jax.vmap(walk) on one device (the old loop)")
+    ap.add_argument("--cpu-devices", type=int, default=None, help="XLA CPU devices (default: every core)")
     ap.add_argument("--json", help="append results to this JSON-lines file")
     args = ap.parse_args()
     device = jax.devices()[0]
@@ -117,20 +156,22 @@ def main() -> None:
         "jax": jax.__version__,
         "x64": bool(jax.config.jax_enable_x64),
         "steps": args.steps,
+        "devices": len(jax.local_devices()),
     }
     print(f"# {info}")
-    print(f"{'batch':>7} {'physics steps/s':>16} {'walk steps/s':>14} {'mjx steps/s':>13} {'mujoco steps/s':>15} "
-          f"{'physics/mjx':>12} {'physics/mujoco':>15} {'walk/mujoco':>12}")
+    print(f"{'batch':>7} {'physics steps/s':>16} {'walk steps/s':>14} {'walk_vmap':>10} {'mjx steps/s':>13} "
+          f"{'mujoco steps/s':>15} {'physics/mjx':>12} {'physics/mujoco':>15} {'walk/mujoco':>12}")
     rows = []
     fmt = lambda v: f"{v:.3g}" if v else "-"
     ratio = lambda a, b: f"{a / b:.3g}" if a and b else "-"
     for b in args.batches:
         row = {"batch": b, "physics": physics_rate(b, args.steps, args.repeats)}
         row["walk"] = None if args.skip_walk else walk_rate(b, args.steps, args.repeats)
+        row["walk_vmap"] = walk_vmap_rate(b, args.steps, args.repeats) if args.vmap_walk and b != SINGLE else None
         row["mjx"] = mjx_rate(b, args.steps, args.repeats) if args.mjx else None
         row["mujoco"] = mujoco_rate(b, args.steps, args.repeats, args.threads) if args.mujoco else None
         row["mujoco_threads"] = (1 if b == SINGLE else args.threads) if args.mujoco else None
-        print(f"{str(b):>7} {fmt(row['physics']):>16} {fmt(row['walk']):>14} {fmt(row['mjx']):>13} "
+        print(f"{str(b):>7} {fmt(row['physics']):>16} {fmt(row['walk']):>14} {fmt(row['walk_vmap']):>10} {fmt(row['mjx']):>13} "
               f"{fmt(row['mujoco']):>15} {ratio(row['physics'], row['mjx']):>12} "
               f"{ratio(row['physics'], row['mujoco']):>15} {ratio(row['walk'], row['mujoco']):>12}", flush=True)
         rows.append(row)

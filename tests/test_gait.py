@@ -8,7 +8,7 @@ import afcjax
 from afcjax.control import gait as gaitlib
 from afcjax.control.policy import FixedGait
 from afcjax.sim.types import RunConfig
-from afcjax.sim.walk import init_carry
+from afcjax.sim.stages import init_carry
 
 
 def _derivatives(f, s):

@@ -1,14 +1,16 @@
-"""Cycle records are buffered in the carry and written once per scan chunk (afcjax.sim.walk)."""
+"""Cycle records are buffered in the carry and written once per scan chunk (afcjax.sim.walk, .stages)."""
 import jax
 import numpy as np
 
 import afcjax
 from afcjax.sim import status as st
+from afcjax.sim import stages as stageslib
 from afcjax.sim import walk as walklib
 
 
 def _walk(params, slots, monkeypatch, **kwargs):
-    monkeypatch.setattr(walklib, "UNWRITTEN_SLOTS", slots)
+    for module in (walklib, stageslib):  # the loop and the stages each read the slot count
+        monkeypatch.setattr(module, "UNWRITTEN_SLOTS", slots)
     # a fresh lambda, so the module constant is read at this trace instead of a cached one
     return jax.jit(lambda p: walklib.walk(p, afcjax.RunConfig(**kwargs)))(params)
 

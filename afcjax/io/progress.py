@@ -72,6 +72,8 @@ class ChunkProgress:
         stream.flush()
 
     def __call__(self, done: int, total: int) -> None:
+        if self.bar is not None and done <= self.bar.done:  # a batch split over devices reports once per device
+            return
         if self.bar is None:
             self.bar = Progress(total, label=self.label, stream=self.stream)
         if done * self.updates // total > self.bar.done * self.updates // total or done >= total:

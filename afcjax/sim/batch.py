@@ -8,6 +8,7 @@ with the same shapes reuses the compiled program.
 from __future__ import annotations
 
 import functools
+import os
 from typing import Any, Callable, Sequence
 
 import jax
@@ -20,7 +21,8 @@ from afcjax.sim import status as st
 from afcjax.sim.records import WalkResult
 from afcjax.sim.types import RunConfig, WalkParams
 from afcjax.sim.reporting import reporting
-from afcjax.sim.walk import walk
+from afcjax.sim.walk import walk, walk_batch
+from afcjax.validation import ParameterError
 
 
 def stack(trees: Sequence[Any]) -> Any:
@@ -53,7 +55,43 @@ def _walk_one(params, run: RunConfig):
 
 @functools.partial(jax.jit, static_argnames=("run",))
 def _walk_many(params, run: RunConfig):
-    return jax.vmap(functools.partial(walk, run=run))(params)
+    """``walk_batch`` split over the local devices along the batch (``shard_map``: each device loops over
+    its share independently), the batch padded with copies of its last walk to a multiple of their
+    number. XLA runs one program on one CPU core, so several CPU devices (``use_cpu_cores``) are how a
+    batch uses every core."""
+    devices = jax.local_devices()
+    size = batch_size(params)
+    if len(devices) == 1 or size < len(devices):
+        return walk_batch(params, run)
+    pad = -size % len(devices)
+    padded = jax.tree.map(lambda x: jnp.concatenate([x, jnp.repeat(x[-1:], pad, axis=0)]), params) if pad else params
+    spec = jax.sharding.PartitionSpec("walks")
+    sharded = jax.shard_map(functools.partial(walk_batch, run=run), mesh=jax.sharding.Mesh(np.array(devices), ("walks",)),
+                            in_specs=spec, out_specs=spec, check_vma=False)
+    return jax.tree.map(lambda x: x[:size], sharded(padded))
+
+
+def use_cpu_cores(n: int | None = None) -> int:
+    """Split the host CPU into ``n`` XLA devices, so that ``simulate_batch`` runs a batch on all of them
+    (XLA runs one program on one CPU core); returns the number of CPU devices in force.
+
+    Call it before the first JAX computation; the command-line tools do (``afcjax --cpu-devices``).
+    ``n = None``: every core (``os.cpu_count()``), or, once JAX has started, whatever count it started
+    with. An explicit ``n`` that JAX has already started without raises RuntimeError naming the count
+    in force. GPU runs are unaffected (the GPU stays the default device).
+    """
+    if n is not None and int(n) < 1:
+        raise ParameterError(f"cpu devices must be >= 1; got {n}")
+    wanted = (os.cpu_count() or 1) if n is None else int(n)
+    try:
+        jax.config.update("jax_num_cpu_devices", wanted)
+    except RuntimeError as err:  # the backend has started: its count is fixed
+        in_force = len(jax.devices("cpu"))
+        if n is not None and in_force != wanted:
+            raise RuntimeError(f"use_cpu_cores({n}): JAX has already started with {in_force} CPU devices; call "
+                               f"it before the first JAX computation") from err
+        return in_force
+    return wanted
 
 
 class WalkFailure(RuntimeError):
@@ -95,7 +133,7 @@ def simulate_batch(
     throw: bool = False,
     progress: Callable[[int, int], None] | None = None,
 ) -> WalkResult:
-    """Run a batch of walks in one jitted, vmapped call.
+    """Run a batch of walks in one jitted call (``walk_batch``, over every local device).
 
     Every leaf of ``params`` carries a leading batch axis (``stack`` /
     ``broadcast``). A NaN or a fall in one walk is that walk's status; the

@@ -12,7 +12,8 @@ _LISTENERS: list[Callable[[int, int], None]] = []
 @contextlib.contextmanager
 def reporting(listener: Callable[[int, int], None]):
     """Within the block, walks run with ``RunConfig.report_progress`` call ``listener(chunks_done, n_chunks)``
-    on the host after each chunk of steps (once per chunk for a whole vmapped batch)."""
+    on the host after each chunk of steps (once per chunk for a whole batch, or per device when the
+    batch is split over several)."""
     _LISTENERS.append(listener)
     try:
         yield

@@ -33,7 +33,7 @@ from afcjax.paper import generator
 from afcjax.paper.reproduce import pothole_placement, strategy_walk
 from afcjax.sim.batch import stack
 from afcjax.sim.types import RunConfig, WalkParams
-from afcjax.sim.walk import walk
+from afcjax.sim.walk import walk_batch
 from afcjax.tune import objectives
 from afcjax.tune.space import Knob, ParameterSpace
 
@@ -116,14 +116,15 @@ class GaitTuning(_Problem):
 
     @property
     def steps_per_evaluation(self) -> int:
-        """Integration steps one evaluation computes (every walk runs its whole time budget under vmap)."""
+        """Integration steps one evaluation computes, counted as every walk running its whole time budget (an
+        upper bound: a batch stops early only when all its walks have ended)."""
         return len(self.stiffness) * int(np.ceil(self.max_time / self.run.sim.dt))
 
     def terms(self, z, base: Any = None) -> dict:
         """Per-walk tracking error (B,), cost of transport (B,), status, cycles, and the loss."""
         base = self.base() if base is None else base
         params = self.space.apply(base, z)
-        results = jax.vmap(lambda p: walk(p, self.run))(params)
+        results = walk_batch(params, self.run)
         tracking = jax.vmap(lambda r: objectives.tracking_error(r, self.desired_speed, self.skip))(results)
         cot = jax.vmap(lambda r, p: objectives.cost_of_transport(r, p.robot))(results, params)
         loss = jnp.mean(tracking) + self.cot_weight * jnp.mean(cot)
@@ -173,7 +174,7 @@ class StrategyTuning(_Problem):
     def terms(self, z, base: Any = None) -> dict:
         """Per-walk margin (B,, m/s), status, cycles, and the loss."""
         base = self.base() if base is None else base
-        results = jax.vmap(lambda p: walk(p, self.run))(self.space.apply(base, z))
+        results = walk_batch(self.space.apply(base, z), self.run)
         margin = jax.vmap(lambda r: objectives.soft_min_speed(r, self.temperature))(results)
         loss = jnp.mean(1.0 - margin / self.desired_speed)
         return {"loss": loss, "margin": margin, "status": results.status, "cycles": results.cycles}
