@@ -8,8 +8,8 @@ walk) to ``compiled_size``, so all chunks have one shape and compile once.
 Walks are independent, so rows do not depend on the chunk size or the order
 in which chunks run (bit for bit, see ``compiled_size``; across device
 counts to rounding). ``run_sweep`` executes the chunks not
-yet recorded in the manifest (``afcjax.sweep.store``), sharding each chunk
-over the local devices along a 1-D mesh when there are several.
+yet recorded in the manifest (``afcjax.sweep.store``); ``simulate_batch``
+splits each chunk over the local devices when there are several.
 """
 from __future__ import annotations
 
@@ -25,7 +25,6 @@ import time
 from typing import Any, TextIO
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pyarrow as pa
 
@@ -40,17 +39,15 @@ from afcjax.sweep.plan import Chunk, Plan, compiled_size, default_chunk_size, ma
 from afcjax.sweep.spec import Spec, SpecError
 
 
-def run_chunk(plan: Plan, chunk: Chunk, cfg: SimConfig, sharding, metadata: dict) -> pa.Table:
-    """Simulate one chunk (padded to ``compiled_size``) and return its rows as an Arrow table."""
+def run_chunk(plan: Plan, chunk: Chunk, cfg: SimConfig, metadata: dict) -> pa.Table:
+    """Simulate one chunk (padded to ``compiled_size``; ``simulate_batch`` splits it over the local devices)
+    and return its rows as an Arrow table."""
     spec = plan.spec
     points = [spec.point(i) for i in chunk.walks]
     policy, host = plan.policies[chunk.group], plan.batches[chunk.index]
     n = len(chunk.walks)
-    n_dev = 1 if sharding is None else len(jax.local_devices())
-    pad = compiled_size(plan.chunk_size, n_dev) - n
-    batch = jax.tree.map(lambda x: jnp.asarray(np.concatenate([x, np.repeat(x[-1:], pad, axis=0)])), host)
-    if sharding is not None:
-        batch = jax.device_put(batch, sharding)
+    pad = compiled_size(plan.chunk_size, len(jax.local_devices())) - n
+    batch = jax.tree.map(lambda x: np.concatenate([x, np.repeat(x[-1:], pad, axis=0)]), host)
     result = simulate_batch(batch, policy, cfg, max_cycles=spec.max_cycles, max_time=spec.max_time, validate=False)
     result = jax.tree.map(lambda x: np.asarray(x)[:n], jax.device_get(result))
     entry = points[0].get("controller", spec.controller)
@@ -108,15 +105,6 @@ def _precision(spec: Spec):
     if jax.config.jax_enable_x64:
         raise SpecError("sweep.precision = 'float32' but JAX_ENABLE_X64 is on; unset it or use 'float64'")
     return contextlib.nullcontext()
-
-
-def _sharding():
-    """Sharding of a chunk's leading (walk) axis over a 1-D mesh of the local devices; None for one device."""
-    devices = jax.local_devices()
-    if len(devices) == 1:
-        return None
-    mesh = jax.sharding.Mesh(np.array(devices), ("walks",))
-    return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("walks"))
 
 
 def _settings(spec: Spec, out_dir: str, chunk_size, max_walks, resume: bool):
@@ -183,7 +171,6 @@ def run_sweep(
 def _run_locked(spec, out_dir, chunk_size, max_walks, resume, jobs, progress) -> dict[str, Any]:
     with _precision(spec):
         manifest, chunk_size, max_walks = _settings(spec, out_dir, chunk_size, max_walks, resume)
-        sharding = _sharding()
         t0 = time.perf_counter()
         plan = make_plan(spec, chunk_size, max_walks, jobs)
         plan_s = time.perf_counter() - t0
@@ -216,7 +203,7 @@ def _run_locked(spec, out_dir, chunk_size, max_walks, resume, jobs, progress) ->
         bar = Progress(plan.n_walks, done=plan.n_walks - sum(len(c.walks) for c in todo), stream=progress) if todo else None
         for chunk in todo:
             checksums[str(chunk.index)] = store.write_chunk(out_dir, chunk.index,
-                                                           run_chunk(plan, chunk, cfg, sharding, metadata))
+                                                           run_chunk(plan, chunk, cfg, metadata))
             completed.add(chunk.index)
             manifest["completed"] = sorted(completed)
             store.write_manifest(out_dir, manifest)
