@@ -11,10 +11,9 @@ import os
 import sys
 from typing import Sequence
 
-import numpy as np
-
 from afcjax.control.afc import AFCParams
 from afcjax.control.strategy import VARIANTS
+from afcjax.io.cycle_table import CYCLE_UNITS, cycle_rows, cycle_table
 from afcjax.physics.config import CONTACT_MODELS, CONTACT_ONSETS
 from afcjax.sim import status as st
 from afcjax.sim.batch import use_cpu_cores
@@ -116,6 +115,7 @@ def _add_walk(sub) -> None:
     o = p.add_argument_group("output")
     o.add_argument("--json", action="store_true", help="print JSON instead of a table")
     o.add_argument("--plot", metavar="FILE.png", help="write CoM velocity per cycle and stick figures")
+    o.add_argument("--animate", metavar="FILE.gif|FILE.mp4", help="write an animation of the walk (MP4 needs ffmpeg)")
     p.set_defaults(func=_cmd_walk)
 
 
@@ -203,6 +203,10 @@ def _cmd_walk(args) -> int:
         raise ParameterError(f"--plot must name a .png file; got {args.plot!r}")
     if args.plot:
         check_writable("--plot", args.plot)
+    if args.animate:
+        if not args.animate.lower().endswith((".gif", ".mp4")):
+            raise ParameterError(f"--animate must name a .gif or .mp4 file; got {args.animate!r}")
+        check_writable("--animate", args.animate)
     max_time = args.max_time if args.max_time is not None else 0.5 * args.cycles + 2.0
     if not 0 < max_time <= 3600:
         raise ParameterError(f"--max-time must be in (0, 3600] s; got {max_time}")
@@ -215,10 +219,10 @@ def _cmd_walk(args) -> int:
             clearance=args.clearance, initial_speed=args.initial_speed,
         )
         params = WalkParams(RobotParams(), terrain, gait, policy_params).validate()
-        every = max(1, int(round(0.01 / args.dt))) if args.plot else 0
+        every = max(1, int(round(0.01 / args.dt))) if args.plot or args.animate else 0
         result = simulate(params, policy, cfg=cfg, max_cycles=args.cycles, max_time=max_time, trajectory_every=every,
                           progress=ChunkProgress("chunks of the walk"))
-        rows = _cycle_rows(result, has_desired_speed=args.controller != "fixed")
+        rows = cycle_rows(result, has_desired_speed=args.controller != "fixed")
         code = int(result.status)
         summary = {
             "status": st.name(code),
@@ -229,9 +233,9 @@ def _cmd_walk(args) -> int:
             "max_penetration_m": float(result.max_penetration),
         }
         if args.json:  # the results first: a failing plot must not lose them
-            print(json.dumps({"summary": summary, "units": _UNITS, "cycles": rows}, indent=1), flush=True)
+            print(json.dumps({"summary": summary, "units": CYCLE_UNITS, "cycles": rows}, indent=1), flush=True)
         else:
-            print(_table(rows))
+            print(cycle_table(rows))
             fell = "" if summary["fall_cycle"] is None else f" in cycle {summary['fall_cycle']}"
             print(f"status: {summary['status']}{fell} ({summary['message']}), cycles completed: {summary['cycles']}, "
                   f"time: {summary['time_s']:.3f} s, max penetration: {summary['max_penetration_m'] * 1e3:.2f} mm",
@@ -240,6 +244,11 @@ def _cmd_walk(args) -> int:
             from afcjax.io.plotting import plot_walk
 
             plot_walk(result, params, args.plot, title=_walk_title(args))
+        if args.animate:
+            from afcjax.io.animation import animate_walk
+
+            frames = animate_walk(result, params, args.animate, title=_walk_title(args))
+            print(f"wrote {args.animate}: {frames} frames at 25 frames/s (real time)", file=sys.stderr)
     return 0
 
 
@@ -254,36 +263,6 @@ def _walk_title(args) -> str:
         ctrl += f", strategy {args.strategy} ({args.preset})"
     holes = f", pothole {holes}" if holes else ""
     return f"{ground}{holes}; {ctrl}; L_S = {args.step_length:g} m, x_fc = {args.final_com_x:g} m; dt = {args.dt:g} s"
-
-
-_COLUMNS = ("t", "u_i", "v_i", "x_i", "y_i", "u_f", "v_f", "x_f", "y_f", "step_length", "x_fc", "u_fd", "lam")
-_UNITS = {"cycle": "1-based", "t": "s", "u_i": "m/s", "v_i": "m/s", "x_i": "m", "y_i": "m", "u_f": "m/s", "v_f": "m/s",
-          "x_f": "m", "y_f": "m", "step_length": "m", "x_fc": "m", "u_fd": "m/s", "lam": "1"}
-
-
-def _cycle_rows(result, has_desired_speed: bool) -> list[dict]:
-    """One dict per completed cycle (keys ``_COLUMNS``, units ``_UNITS``); u_fd is None for a policy
-    without a desired speed (the fixed gait)."""
-    n = int(result.cycles)
-    rec = result.records
-    rows = []
-    for i in range(n):
-        row = {"cycle": i + 1}
-        row.update({name: float(np.asarray(getattr(rec, name))[i]) for name in _COLUMNS})
-        if not has_desired_speed:
-            row["u_fd"] = None
-        rows.append(row)
-    return rows
-
-
-def _table(rows: list[dict]) -> str:
-    head = ["cycle", "t[s]", "u_i[m/s]", "x_i[m]", "y_i[m]", "u_f[m/s]", "v_f[m/s]", "x_f[m]", "L_S[m]", "x_fc[m]",
-            "lambda"]
-    keys = ["cycle", "t", "u_i", "x_i", "y_i", "u_f", "v_f", "x_f", "step_length", "x_fc", "lam"]
-    lines = ["  ".join(f"{h:>9}" for h in head)]
-    for r in rows:
-        lines.append("  ".join(f"{r[k]:>9d}" if k == "cycle" else f"{r[k]:>9.4f}" for k in keys))
-    return "\n".join(lines)
 
 
 def _add_mjx_check(sub) -> None:

@@ -79,6 +79,8 @@ def test_batched_validation_names_the_bad_element():
         ["walk", "--pothole", "nan:0.2"],  # issue 13 item 5: walked as if there were no pothole
         ["walk", "--pothole", "inf:0.2"],
         ["walk", "--stiffnes", "1e5"],  # issue 13 item 11: abbreviations are not accepted
+        ["walk", "--animate", "walk.png"],  # an animation is a .gif or .mp4
+        ["--cpu-devices", "0", "walk"],
     ],
 )
 def test_cli_bad_input_exits_2_and_writes_nothing(argv, tmp_path, capsys):
@@ -92,10 +94,12 @@ def test_cli_bad_input_exits_2_and_writes_nothing(argv, tmp_path, capsys):
     assert "error" in out.err
 
 
-def test_cli_walk_json_and_plot(tmp_path):
-    plot = tmp_path / "walk.png"
+def test_cli_walk_json_plot_and_animation(tmp_path):
+    from PIL import Image
+
+    plot, movie = tmp_path / "walk.png", tmp_path / "walk.gif"
     proc = subprocess.run(
-        [sys.executable, "-m", "afcjax.cli", "walk", "--cycles", "3", "--json", "--plot", str(plot)],
+        [sys.executable, "-m", "afcjax.cli", "walk", "--cycles", "3", "--json", "--plot", str(plot), "--animate", str(movie)],
         capture_output=True, text=True, check=True,
     )
     data = json.loads(proc.stdout)
@@ -105,7 +109,11 @@ def test_cli_walk_json_and_plot(tmp_path):
     assert set(data["units"]) == set(data["cycles"][0]) and data["units"]["u_f"] == "m/s"
     assert data["cycles"][0]["u_fd"] is None  # the fixed gait has no desired speed
     assert plot.stat().st_size > 10_000
-    assert [p.name for p in tmp_path.iterdir()] == ["walk.png"]  # no temporary files left
+    # real time at 25 frames/s from samples every 0.01 s: one frame per 0.04 s of the walk, and no frame
+    # after its end
+    frames = Image.open(movie).n_frames
+    assert frames == int(data["summary"]["time_s"] / 0.04) + 1, (frames, data["summary"]["time_s"])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["walk.gif", "walk.png"]  # no temporary files left
 
 
 def test_cli_help_lists_commands():

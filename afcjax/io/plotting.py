@@ -14,7 +14,8 @@ from afcjax.physics.terrain import Terrain
 from afcjax.sim import status as st
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib.pyplot on the Agg backend, imported on first use (the simulator never needs it)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -59,7 +60,7 @@ def plot_walk(result, params, path: str, title: str = "") -> None:
     ``result`` is a single (unbatched) ``WalkResult`` with a trajectory; ``title``: the run's settings
     (the outcome line is added below it). The file is written atomically (temporary file, then rename).
     """
-    plt = _pyplot()
+    plt = pyplot()
     from matplotlib.ticker import MaxNLocator
 
     rec = result.records
@@ -126,7 +127,7 @@ def plot_fig5(per_cycle, walks, path: str, span_cycle: int, color_by: str = "wid
     is shaded; a walk that falls ends in a red cross at the cycle it fell in (``fall_cycle``, at its last
     completed u_f), labelled with its status. Dotted: the commanded u_fd (the largest of the lines).
     """
-    plt = _pyplot()
+    plt = pyplot()
     from matplotlib.lines import Line2D
     from matplotlib.ticker import MaxNLocator
 
@@ -185,7 +186,7 @@ def _outcome(walk) -> str:
 def plot_success(walks, row: str, col: str, path: str, title: str = "") -> None:
     """Grid of walks (rows: ``row`` values, columns: ``col`` values): green = completed, red = fell,
     annotated with the status and the 1-based cycle it fell in (``@n``, the ``fall_cycle`` column)."""
-    plt = _pyplot()
+    plt = pyplot()
     rows = list(dict.fromkeys(walks[row]))
     cols = sorted(walks[col].unique())
     grid = np.zeros((len(rows), len(cols)))
@@ -210,7 +211,7 @@ def plot_fig6(per_cycle, walks, pothole_steps, path: str) -> None:
     """Fig. 6 layout: per table set, CoM relative position x_f and velocity u_f per cycle, with and
     without the controller; pothole span cycles (``pothole_steps[tables]``, footstep indices) as
     grey bands; a fall ends in a red cross."""
-    plt = _pyplot()
+    plt = pyplot()
     sets = list(dict.fromkeys(walks.tables))
     fig, axes = plt.subplots(2, len(sets), figsize=(6.5 * len(sets), 6.5), sharex=True, squeeze=False)
     styles = {"with": ("C0", "o-"), "without": ("C3", "s--")}
@@ -242,7 +243,7 @@ def plot_experiment(per_cycle, walks, path: str, span_cycle: int, title: str = "
     """Figs. 8-10 layout for the experiment analogue: per cycle (1-based) u_fc, v_sc, the CoM relative to the
     stance foot (x_i behind it at the start, x_f ahead at the end) and L_S, one line per run; the adjustment,
     span and recovery cycles shaded; the stance foot's material as marker fill (filled: board, open: PVC)."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(4, 1, figsize=(9, 10.8), sharex=True)
     panels = (("u_f", "u_fc: end velocity (m/s)"), ("v_sc", "v_sc: lowest speed (m/s)"),
               ("x_f", "x_f (solid), x_i (dashed) (m)"), ("step_length", "step length L_S (m)"))

@@ -18,7 +18,7 @@ import pandas as pd
 from matplotlib.ticker import FixedFormatter, FixedLocator, NullFormatter, NullLocator
 
 from afcjax.io.files import atomic_write
-from afcjax.io.plotting import _pyplot, save_atomic
+from afcjax.io.plotting import pyplot, save_atomic
 from afcjax.sweep import store
 from afcjax.sweep.spec import RANDOM_KINDS, value_scale
 from afcjax.sweep.stats import wilson_interval
@@ -172,7 +172,7 @@ def _label_axis(ax, cells_: Cells, which: str, show_labels: bool) -> None:
 def plot(summary: Summary, path: str, annotate_ci: bool = False) -> None:
     """Heatmap per facet (in order of appearance), cells annotated with the value, the 95 % Wilson
     interval (``annotate_ci``) and n; log axes where log-spaced; panels share the y axis."""
-    plt = _pyplot()
+    plt = pyplot()
     t, cx, cy = summary.table, summary.x, summary.y
     facets = list(pd.unique(t[summary.facet])) if summary.facet else [None]
     value = "p" if summary.probability else "mean"
