@@ -94,6 +94,8 @@ def _flush(max_cycles: int, c: WalkCarry) -> WalkCarry:
 
 
 def _result(params: WalkParams, run: RunConfig, init: WalkCarry, carry: WalkCarry) -> WalkResult:
+    """The ``WalkResult`` of one walk from its first and last carry (a walk still running is out of time);
+    the trajectory samples are added by ``_simulate``."""
     final_status = jnp.where(carry.status == st.RUNNING, jnp.int32(st.TIMEOUT), carry.status)
     com_x = lambda q: kin.com_position(params.robot, q)[0]
     return WalkResult(
