@@ -210,7 +210,8 @@ def plot_success(walks, row: str, col: str, path: str, title: str = "") -> None:
 def plot_fig6(per_cycle, walks, pothole_steps, path: str) -> None:
     """Fig. 6 layout: per table set, CoM relative position x_f and velocity u_f per cycle, with and
     without the controller; pothole span cycles (``pothole_steps[tables]``, footstep indices) as
-    grey bands; a fall ends in a red cross."""
+    grey bands; a fall ends in a red cross at the cycle it fell in (``fall_cycle``), at its last completed
+    value, as in ``plot_fig5``."""
     plt = pyplot()
     sets = list(dict.fromkeys(walks.tables))
     fig, axes = plt.subplots(2, len(sets), figsize=(6.5 * len(sets), 6.5), sharex=True, squeeze=False)
@@ -226,14 +227,16 @@ def plot_fig6(per_cycle, walks, pothole_steps, path: str) -> None:
                 walk = walks[(walks.tables == tables) & (walks.controller == controller)].iloc[0]
                 name = f"{controller} controller: {_outcome(walk)}"
                 ax.plot(line.cycle, line[field], style, ms=3, lw=1.1, color=color, label=name)
-                if not walk.completed and len(line):
-                    ax.plot(line.cycle.iloc[-1], line[field].iloc[-1], "x", color="red", ms=9, mew=2)
+                if not walk.completed and len(line):  # as in plot_fig5: the cross at the cycle it fell in
+                    x, y = int(walk.fall_cycle), line[field].iloc[-1]
+                    ax.plot([line.cycle.iloc[-1], x], [y, y], ":", color=color, lw=1)
+                    ax.plot(x, y, "x", color="red", ms=9, mew=2)
             ax.set_ylabel(label)
             ax.grid(alpha=0.3)
             if i == 0:
                 ax.set_title(f"{tables} (grey: pothole span cycles)", fontsize=10)
                 ax.legend(fontsize=8, loc="lower left")
-        axes[1, j].set_xlabel("cycle")
+        axes[1, j].set_xlabel("cycle (1-based; red cross: the cycle a walk fell in, at its last completed value)")
     fig.tight_layout()
     save_atomic(fig, path)
     plt.close(fig)
