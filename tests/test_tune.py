@@ -70,7 +70,7 @@ def test_both_optimisers_descend_a_quadratic_and_account_their_budget():
         trace = optimize.gradient_descent(jax.jit(optimize.value_and_gradient(loss, mode)), jnp.zeros(2),
                                           optax.adam(0.3), 40, steps_per_iteration=3.0)
         assert trace.best[-1] < 0.01 * trace.loss[0] and trace.budget[-1] == 120.0
-    cma_trace = optimize.cma_es(optimize.vmap_over_candidates(loss), np.zeros(2), sigma0=1.0, popsize=6,
+    cma_trace = optimize.cma_es(optimize.over_candidates(loss), np.zeros(2), sigma0=1.0, popsize=6,
                                 budget=600.0, steps_per_candidate=1.0)
     assert cma_trace.best[-1] < 0.01 * 5.0 and cma_trace.budget[-1] <= 600.0
     lines = []

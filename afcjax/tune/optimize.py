@@ -92,13 +92,13 @@ def at_equal_budget(value_and_grad: Callable, loss: Callable, z0, *, optimizer: 
                     iterations: int, gradient_cost: float, steps_per_evaluation: float, popsize: int,
                     sigma0: float = 0.5, report: Callable[[str], None] = print) -> tuple[Trace, Trace]:
     """``iterations`` steps of ``optimizer`` with the jitted ``value_and_grad(z)`` (each charged
-    ``gradient_cost`` x ``steps_per_evaluation`` forward walk-steps), then CMA-ES on ``loss(z)`` (vmapped over
-    its candidates, each costing ``steps_per_evaluation``) with the same budget: the (gradient, CMA-ES)
+    ``gradient_cost`` x ``steps_per_evaluation`` forward walk-steps), then CMA-ES on ``loss(z)`` (one candidate
+    after another, ``over_candidates``; each costing ``steps_per_evaluation``) with the same budget: the (gradient, CMA-ES)
     traces. ``report`` gets a line per iteration."""
     gradient = gradient_descent(value_and_grad, z0, optimizer, iterations,
                                 steps_per_iteration=gradient_cost * steps_per_evaluation,
                                 report=lambda i, v: report(f"gradient step {i:3d}: loss {v:.4f}"))
-    evolution = cma_es(vmap_over_candidates(loss), z0, sigma0=sigma0, popsize=popsize, budget=gradient.budget[-1],
+    evolution = cma_es(over_candidates(loss), z0, sigma0=sigma0, popsize=popsize, budget=gradient.budget[-1],
                        steps_per_candidate=steps_per_evaluation,
                        report=lambda i, v: report(f"cma-es generation {i:3d}: best {v:.4f}"))
     return gradient, evolution
@@ -130,6 +130,10 @@ def value_and_gradient(loss: Callable, mode: str = "reverse") -> Callable:
     raise ValueError(f"mode must be 'reverse' or 'forward'; got {mode!r}")
 
 
-def vmap_over_candidates(loss: Callable) -> Callable:
-    """``loss(z) -> scalar`` to a jitted ``(P, n) -> (P,)`` for ``cma_es``."""
-    return jax.jit(jax.vmap(loss))
+def over_candidates(loss: Callable) -> Callable:
+    """``loss(z) -> scalar`` to a jitted ``(P, n) -> (P,)`` for ``cma_es``: one candidate after another
+    (``lax.map``), not ``vmap``. A loss over a batch of walks runs them as ``walk_batch``, whose loop skips
+    the touchdown bookkeeping in steps where no walk lands and stops once every walk has ended; under a
+    ``vmap`` over candidates those branches become selects and every step pays for both (notebook 2,
+    session 11: a CMA-ES generation of 8 candidates took ~150 s vmapped, against ~8 x 3.9 s one by one)."""
+    return jax.jit(lambda zs: jax.lax.map(loss, zs))
