@@ -36,7 +36,7 @@ import time
 import functools
 
 import afcjax
-from afcjax.sim.batch import use_cpu_cores
+from afcjax.sim.batch import over_local_devices, use_cpu_cores
 
 if __name__ == "__main__":  # before the first JAX computation
     _devices = argparse.ArgumentParser(add_help=False)
@@ -45,7 +45,6 @@ if __name__ == "__main__":  # before the first JAX computation
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
 
 from afcjax.physics import integrator  # noqa: E402
 from afcjax.sim.initial import initial_state  # noqa: E402
@@ -94,18 +93,8 @@ def physics_rate(batch, n_steps: int, repeats: int, dt: float = 1e-4) -> float:
 
     if batch == SINGLE:
         return n_steps / best_seconds(jax.jit(one), base, repeats=repeats)
-    return _size(batch) * n_steps / best_seconds(jax.jit(_over_devices(jax.vmap(one), _size(batch))), params,
+    return _size(batch) * n_steps / best_seconds(jax.jit(over_local_devices(jax.vmap(one))), params,
                                                  repeats=repeats)
-
-
-def _over_devices(batched_fn, size: int):
-    """``batched_fn`` split along the batch over the local devices (``shard_map``) when they divide it."""
-    devices = jax.local_devices()
-    if len(devices) == 1 or size % len(devices):
-        return batched_fn
-    spec = jax.sharding.PartitionSpec("walks")
-    return jax.shard_map(batched_fn, mesh=jax.sharding.Mesh(np.array(devices), ("walks",)), in_specs=spec,
-                         out_specs=spec, check_vma=False)
 
 
 def walk_rate(batch, n_steps: int, repeats: int, dt: float = 1e-4) -> float:

@@ -53,22 +53,31 @@ def _walk_one(params, run: RunConfig):
     return walk(params, run)
 
 
+def over_local_devices(batched_fn: Callable) -> Callable:
+    """``batched_fn`` (PyTree with a leading batch axis -> the same) split along the batch over the local
+    devices (``shard_map``: each device runs its share on its own, no communication), the batch padded
+    with copies of its last entry to a multiple of their number and the padding dropped from the result.
+    XLA runs one program on one CPU core, so several CPU devices (``use_cpu_cores``) are how a batch uses
+    every core. One device, or a batch smaller than their number: ``batched_fn`` itself."""
+    def split(tree):
+        devices = jax.local_devices()
+        size = batch_size(tree)
+        if len(devices) == 1 or size < len(devices):
+            return batched_fn(tree)
+        pad = -size % len(devices)
+        padded = jax.tree.map(lambda x: jnp.concatenate([x, jnp.repeat(x[-1:], pad, axis=0)]), tree) if pad else tree
+        spec = jax.sharding.PartitionSpec("walks")
+        sharded = jax.shard_map(batched_fn, mesh=jax.sharding.Mesh(np.array(devices), ("walks",)), in_specs=spec,
+                                out_specs=spec, check_vma=False)
+        return jax.tree.map(lambda x: x[:size], sharded(padded))
+
+    return split
+
+
 @functools.partial(jax.jit, static_argnames=("run",))
 def _walk_many(params, run: RunConfig):
-    """``walk_batch`` split over the local devices along the batch (``shard_map``: each device loops over
-    its share independently), the batch padded with copies of its last walk to a multiple of their
-    number. XLA runs one program on one CPU core, so several CPU devices (``use_cpu_cores``) are how a
-    batch uses every core."""
-    devices = jax.local_devices()
-    size = batch_size(params)
-    if len(devices) == 1 or size < len(devices):
-        return walk_batch(params, run)
-    pad = -size % len(devices)
-    padded = jax.tree.map(lambda x: jnp.concatenate([x, jnp.repeat(x[-1:], pad, axis=0)]), params) if pad else params
-    spec = jax.sharding.PartitionSpec("walks")
-    sharded = jax.shard_map(functools.partial(walk_batch, run=run), mesh=jax.sharding.Mesh(np.array(devices), ("walks",)),
-                            in_specs=spec, out_specs=spec, check_vma=False)
-    return jax.tree.map(lambda x: x[:size], sharded(padded))
+    """``walk_batch`` over the local devices (``over_local_devices``)."""
+    return over_local_devices(functools.partial(walk_batch, run=run))(params)
 
 
 def use_cpu_cores(n: int | None = None) -> int:
