@@ -572,6 +572,25 @@ def test_resume_of_a_complete_sweep_says_so(tiny, tmp_path, capsys):
     assert _rows(str(out)).equals(_rows(tiny["ref"]))
 
 
+def test_progress_shows_the_steps_inside_the_running_chunk(tiny, tmp_path, monkeypatch):
+    """Issue 17: a sweep of one chunk sat at "0/N ETA ?" until it ended; the line now says which chunk runs
+    and how many of its blocks of steps are done (here every report is drawn, not one per 15 s)."""
+    import io
+
+    from afcjax.io.progress import Progress
+
+    detail = Progress.detail
+    monkeypatch.setattr(Progress, "detail", lambda self, text, every_s=None: detail(self, text, every_s=0.0))
+    log = io.StringIO()
+    sweep_run.run_sweep(sweep_spec.load(tiny["spec"]), str(tmp_path / "p"), chunk_size=8, progress=log)
+    lines = log.getvalue().splitlines()
+    assert "(compiling the walk program, then the first chunk)" in lines[1]
+    within = [line for line in lines if "blocks of steps" in line]
+    assert any(line.startswith("[") and "0/16 walks" in line and "(chunk 1/2: 1/" in line for line in within)
+    assert any("8/16 walks" in line and "(chunk 2/2: " in line for line in within)
+    assert lines[-1].startswith("[###") and "16/16 walks" in lines[-1] and "blocks" not in lines[-1]
+
+
 def test_a_damaged_manifest_is_an_error_not_a_traceback(tiny, tmp_path, capsys):
     import shutil
 

@@ -19,15 +19,18 @@ class Progress:
     """Counts finished items out of ``total``; ``update(n)`` after each batch, ``close()`` at the end.
 
     Rates and the ETA use only the items done in this session (``done`` at
-    construction counts items finished earlier, e.g. by a resumed run).
+    construction counts items finished earlier, e.g. by a resumed run). ``detail``: text shown after the
+    line until the first ``update`` (see ``detail``).
     """
 
-    def __init__(self, total: int, done: int = 0, label: str = "walks", stream: TextIO | None = None, width: int = 30):
+    def __init__(self, total: int, done: int = 0, label: str = "walks", stream: TextIO | None = None, width: int = 30,
+                 detail: str = ""):
         stream = sys.stderr if stream is None else stream  # resolved now: sys.stderr may have been replaced
         self.total, self.done, self.label, self.stream, self.width = total, done, label, stream, width
         self._start_done = done
         self._t0 = time.perf_counter()
         self._tty = stream.isatty()
+        self._detail, self._detail_t = detail, float("-inf")
         self._draw()
 
     @property
@@ -41,6 +44,18 @@ class Progress:
 
     def update(self, n: int) -> None:
         self.done += n
+        self._detail = ""
+        self._draw()
+
+    def detail(self, text: str, every_s: float | None = None) -> None:
+        """Redraw the line with ``text`` after it (what the current batch has done so far), at most once per
+        ``every_s`` seconds (default 2 s on a terminal, 15 s in a log, so logs stay short); the next
+        ``update`` clears it."""
+        every_s = (2.0 if self._tty else 15.0) if every_s is None else every_s
+        now = time.perf_counter()
+        if now - self._detail_t < every_s:
+            return
+        self._detail, self._detail_t = text, now
         self._draw()
 
     def close(self) -> None:
@@ -56,7 +71,7 @@ class Progress:
         line = (
             f"[{bar:<{self.width}}] {self.done}/{self.total} {self.label} {frac:6.1%}  "
             f"{rate:.2f} {self.label}/s  elapsed {_clock(self.elapsed)}  ETA {eta}"
-        )
+        ) + (f"  ({self._detail})" if self._detail else "")
         self.stream.write(("\r" + line) if self._tty else line + "\n")
         self.stream.flush()
 

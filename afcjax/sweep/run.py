@@ -22,7 +22,7 @@ import shutil
 import subprocess
 import sys
 import time
-from typing import Any, TextIO
+from typing import Any, Callable, TextIO
 
 import jax
 import numpy as np
@@ -39,16 +39,19 @@ from afcjax.sweep.plan import Chunk, Plan, compiled_size, default_chunk_size, ma
 from afcjax.sweep.spec import Spec, SpecError
 
 
-def run_chunk(plan: Plan, chunk: Chunk, cfg: SimConfig, metadata: dict) -> pa.Table:
+def run_chunk(plan: Plan, chunk: Chunk, cfg: SimConfig, metadata: dict,
+              progress: Callable[[int, int], None] | None = None) -> pa.Table:
     """Simulate one chunk (padded to ``compiled_size``; ``simulate_batch`` splits it over the local devices)
-    and return its rows as an Arrow table."""
+    and return its rows as an Arrow table. ``progress(steps_chunks_done, n)``: as in ``simulate_batch``,
+    while the chunk runs (the rows do not depend on it)."""
     spec = plan.spec
     points = [spec.point(i) for i in chunk.walks]
     policy, host = plan.policies[chunk.group], plan.batches[chunk.index]
     n = len(chunk.walks)
     pad = compiled_size(plan.chunk_size, len(jax.local_devices())) - n
     batch = jax.tree.map(lambda x: np.concatenate([x, np.repeat(x[-1:], pad, axis=0)]), host)
-    result = simulate_batch(batch, policy, cfg, max_cycles=spec.max_cycles, max_time=spec.max_time, validate=False)
+    result = simulate_batch(batch, policy, cfg, max_cycles=spec.max_cycles, max_time=spec.max_time, validate=False,
+                            progress=progress)
     result = jax.tree.map(lambda x: np.asarray(x)[:n], jax.device_get(result))
     entry = points[0].get("controller", spec.controller)
     outs = outcomes(result, host, registry.controller(entry["name"]).commands_speed(policy))
@@ -200,10 +203,14 @@ def _run_locked(spec, out_dir, chunk_size, max_walks, resume, jobs, progress) ->
         cfg = SimConfig(dt=spec.dt, contact_model=spec.contact_model, contact_onset=spec.contact_onset)
         if not todo:
             progress.write(f"{out_dir!r} is already complete: {plan.n_walks} walks; nothing to run\n")
-        bar = Progress(plan.n_walks, done=plan.n_walks - sum(len(c.walks) for c in todo), stream=progress) if todo else None
-        for chunk in todo:
+        bar = Progress(plan.n_walks, done=plan.n_walks - sum(len(c.walks) for c in todo), stream=progress,
+                       detail="compiling the walk program, then the first chunk") if todo else None
+        for number, chunk in enumerate(todo, 1):
+            def within(done: int, total: int, number=number) -> None:  # the loop's chunks of steps in this chunk
+                bar.detail(f"chunk {number}/{len(todo)}: {done}/{total} blocks of steps")
+
             checksums[str(chunk.index)] = store.write_chunk(out_dir, chunk.index,
-                                                           run_chunk(plan, chunk, cfg, metadata))
+                                                           run_chunk(plan, chunk, cfg, metadata, within))
             completed.add(chunk.index)
             manifest["completed"] = sorted(completed)
             store.write_manifest(out_dir, manifest)
