@@ -152,3 +152,67 @@ def test_plain_mujoco_bench_runs_and_stands():
     from afcjax.mjx.bench import mujoco_steps_per_second
 
     assert mujoco_steps_per_second(batch=3, n_steps=2000, threads=2) > 0
+
+
+def _preset_walk(cycles: int):
+    """A Table 5+6+7 walk (footstep-basis units, potholes) with the AFC and both strategies, sampled every 10 ms."""
+    from afcjax.control.afc import AFC, AFCParams
+    from afcjax.control.strategy import PotholeStrategy, preset_params
+    from afcjax.paper import scenario
+
+    terrain = scenario.preset("table5-6-7", placement=scenario.Placement(anchor=scenario.anchor_for(1.0))).terrain
+    params = afcjax.WalkParams(afcjax.RobotParams(), terrain, afcjax.GaitParams(),
+                               preset_params("improved", AFCParams(desired_speed=0.45), step_length_control=1.0,
+                                             velocity_control=1.0))
+    result = afcjax.simulate(params, PotholeStrategy("afc", AFC()), max_cycles=cycles, max_time=0.5 * cycles + 2,
+                             trajectory_every=100)
+    return params, result
+
+
+def test_exported_walk_keys_are_its_states_and_footholds_stand_on_their_units():
+    """export-mjcf (issue 17): every key is the walk's sample (the feet where our kinematics put them), and
+    on the footstep-basis Table 5 units each foothold of the walk lies on the unit it stood on in the walk."""
+    from afcjax.mjx import export
+    from afcjax.physics import kinematics as kin
+    from afcjax.sim.records import trajectory_until_end
+
+    params, result = _preset_walk(cycles=12)
+    assert int(result.cycles) == 12
+    xml, n_keys = export.walk_mjcf(params, result, dt=1e-4, sample_every=3)
+    model = mujoco.MjModel.from_xml_string(xml)
+    t, q, qd = trajectory_until_end(result)
+    kept = np.unique(np.append(np.arange(0, len(t), 3), len(t) - 1))
+    assert model.nkey == n_keys == kept.size
+    data = mujoco.MjData(model)
+    for key, i in enumerate(kept):
+        mujoco.mj_resetDataKeyframe(model, data, key)
+        mujoco.mj_kinematics(model, data)
+        assert data.time == pytest.approx(float(t[i]), abs=1e-7)
+        np.testing.assert_allclose(data.qvel, mjcf.to_mujoco(q[i], qd[i])[1], rtol=1e-6, atol=1e-7)
+        feet = np.asarray(kin.foot_positions(params.robot, q[i]))
+        for leg, side in enumerate("AB"):
+            site = data.site(f"foot_{side}").xpos
+            np.testing.assert_allclose([site[0], site[2]], feet[leg], atol=2e-6)
+    steps = np.asarray(params.terrain.unit_start)
+    x_terrain = export.as_x_basis(params.terrain, export.footholds(result), float(params.gait.step_length))
+    starts_x = np.asarray(x_terrain.unit_start)
+    for j, x in enumerate(export.footholds(result)):
+        assert np.searchsorted(steps, j, side="right") == np.searchsorted(starts_x, x, side="right"), j
+    assert len(set(np.searchsorted(steps, np.arange(13), side="right"))) > 1  # the walk crosses unit boundaries
+
+
+def test_export_mjcf_command_writes_a_model_that_loads(tmp_path, capsys):
+    from afcjax.cli import main
+
+    out = tmp_path / "walk.xml"
+    assert main(["export-mjcf", "--pothole", "0.2@3", "--cycles", "3", "--out", str(out), "--key-every", "0.2"]) == 0
+    model = mujoco.MjModel.from_xml_path(str(out))
+    printed = capsys.readouterr().out
+    assert f"{model.nkey} keyframes, one per 0.2 s" in printed and "python -m mujoco.viewer --mjcf=" in printed
+    assert model.nkey >= 6 and model.key(0).name == "t=0.010 s, cycle 1"
+    for argv, message in ((["--key-every", "0.015"], "--key-every must be a multiple of 0.01 s"),
+                          (["--key-every", "0"], "--key-every must be a multiple"),
+                          (["--out", str(tmp_path / "walk.txt")], "--out must name a .xml file")):
+        args = ["export-mjcf", "--cycles", "3", "--out", str(out), *argv]
+        assert main(args) == 2
+        assert message in capsys.readouterr().err

@@ -18,6 +18,7 @@ from afcjax.io.plotting import pyplot, stick_points
 from afcjax.physics import kinematics as kin
 from afcjax.physics.terrain import Terrain
 from afcjax.sim import status as st
+from afcjax.sim.records import trajectory_until_end
 from afcjax.validation import ParameterError
 
 FORMATS = (".gif", ".mp4")
@@ -47,9 +48,7 @@ def animate_walk(result, params, path: str, title: str = "", fps: int = 25, spee
     from matplotlib import animation
     from matplotlib.colors import LogNorm
 
-    t, q, _ = (np.asarray(a) for a in result.trajectory)
-    alive = np.concatenate([[True], np.diff(t) > 0])  # after the walk ends, samples repeat its last state
-    t, q = t[alive], q[alive]
+    t, q, _ = trajectory_until_end(result)
     step = max(1, int(round(speed / (fps * max(float(t[1] - t[0]), 1e-9))))) if len(t) > 1 else 1
     t, q = t[::step], q[::step]
     robot, terrain = params.robot, params.terrain

@@ -12,6 +12,7 @@ from afcjax.physics import kinematics as kin
 from afcjax.physics.params import RobotParams
 from afcjax.physics.terrain import Terrain
 from afcjax.sim import status as st
+from afcjax.sim.records import trajectory_until_end
 
 
 def pyplot():
@@ -83,9 +84,7 @@ def plot_walk(result, params, path: str, title: str = "") -> None:
                f"{st.name(code)} in cycle {n + 1} ({st.message(code)}), t = {float(result.time):.2f} s")
     ax_v.set_title((title + "\n" if title else "") + outcome, fontsize=10)
 
-    t, q, _ = (np.asarray(a) for a in result.trajectory)
-    alive = t <= float(result.time) + 1e-9
-    q, t = q[alive], t[alive]
+    t, q, _ = trajectory_until_end(result)
     robot = params.robot
     every = max(1, len(q) // 40)
     frames, times = q[::every], t[::every]

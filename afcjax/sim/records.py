@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any, NamedTuple
 
 import jax.numpy as jnp
+import numpy as np
 
 
 class CycleRecord(NamedTuple):
@@ -69,6 +70,16 @@ class WalkResult(NamedTuple):
     distance: Any
     command: Any
     policy_state: Any
+
+
+def trajectory_until_end(result: WalkResult):
+    """(t (n,) s, q (n, 6), qd (n, 6)) of one walk's trajectory samples up to its end or fall, as NumPy
+    arrays (the loop keeps sampling the final state until ``max_time``); ValueError without a trajectory."""
+    if result.trajectory is None:
+        raise ValueError("the walk was simulated without a trajectory (trajectory_every = 0)")
+    t, q, qd = (np.asarray(a) for a in result.trajectory)
+    alive = np.concatenate([[True], np.diff(t) > 0])  # after the end every sample repeats the final time and state
+    return t[alive], q[alive], qd[alive]
 
 
 def empty_records(shape, dtype) -> CycleRecord:
