@@ -185,3 +185,24 @@ def test_readme_and_help_give_every_status_its_one_meaning():
         if code != afcjax.status.RUNNING:
             assert f"| `{name}` | {afcjax.status.MESSAGES[code]} |" in readme
             assert afcjax.status.MESSAGES[code] in afcjax.status.help_text()
+
+
+def test_status_caption_explains_the_statuses_a_figure_shows():
+    """Issue 17: every figure with a fall says what its statuses mean (and the 1-based cycle count)."""
+    from afcjax.io import plotting
+    from afcjax.sim import status as st
+
+    plt = plotting.pyplot()
+    fig = plt.figure()
+    plotting.add_status_caption(fig, ["completed", "stall", "foot_in_pothole", "stall"])
+    (text,) = [t.get_text().replace("\n", " ") for t in fig.texts]
+    assert text.startswith("cycles counted from 1")
+    assert f"stall: {st.MESSAGES[st.STALL]}" in text and f"foot_in_pothole: {st.MESSAGES[st.FOOT_IN_POTHOLE]}" in text
+    assert "completed:" not in text and text.count("stall:") == 1
+    empty = plt.figure()
+    plotting.add_status_caption(empty, ["completed"])
+    assert not empty.texts
+    plt.close("all")
+    assert st.code_of("hip_collapse") == st.HIP_COLLAPSE
+    with pytest.raises(ValueError, match="unknown status name 'fell'"):
+        st.code_of("fell")

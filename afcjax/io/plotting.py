@@ -5,6 +5,8 @@ Matplotlib is imported lazily (Agg backend), so the simulator never needs it.
 """
 from __future__ import annotations
 
+import textwrap
+
 import numpy as np
 
 from afcjax.io.files import atomic_write
@@ -68,9 +70,14 @@ def plot_walk(result, params, path: str, title: str = "") -> None:
     n = int(result.cycles)
     fig, (ax_v, ax_s) = plt.subplots(2, 1, figsize=(11, 7.5), gridspec_kw={"height_ratios": [1, 1.2]})
     cycles = np.arange(1, n + 1)
-    for i, c in enumerate(_span_cycles(params.terrain, n)):
+    fell = int(result.status) != st.COMPLETED
+    for i, c in enumerate(_span_cycles(params.terrain, n + fell)):
         ax_v.axvspan(c - 0.5, c + 0.5, color="0.85", label="span cycle" if i == 0 else None)
     ax_v.plot(cycles, np.asarray(rec.u_f)[:n], "o-", label="u_f (end of cycle)")
+    if fell and n:  # as in plot_fig5: a red cross at the cycle it fell in, at its last completed u_f
+        last = float(np.asarray(rec.u_f)[n - 1])
+        ax_v.plot([n, n + 1], [last, last], ":", color="C0", lw=1)
+        ax_v.plot(n + 1, last, "x", color="red", ms=9, mew=2, label=f"fell in cycle {n + 1}")
     ax_v.plot(cycles, np.asarray(rec.u_i)[:n], "s--", ms=3, alpha=0.7, label="u_i (start of cycle)")
     if np.any(np.asarray(rec.u_fd)[:n] != 0):
         ax_v.plot(cycles, np.asarray(rec.u_fd)[:n], "k:", label="u_fd (commanded)")
@@ -83,6 +90,7 @@ def plot_walk(result, params, path: str, title: str = "") -> None:
     outcome = (f"{st.name(code)}: {n} cycles, t = {float(result.time):.2f} s" if code == st.COMPLETED else
                f"{st.name(code)} in cycle {n + 1} ({st.message(code)}), t = {float(result.time):.2f} s")
     ax_v.set_title((title + "\n" if title else "") + outcome, fontsize=10)
+    add_status_caption(fig, [st.name(code)])
 
     t, q, _ = trajectory_until_end(result)
     robot = params.robot
@@ -98,7 +106,7 @@ def plot_walk(result, params, path: str, title: str = "") -> None:
         ax_s.plot(pts[2:, 0], pts[2:, 1], color=cmap(norm(time_s)), lw=1.2, ls="--")
     com = np.stack([np.asarray(kin.com_position(robot, f)) for f in q[:: max(1, every // 4)]])
     ax_s.plot(com[:, 0], com[:, 1], "r-", lw=0.8, label="CoM path")
-    ax_s.set_aspect("equal")
+    ax_s.set_aspect("equal", adjustable="datalim")  # true proportions; x widens to fill the panel
     ax_s.set_xlim(x_min, x_max)
     ax_s.set_ylim(-0.09, 0.7)
     ax_s.set_xlabel("x (m)")
@@ -114,8 +122,21 @@ def plot_walk(result, params, path: str, title: str = "") -> None:
 
 
 def save_atomic(fig, path: str) -> None:
-    """Save a matplotlib figure to ``path`` as PNG, atomically (``afcjax.io.files.atomic_write``)."""
-    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
+    """Save a matplotlib figure to ``path`` as PNG, atomically (``afcjax.io.files.atomic_write``), cropped
+    to what is drawn (so a caption below the axes is kept)."""
+    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png", bbox_inches="tight"))
+
+
+def add_status_caption(fig, statuses, width: int = 140) -> None:
+    """Write under the figure what each status in ``statuses`` (names) other than completed means, and the
+    cycle convention, e.g. "stall: the CoM moved backwards before the next touchdown (fell back)"; nothing
+    when every walk completed. The text sits below the figure's bottom edge, where ``save_atomic``'s crop keeps it."""
+    failed = [name for name in dict.fromkeys(statuses) if name != st.name(st.COMPLETED)]
+    if not failed:
+        return
+    text = "; ".join(f"{name}: {st.message(st.code_of(name))}" for name in failed)
+    text = "cycles counted from 1 (a walk that fell in cycle n completed n - 1). " + text
+    fig.text(0.01, 0.0, textwrap.fill(text, width), ha="left", va="top", fontsize=7.5, color="0.25")
 
 
 def plot_fig5(per_cycle, walks, path: str, span_cycle: int, color_by: str = "width", settings: str = "") -> None:
@@ -171,6 +192,7 @@ def plot_fig5(per_cycle, walks, path: str, span_cycle: int, color_by: str = "wid
     title = "CoM end-of-cycle velocity u_f per cycle"
     fig.suptitle(title + (f"\n{settings}" if settings else ""), fontsize=11)
     fig.tight_layout(rect=(0, 0, 0.86, 0.97))
+    add_status_caption(fig, walks.status)
     save_atomic(fig, path)
     plt.close(fig)
 
@@ -202,15 +224,16 @@ def plot_success(walks, row: str, col: str, path: str, title: str = "") -> None:
     ax.set_xlabel(col + (" (m)" if col == "width" else ""))
     ax.set_title(title, fontsize=10)
     fig.tight_layout()
+    add_status_caption(fig, walks.status, width=int(14 * len(cols) + 40))
     save_atomic(fig, path)
     plt.close(fig)
 
 
-def plot_fig6(per_cycle, walks, pothole_steps, path: str) -> None:
+def plot_fig6(per_cycle, walks, pothole_steps, path: str, settings: str = "") -> None:
     """Fig. 6 layout: per table set, CoM relative position x_f and velocity u_f per cycle, with and
     without the controller; pothole span cycles (``pothole_steps[tables]``, footstep indices) as
     grey bands; a fall ends in a red cross at the cycle it fell in (``fall_cycle``), at its last completed
-    value, as in ``plot_fig5``."""
+    value, as in ``plot_fig5``. ``settings``: the run's settings for the title."""
     plt = pyplot()
     sets = list(dict.fromkeys(walks.tables))
     fig, axes = plt.subplots(2, len(sets), figsize=(6.5 * len(sets), 6.5), sharex=True, squeeze=False)
@@ -234,9 +257,13 @@ def plot_fig6(per_cycle, walks, pothole_steps, path: str) -> None:
             ax.grid(alpha=0.3)
             if i == 0:
                 ax.set_title(f"{tables} (grey: pothole span cycles)", fontsize=10)
-                ax.legend(fontsize=8, loc="lower left")
+            else:  # the u_f panel has room above the walks' speeds
+                ax.legend(fontsize=8, loc="upper right")
         axes[1, j].set_xlabel("cycle (1-based; red cross: the cycle a walk fell in, at its last completed value)")
+    if settings:
+        fig.suptitle(settings, fontsize=10)
     fig.tight_layout()
+    add_status_caption(fig, walks.status, width=180)
     save_atomic(fig, path)
     plt.close(fig)
 
@@ -272,5 +299,6 @@ def plot_experiment(per_cycle, walks, path: str, span_cycle: int, title: str = "
     axes[-1].set_xlabel("cycle (1-based; markers: filled = stance foot on poplar board, open = on PVC; red x: fall)")
     fig.suptitle(title, fontsize=9)
     fig.tight_layout(rect=(0, 0, 1, 0.97))
+    add_status_caption(fig, walks.status, width=130)
     save_atomic(fig, path)
     plt.close(fig)

@@ -228,7 +228,10 @@ def reproduce_fig6(out_dir: str, afc: AFCParams = POTHOLE_AFC, damping_unit: str
     walks, per_cycle = pd.concat([with_w, without_w]), pd.concat([with_c, without_c])
     _save(out_dir, "fig6", walks, per_cycle)
     holes = {label["tables"]: params.terrain.pothole_step for label, params in cases["with"]}
-    plotting.plot_fig6(per_cycle, walks, holes, os.path.join(out_dir, "fig6.png"))
+    settings = (f"Fig. 6: Tables 5-9, damping of Tables 6 and 8 read as {damping_unit!r}; with the controller: AFC "
+                f"u_fd = {float(np.asarray(afc.desired_speed)):.2f} m/s, both substrategies, preset {preset!r}; "
+                f"without: the fixed gait; {cycles} cycles")
+    plotting.plot_fig6(per_cycle, walks, holes, os.path.join(out_dir, "fig6.png"), settings=settings)
     lines = [f"# Fig. 6 reproduction ({len(walks)} walks to step {cycles}, {seconds:.0f} s)", "",
              f"Damping of Tables 6 and 8 read as {damping_unit!r} (docs/tables.md). With the controller: AFC "
              "(u_fd = {:.2f} m/s) and both substrategies, preset {!r}; without: the fixed gait, which only takes the "

@@ -49,6 +49,14 @@ def name(code: int) -> str:
     return NAMES.get(int(code), f"unknown({int(code)})")
 
 
+def code_of(status_name: str) -> int:
+    """The code of a status name (``name``'s inverse); ValueError for an unknown name."""
+    for code, known in NAMES.items():
+        if known == status_name:
+            return code
+    raise ValueError(f"unknown status name {status_name!r}; known: {', '.join(NAMES.values())}")
+
+
 def help_text() -> str:
     """How a walk ends, for ``--help``: every final status with its meaning, and the cycle convention."""
     lines = ["cycles are counted from 1; a walk that falls in cycle n (fall_cycle) has completed n - 1 cycles",
