@@ -118,6 +118,25 @@ def test_fig5_spec_builds_the_walks_of_reproduce_with_the_anchor_following_the_s
     assert names == [spec.point(i)["strategy"] for i in range(36)]
 
 
+def test_tables5_9_fixed_spec_walks_fig6_without_the_controller_on_every_table_set():
+    """Issue 17: the Tables 5-9 grounds without the controller; its printed 5-6-7 and 5-8-9 walks are
+    Fig. 6's "without" walks (``reproduce.fig6_cases``), and all 8 share one program."""
+    from afcjax.paper import reproduce
+
+    spec = sweep_spec.load(os.path.join(ROOT, "sweeps", "tables5-9-fixed.toml"))
+    assert spec.n_walks == 8 and spec.max_cycles == 37
+    plan = sweep_plan.make_plan(spec, chunk_size=8)
+    assert plan.n_groups == 1 and plan.policies[0].base == "fixed"
+    builder = WalkBuilder(spec)
+    points = [spec.point(i) for i in range(spec.n_walks)]
+    assert {(p["terrain.args.name"], p["terrain.args.damping_unit"]) for p in points} == {
+        (name, unit) for name in ("table5-6-7", "table5-8-9", "table5-6-9", "table5-8-7") for unit in ("printed", "slip")}
+    for label, expected in reproduce.fig6_cases()["without"]:
+        (i,) = [i for i, p in enumerate(points) if p == {"terrain.args.name": label["tables"],
+                                                          "terrain.args.damping_unit": "printed"}]
+        assert _leaves_equal(builder(points[i])[1], expected)
+
+
 def test_fig6_table3x4_and_montecarlo_strategy_specs():
     from afcjax.paper import scenario
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import sys
+import textwrap
 
 import numpy as np
 import pandas as pd
@@ -169,15 +170,16 @@ def _label_axis(ax, cells_: Cells, which: str, show_labels: bool) -> None:
         (ax.set_xlabel if which == "x" else ax.set_ylabel)(cells_.column)
 
 
-def plot(summary: Summary, path: str, annotate_ci: bool = False) -> None:
+def plot(summary: Summary, path: str, annotate_ci: bool = False, title: str = "") -> None:
     """Heatmap per facet (in order of appearance), cells annotated with the value, the 95 % Wilson
-    interval (``annotate_ci``) and n; log axes where log-spaced; panels share the y axis."""
+    interval (``annotate_ci``) and n (or n once in the title when every cell has the same n);
+    log axes where log-spaced; panels share the y axis. ``title``: the sweep's settings."""
     plt = pyplot()
     t, cx, cy = summary.table, summary.x, summary.y
     facets = list(pd.unique(t[summary.facet])) if summary.facet else [None]
     value = "p" if summary.probability else "mean"
     vmin, vmax = (0.0, 1.0) if summary.probability else (np.nanmin(t[value]), np.nanmax(t[value]))
-    show_n = int(t["n"].max()) > 1
+    show_n = t["n"].nunique() > 1
     ci = annotate_ci and summary.probability
     cell_w, cell_h = CI_CELL_WIDTH if ci else CELL_INCHES[0], CELL_INCHES[1] * (1 + ci + show_n) / 2
     panel = (max(3.0, cell_w * len(cx.labels)), max(2.6, cell_h * len(cy.labels)))
@@ -206,6 +208,10 @@ def plot(summary: Summary, path: str, annotate_ci: bool = False) -> None:
         ax.set_title(f"{summary.facet} = {facet}" if facet is not None else summary.metric, fontsize=9)
     label = f"P({summary.metric})" + (", 95 % Wilson interval" if ci else "") if summary.probability else summary.metric
     fig.colorbar(mesh, ax=axes.ravel().tolist(), label=label, shrink=0.9)
+    same_n = "" if show_n else f"{int(t['n'].iloc[0])} walk(s) per cell"
+    heading = "; ".join(part for part in (title, same_n) if part)
+    if heading:
+        fig.suptitle(textwrap.fill(heading, 110), fontsize=9)
     save_atomic(fig, path)
     plt.close(fig)
 
@@ -219,8 +225,15 @@ def stability_map(out_dir: str, *, x: str, y: str, facet: str | None = None, met
         print(f"warning: the sweep in {out_dir!r} is not complete ({len(df)} of {total} walks); the map shows "
               "those only (`afcjax sweep SPEC --out DIR --resume` finishes it)", file=sys.stderr)
     summary = aggregate(df, manifest, x, y, facet, metric, bins)
-    plot(summary, out, annotate_ci)
+    plot(summary, out, annotate_ci, title=_sweep_title(manifest, len(df)))
     return summary
+
+
+def _sweep_title(manifest: dict, n_rows: int) -> str:
+    """"NAME: DESCRIPTION (N walks)" from a sweep's manifest, for its maps."""
+    sweep = manifest.get("spec", {}).get("sweep", {})
+    name, description = sweep.get("name", "sweep"), sweep.get("description", "")
+    return f"{name}: {description} ({n_rows} walks)" if description else f"{name} ({n_rows} walks)"
 
 
 def _public(summary: Summary) -> pd.DataFrame:
