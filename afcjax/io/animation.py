@@ -70,7 +70,8 @@ def animate_walk(result, params, path: str, title: str = "", fps: int = 25, spee
     for lo, hi in zip(np.asarray(terrain.pothole_start), np.asarray(terrain.pothole_end)):
         if hi > x_lo and lo < x_hi:
             ax.fill_between([lo, hi], -0.1, 0.0, color="0.1", lw=0)
-            ax.text((lo + hi) / 2, -0.105, f"pothole {hi - lo:.2f} m", ha="center", va="top", fontsize=7)
+            ax.text((lo + hi) / 2, -0.105, f"pothole {hi - lo:.2f} m", ha="center", va="top", fontsize=7,
+                    clip_on=True)  # the camera moves: a label out of view must not be drawn beside the axes
     ax.axhline(0.0, color="0.3", lw=0.8)
     bar = fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=cmap), ax=ax, fraction=0.03, pad=0.01)
     bar.set_label("ground stiffness k (N/m)")
