@@ -38,6 +38,18 @@ def add_parsers(sub) -> None:
     p.add_argument("--jobs", type=int, default=1, metavar="N",
                    help="processes that build the walks before the run (default 1; e.g. the CPU count for "
                    "1e5 random terrains, ~3 ms each to build)")
+    r = p.add_argument_group("engine (docs/scale-out.md)")
+    r.add_argument("--engine", choices=("local", "ray"), default="local",
+                   help="where the chunks run: local (this process, its devices; default) or ray (one Ray task per "
+                   "chunk; pip install 'afcjax[ray]'); this process writes every result either way")
+    r.add_argument("--address", default=None, metavar="ADDR",
+                   help="with --engine ray: the Ray cluster to use (host:port of its head, or auto: the one started "
+                   "on this machine or RAY_ADDRESS); default: a Ray instance on this machine for this run")
+    r.add_argument("--cpus-per-task", type=int, default=None, metavar="N",
+                   help="with --engine ray: CPUs per task, split into N XLA CPU devices in the worker (default 1; "
+                   "rows equal `afcjax --cpu-devices N sweep`)")
+    r.add_argument("--gpus-per-task", type=int, default=None, metavar="N",
+                   help="with --engine ray: GPUs per task, the task's JAX devices (default 0: CPU only)")
     p.set_defaults(func=_cmd_sweep)
 
     m = sub.add_parser(
@@ -71,6 +83,29 @@ def _alias_help() -> str:
     return "\n".join(lines)
 
 
+def _engine(args):
+    """The engine the options ask for (None: the local one); ``ParameterError`` for options of another engine,
+    out-of-range values or Ray not installed."""
+    ray_options = {"--address": args.address, "--cpus-per-task": args.cpus_per_task,
+                   "--gpus-per-task": args.gpus_per_task}
+    if args.engine != "ray":
+        given = [name for name, value in ray_options.items() if value is not None]
+        if given:
+            raise ParameterError(f"{given[0]} goes with --engine ray")
+        return None
+    if args.verify is not None and not args.repair:
+        raise ParameterError("--engine ray goes with a run: SPEC --out DIR, or --verify DIR --repair")
+    if args.address is not None and not args.address.strip():
+        raise ParameterError("--address must name a Ray cluster (host:port or auto); got an empty string")
+    try:
+        from afcjax.sweep.ray_engine import RayEngine
+    except ImportError as exc:
+        raise ParameterError(f"--engine ray needs Ray, which cannot be imported here ({exc}); install it with "
+                             "pip install 'afcjax[ray]'") from None
+    return RayEngine(args.address, 1 if args.cpus_per_task is None else args.cpus_per_task,
+                     0 if args.gpus_per_task is None else args.gpus_per_task)
+
+
 def _cmd_sweep(args) -> int:
     from afcjax.sweep import run as sweep_run
     from afcjax.sweep import spec as sweep_spec
@@ -78,7 +113,7 @@ def _cmd_sweep(args) -> int:
     if args.verify is not None:
         if args.spec is not None or args.out is not None or args.resume:
             raise ParameterError("--verify DIR checks an existing sweep: give no SPEC, --out or --resume")
-        return _verify(args.verify, args.repair, args.jobs)
+        return _verify(args.verify, args.repair, args.jobs, _engine(args))
     if args.repair:
         raise ParameterError("--repair goes with --verify DIR")
     if args.spec is None or args.out is None:
@@ -89,10 +124,12 @@ def _cmd_sweep(args) -> int:
         raise ParameterError(f"--max-walks must be >= 1; got {args.max_walks}")
     if args.jobs < 1:
         raise ParameterError(f"--jobs must be >= 1; got {args.jobs}")
+    engine = _engine(args)
     check_writable("--out", args.out, folder=True)
     spec = sweep_spec.load(args.spec)
     manifest = sweep_run.run_sweep(
-        spec, args.out, chunk_size=args.chunk_size, max_walks=args.max_walks, resume=args.resume, jobs=args.jobs
+        spec, args.out, chunk_size=args.chunk_size, max_walks=args.max_walks, resume=args.resume, jobs=args.jobs,
+        engine=engine,
     )
     meta, session = manifest["metadata"], manifest["sessions"][-1]
     if session["chunks_todo"] == 0:
@@ -101,14 +138,23 @@ def _cmd_sweep(args) -> int:
         return 0
     print(
         f"{spec.name}: {meta['n_walks']} walks in {meta['n_chunks']} chunks of {meta['chunk_size']} "
-        f"({meta['n_programs']} program(s)) on {meta['device']['count']} {meta['device']['platform']} device(s); "
+        f"({meta['n_programs']} program(s)) {_where(session)}; "
         f"this session {session['wall_s']:.1f} s, {session['walks_per_s']:.2f} walks/s; "
         f"results in {os.path.join(args.out, 'results')}"
     )
     return 0
 
 
-def _verify(out_dir: str, repair: bool, jobs: int) -> int:
+def _where(session: dict) -> str:
+    """Where a session's chunks ran, for the summary line."""
+    engine = session["engine"]
+    if engine["name"] == "ray":
+        return (f"on Ray: {len(engine['workers'])} worker process(es), {engine['cpus_per_task']} CPU(s) and "
+                f"{engine['gpus_per_task']} GPU(s) per task")
+    return f"on {session['device']['count']} {session['device']['platform']} device(s)"
+
+
+def _verify(out_dir: str, repair: bool, jobs: int, engine) -> int:
     """``afcjax sweep --verify DIR [--repair]``: print the folder's health; 0 if intact (after the repair)."""
     from afcjax.sweep import run as sweep_run
     from afcjax.sweep import spec as sweep_spec
@@ -129,7 +175,7 @@ def _verify(out_dir: str, repair: bool, jobs: int) -> int:
                              "out of order; repair it with `afcjax sweep SPEC --out DIR --resume`")
     spec = sweep_spec.parse(manifest["spec"], folder=manifest["spec_folder"])
     if health.damaged or not health.complete:
-        sweep_run.run_sweep(spec, out_dir, resume=True, jobs=jobs)
+        sweep_run.run_sweep(spec, out_dir, resume=True, jobs=jobs, engine=engine)
     removed = store.remove_unlisted(out_dir)
     if removed:
         print(f"deleted {len(removed)} chunk file(s) the manifest does not list")

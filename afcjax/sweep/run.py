@@ -8,8 +8,11 @@ walk) to ``compiled_size``, so all chunks have one shape and compile once.
 Walks are independent, so rows do not depend on the chunk size or the order
 in which chunks run (bit for bit, see ``compiled_size``; across device
 counts to rounding). ``run_sweep`` executes the chunks not
-yet recorded in the manifest (``afcjax.sweep.store``); ``simulate_batch``
-splits each chunk over the local devices when there are several.
+yet recorded in the manifest (``afcjax.sweep.store``) on an engine: ``LocalEngine``
+(this process; ``simulate_batch`` splits each chunk over the local devices when
+there are several) or ``afcjax.sweep.ray_engine.RayEngine`` (Ray tasks). Either
+way this process alone writes the chunk files and the manifest, in the order the
+chunks finish.
 """
 from __future__ import annotations
 
@@ -22,7 +25,7 @@ import shutil
 import subprocess
 import sys
 import time
-from typing import Any, Callable, TextIO
+from typing import Any, Callable, Iterator, Protocol, TextIO
 
 import jax
 import numpy as np
@@ -76,7 +79,8 @@ def _git_revision() -> str:
     return out.stdout.strip() if out.returncode == 0 else "unknown"
 
 
-def _versions() -> dict[str, str]:
+def versions() -> dict[str, str]:
+    """Versions of the packages that decide the rows (recorded in the metadata; a Ray worker's must match)."""
     import jaxlib
 
     return {
@@ -85,7 +89,8 @@ def _versions() -> dict[str, str]:
     }
 
 
-def _device() -> dict[str, Any]:
+def device() -> dict[str, Any]:
+    """This process's JAX devices: platform, kind and count (the count decides ``compiled_size``)."""
     devices = jax.local_devices()
     return {"platform": devices[0].platform, "kind": devices[0].device_kind, "count": len(devices)}
 
@@ -97,12 +102,14 @@ def sweep_metadata(plan: Plan, max_walks: int | None) -> dict[str, Any]:
         "spec_hash": spec.hash, "spec_name": spec.name, "n_walks": plan.n_walks, "max_walks": max_walks,
         "chunk_size": plan.chunk_size, "n_chunks": len(plan.chunks), "n_programs": plan.n_groups,
         "precision": spec.precision, "max_cycles": spec.max_cycles, "max_time": spec.max_time, "dt": spec.dt,
-        "contact_model": spec.contact_model, "contact_onset": spec.contact_onset, "versions": _versions(), "device": _device(),
+        "contact_model": spec.contact_model, "contact_onset": spec.contact_onset, "versions": versions(), "device": device(),
         "git_revision": _git_revision(), "actuator_work_available": "actuator_work" in WalkResult._fields,
     }
 
 
-def _precision(spec: Spec):
+def precision(spec: Spec):
+    """Context for running ``spec``'s walks: float64 on for ``precision = 'float64'``; a float32 sweep refuses
+    a process with JAX_ENABLE_X64 on (its rows would be float64)."""
     if spec.precision == "float64":
         return float64()
     if jax.config.jax_enable_x64:
@@ -134,6 +141,42 @@ def _settings(spec: Spec, out_dir: str, chunk_size, max_walks, resume: bool):
     return existing, meta["chunk_size"], meta["max_walks"]
 
 
+class Engine(Protocol):
+    """Where a sweep's chunks run. ``with engine:`` brackets the run (the Ray engine connects there, after the
+    resume checks and before planning); ``describe()`` is the session's record in the manifest;
+    ``chunks(plan, todo, cfg, metadata, detail)`` runs the chunks ``todo`` and yields ``(chunk, table)`` as each
+    finishes (``run_chunk``'s table), calling ``detail(text)`` with what is running."""
+
+    def __enter__(self) -> "Engine": ...
+
+    def __exit__(self, *exc) -> None: ...
+
+    def describe(self) -> dict[str, Any]: ...
+
+    def chunks(self, plan: Plan, todo: list[Chunk], cfg: SimConfig, metadata: dict,
+               detail: Callable[[str], None]) -> Iterator[tuple[Chunk, pa.Table]]: ...
+
+
+class LocalEngine:
+    """This process: the chunks one after another in plan order, each split over the local devices."""
+
+    def __enter__(self) -> "LocalEngine":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        return None
+
+    def describe(self) -> dict[str, Any]:
+        return {"name": "local"}
+
+    def chunks(self, plan, todo, cfg, metadata, detail):
+        for number, chunk in enumerate(todo, 1):
+            def within(done: int, total: int, number=number) -> None:  # the loop's chunks of steps in this chunk
+                detail(f"chunk {number}/{len(todo)}: {done}/{total} blocks of steps")
+
+            yield chunk, run_chunk(plan, chunk, cfg, metadata, within)
+
+
 def run_sweep(
     spec: Spec,
     out_dir: str,
@@ -143,6 +186,7 @@ def run_sweep(
     resume: bool = False,
     jobs: int = 1,
     progress: TextIO | None = None,
+    engine: Engine | None = None,
 ) -> dict[str, Any]:
     """Run (or resume) ``spec`` into ``out_dir``; returns the final manifest.
 
@@ -150,8 +194,10 @@ def run_sweep(
     devices) runs before the first simulation and raises ``SpecError``.
     ``jobs``: processes that build the walks (``make_plan``); rows do not depend on it.
     ``progress``: where the progress lines go (default: ``sys.stderr`` at call time).
+    ``engine``: where the chunks run (default ``LocalEngine()``); this process writes every result.
     """
     progress = sys.stderr if progress is None else progress
+    engine = LocalEngine() if engine is None else engine
     created = not os.path.isdir(out_dir)
     if created and resume:
         raise SpecError(f"nothing to resume: {out_dir!r} does not exist (drop --resume to start the sweep)")
@@ -161,7 +207,7 @@ def run_sweep(
         raise SpecError(f"{out_dir!r} is in use by a running sweep (pid {holder}, {store.LOCK}); wait for it or "
                         "use another --out")
     try:
-        return _run_locked(spec, out_dir, chunk_size, max_walks, resume, jobs, progress)
+        return _run_locked(spec, out_dir, chunk_size, max_walks, resume, jobs, progress, engine)
     except BaseException:
         if created and store.read_manifest(out_dir) is None:  # refused before any result: leave nothing behind
             store.release_lock(out_dir)
@@ -171,56 +217,59 @@ def run_sweep(
         store.release_lock(out_dir)
 
 
-def _run_locked(spec, out_dir, chunk_size, max_walks, resume, jobs, progress) -> dict[str, Any]:
-    with _precision(spec):
+def _run_locked(spec, out_dir, chunk_size, max_walks, resume, jobs, progress, engine: Engine) -> dict[str, Any]:
+    with precision(spec):
         manifest, chunk_size, max_walks = _settings(spec, out_dir, chunk_size, max_walks, resume)
-        t0 = time.perf_counter()
-        plan = make_plan(spec, chunk_size, max_walks, jobs)
-        plan_s = time.perf_counter() - t0
-        progress.write(f"planned {plan.n_walks} walks ({len(plan.chunks)} chunks, {plan.n_groups} program(s)) "
-                       f"in {plan_s:.1f} s\n")
-        metadata = sweep_metadata(plan, max_walks)
-        if manifest is None:
-            manifest = {
-                "format": store.FORMAT, "spec_hash": spec.hash, "spec": spec.raw, "spec_folder": spec.folder,
-                "metadata": metadata,
-                "axes": {a.path: {"kind": a.kind, "scale": a.scale} for a in spec.axes},
-                "columns": {name: {"unit": unit, "meaning": meaning}
-                            for name, (_, unit, meaning) in (GROUND_COLUMNS | OUTCOMES).items()},
-                "completed": [], "sessions": [], "complete": False,
-            }
-        store.remove_temporaries(out_dir)
-        damaged = set(store.damaged_chunks(out_dir, manifest))
-        if damaged:
-            progress.write(f"recomputing {len(damaged)} missing or damaged chunk(s): {sorted(damaged)}\n")
-        completed = set(manifest["completed"]) - damaged
-        checksums = manifest.setdefault("checksums", {} if not manifest["completed"] else
-                                        {str(c): store.file_digest(store.chunk_path(out_dir, c)) for c in completed})
-        manifest["completed"] = sorted(completed)
-        todo = [c for c in plan.chunks if c.index not in completed]
-        manifest["sessions"].append({"device": metadata["device"], "chunks_todo": len(todo), "plan_s": plan_s})
-        store.write_manifest(out_dir, manifest)
-        cfg = SimConfig(dt=spec.dt, contact_model=spec.contact_model, contact_onset=spec.contact_onset)
-        if not todo:
-            progress.write(f"{out_dir!r} is already complete: {plan.n_walks} walks; nothing to run\n")
-        bar = Progress(plan.n_walks, done=plan.n_walks - sum(len(c.walks) for c in todo), stream=progress,
-                       detail="compiling the walk program, then the first chunk") if todo else None
-        for number, chunk in enumerate(todo, 1):
-            def within(done: int, total: int, number=number) -> None:  # the loop's chunks of steps in this chunk
-                bar.detail(f"chunk {number}/{len(todo)}: {done}/{total} blocks of steps")
+        with engine:
+            return _run_engine(spec, out_dir, manifest, chunk_size, max_walks, jobs, progress, engine)
 
-            checksums[str(chunk.index)] = store.write_chunk(out_dir, chunk.index,
-                                                           run_chunk(plan, chunk, cfg, metadata, within))
-            completed.add(chunk.index)
-            manifest["completed"] = sorted(completed)
-            store.write_manifest(out_dir, manifest)
-            bar.update(len(chunk.walks))
-        if bar is not None:
-            bar.close()
-        index = np.asarray(store.read_results(out_dir)["walk_index"])
-        if not np.array_equal(index, np.arange(plan.n_walks)):
-            raise RuntimeError(f"sweep in {out_dir!r} has {index.size} rows, not walks 0..{plan.n_walks - 1} once each")
-        manifest["sessions"][-1].update(wall_s=bar.elapsed if bar else 0.0, walks_per_s=bar.rate if bar else 0.0)
-        manifest["complete"] = True
+
+def _run_engine(spec, out_dir, manifest, chunk_size, max_walks, jobs, progress, engine: Engine) -> dict[str, Any]:
+    t0 = time.perf_counter()
+    plan = make_plan(spec, chunk_size, max_walks, jobs)
+    plan_s = time.perf_counter() - t0
+    progress.write(f"planned {plan.n_walks} walks ({len(plan.chunks)} chunks, {plan.n_groups} program(s)) "
+                   f"in {plan_s:.1f} s\n")
+    metadata = sweep_metadata(plan, max_walks)
+    if manifest is None:
+        manifest = {
+            "format": store.FORMAT, "spec_hash": spec.hash, "spec": spec.raw, "spec_folder": spec.folder,
+            "metadata": metadata,
+            "axes": {a.path: {"kind": a.kind, "scale": a.scale} for a in spec.axes},
+            "columns": {name: {"unit": unit, "meaning": meaning}
+                        for name, (_, unit, meaning) in (GROUND_COLUMNS | OUTCOMES).items()},
+            "completed": [], "sessions": [], "complete": False,
+        }
+    store.remove_temporaries(out_dir)
+    damaged = set(store.damaged_chunks(out_dir, manifest))
+    if damaged:
+        progress.write(f"recomputing {len(damaged)} missing or damaged chunk(s): {sorted(damaged)}\n")
+    completed = set(manifest["completed"]) - damaged
+    checksums = manifest.setdefault("checksums", {} if not manifest["completed"] else
+                                    {str(c): store.file_digest(store.chunk_path(out_dir, c)) for c in completed})
+    manifest["completed"] = sorted(completed)
+    todo = [c for c in plan.chunks if c.index not in completed]
+    session = {"device": metadata["device"], "engine": engine.describe(), "chunks_todo": len(todo), "plan_s": plan_s}
+    manifest["sessions"].append(session)
+    store.write_manifest(out_dir, manifest)
+    cfg = SimConfig(dt=spec.dt, contact_model=spec.contact_model, contact_onset=spec.contact_onset)
+    if not todo:
+        progress.write(f"{out_dir!r} is already complete: {plan.n_walks} walks; nothing to run\n")
+    bar = Progress(plan.n_walks, done=plan.n_walks - sum(len(c.walks) for c in todo), stream=progress,
+                   detail="compiling the walk program, then the first chunk") if todo else None
+    for chunk, table in engine.chunks(plan, todo, cfg, metadata, bar.detail if bar else None):
+        checksums[str(chunk.index)] = store.write_chunk(out_dir, chunk.index, table)
+        completed.add(chunk.index)
+        manifest["completed"] = sorted(completed)
+        session["engine"] = engine.describe()
         store.write_manifest(out_dir, manifest)
+        bar.update(len(chunk.walks))
+    if bar is not None:
+        bar.close()
+    index = np.asarray(store.read_results(out_dir)["walk_index"])
+    if not np.array_equal(index, np.arange(plan.n_walks)):
+        raise RuntimeError(f"sweep in {out_dir!r} has {index.size} rows, not walks 0..{plan.n_walks - 1} once each")
+    session.update(wall_s=bar.elapsed if bar else 0.0, walks_per_s=bar.rate if bar else 0.0)
+    manifest["complete"] = True
+    store.write_manifest(out_dir, manifest)
     return manifest
