@@ -24,7 +24,8 @@ def add_parsers(sub) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("spec", metavar="SPEC.toml", nargs="?", help="sweep spec file")
-    p.add_argument("--out", metavar="DIR", help="output folder (manifest.json, results/); required with SPEC")
+    p.add_argument("--out", metavar="DIR", help="output folder (manifest.json, results/): a path or a filesystem "
+                   "URI (s3://, gs://, hdfs://, an fsspec one; docs/scale-out.md); required with SPEC")
     p.add_argument("--resume", action="store_true", help="continue an interrupted sweep in DIR (same spec)")
     p.add_argument("--verify", metavar="DIR", default=None,
                    help="check a sweep folder instead of running one: manifest, every chunk's SHA-256, duplicate "
@@ -109,6 +110,7 @@ def _engine(args):
 def _cmd_sweep(args) -> int:
     from afcjax.sweep import run as sweep_run
     from afcjax.sweep import spec as sweep_spec
+    from afcjax.sweep.folder import folder
 
     if args.verify is not None:
         if args.spec is not None or args.out is not None or args.resume:
@@ -125,7 +127,9 @@ def _cmd_sweep(args) -> int:
     if args.jobs < 1:
         raise ParameterError(f"--jobs must be >= 1; got {args.jobs}")
     engine = _engine(args)
-    check_writable("--out", args.out, folder=True)
+    out = folder(args.out)  # a URI's filesystem is opened here: an unknown scheme is an error before any work
+    if out.local:
+        check_writable("--out", out.root, folder=True)
     spec = sweep_spec.load(args.spec)
     manifest = sweep_run.run_sweep(
         spec, args.out, chunk_size=args.chunk_size, max_walks=args.max_walks, resume=args.resume, jobs=args.jobs,
@@ -134,13 +138,13 @@ def _cmd_sweep(args) -> int:
     meta, session = manifest["metadata"], manifest["sessions"][-1]
     if session["chunks_todo"] == 0:
         print(f"{spec.name}: already complete, {meta['n_walks']} walks in {meta['n_chunks']} chunks; results in "
-              f"{os.path.join(args.out, 'results')}")
+              f"{out.where('results')}")
         return 0
     print(
         f"{spec.name}: {meta['n_walks']} walks in {meta['n_chunks']} chunks of {meta['chunk_size']} "
         f"({meta['n_programs']} program(s)) {_where(session)}; "
         f"this session {session['wall_s']:.1f} s, {session['walks_per_s']:.2f} walks/s; "
-        f"results in {os.path.join(args.out, 'results')}"
+        f"results in {out.where('results')}"
     )
     return 0
 
@@ -159,8 +163,9 @@ def _verify(out_dir: str, repair: bool, jobs: int, engine) -> int:
     from afcjax.sweep import run as sweep_run
     from afcjax.sweep import spec as sweep_spec
     from afcjax.sweep import store
+    from afcjax.sweep.folder import folder
 
-    if not os.path.isdir(out_dir):
+    if not folder(out_dir).exists():
         raise ParameterError(f"--verify: {out_dir!r} is not a folder")
     health = store.verify(out_dir)
     print("\n".join(health.lines()))

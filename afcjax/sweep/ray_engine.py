@@ -32,6 +32,7 @@ retried (``retry_exceptions=False``) and, like a task out of retries, raises
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import logging
 import os
 import socket
@@ -129,14 +130,11 @@ class RayEngine:
         queue, pending = iter(todo), {}
 
         def submit() -> None:
-            while len(pending) < max(2, WINDOW * self._slots()):
-                chunk = next(queue, None)
-                if chunk is None:
-                    return
+            for chunk in itertools.islice(queue, max(0, max(2, WINDOW * self._slots()) - len(pending))):
                 pending[task.remote(shared, chunk, plan.batches[chunk.index], cfg, metadata, devices)] = chunk
 
         submit()
-        detail(f"{len(todo)} chunk(s) to Ray, {self._slots()} at a time; each worker compiles first")
+        detail(f"{len(todo)} chunk(s) for Ray, {self._slots()} task slot(s) now; each worker compiles first")
         try:
             while pending:
                 (ready,), _ = ray.wait(list(pending), num_returns=1)

@@ -21,7 +21,6 @@ import importlib.metadata
 import json
 import os
 import platform
-import shutil
 import subprocess
 import sys
 import time
@@ -37,6 +36,7 @@ from afcjax.sim.batch import simulate_batch
 from afcjax.sim.records import WalkResult
 from afcjax.sweep import registry
 from afcjax.sweep import store
+from afcjax.sweep.folder import folder
 from afcjax.sweep.outcomes import GROUND_COLUMNS, OUTCOMES, arrow_array, ground_summary, outcomes, param_column
 from afcjax.sweep.plan import Chunk, Plan, compiled_size, default_chunk_size, make_plan
 from afcjax.sweep.spec import Spec, SpecError
@@ -124,7 +124,7 @@ def _settings(spec: Spec, out_dir: str, chunk_size, max_walks, resume: bool):
         stale = store.chunk_files(out_dir)
         if stale:  # the documented reader, pyarrow.parquet.read_table(DIR/results), would mix them in
             raise SpecError(f"{out_dir!r} holds {len(stale)} result chunk(s) but no manifest.json (a foreign or "
-                            f"damaged sweep); remove {os.path.join(out_dir, store.RESULTS)!r} or use a new --out")
+                            f"damaged sweep); remove {folder(out_dir).where(store.RESULTS)!r} or use a new --out")
         n = spec.n_walks if max_walks is None else min(spec.n_walks, max_walks)
         return None, chunk_size or default_chunk_size(n), max_walks
     if not resume:
@@ -198,20 +198,22 @@ def run_sweep(
     """
     progress = sys.stderr if progress is None else progress
     engine = LocalEngine() if engine is None else engine
-    created = not os.path.isdir(out_dir)
+    where = folder(out_dir)
+    created = not where.exists()
     if created and resume:
         raise SpecError(f"nothing to resume: {out_dir!r} does not exist (drop --resume to start the sweep)")
-    os.makedirs(out_dir, exist_ok=True)
+    where.makedirs()
     holder = store.acquire_lock(out_dir)  # one sweep per folder: a second start or --resume waits for none
     if holder is not None:
-        raise SpecError(f"{out_dir!r} is in use by a running sweep (pid {holder}, {store.LOCK}); wait for it or "
-                        "use another --out")
+        gone = "" if where.local else f"; if that sweep is gone, delete {where.where(store.LOCK)!r}"
+        raise SpecError(f"{out_dir!r} is in use by a running sweep ({holder}, {store.LOCK}); wait for it or "
+                        f"use another --out{gone}")
     try:
         return _run_locked(spec, out_dir, chunk_size, max_walks, resume, jobs, progress, engine)
     except BaseException:
         if created and store.read_manifest(out_dir) is None:  # refused before any result: leave nothing behind
             store.release_lock(out_dir)
-            shutil.rmtree(out_dir, ignore_errors=True)
+            where.remove_all()
         raise
     finally:
         store.release_lock(out_dir)
@@ -246,7 +248,7 @@ def _run_engine(spec, out_dir, manifest, chunk_size, max_walks, jobs, progress, 
         progress.write(f"recomputing {len(damaged)} missing or damaged chunk(s): {sorted(damaged)}\n")
     completed = set(manifest["completed"]) - damaged
     checksums = manifest.setdefault("checksums", {} if not manifest["completed"] else
-                                    {str(c): store.file_digest(store.chunk_path(out_dir, c)) for c in completed})
+                                    {str(c): store.chunk_digest(out_dir, c) for c in completed})
     manifest["completed"] = sorted(completed)
     todo = [c for c in plan.chunks if c.index not in completed]
     session = {"device": metadata["device"], "engine": engine.describe(), "chunks_todo": len(todo), "plan_s": plan_s}

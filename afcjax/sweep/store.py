@@ -2,10 +2,13 @@
 
 ``DIR/manifest.json`` describes the sweep (spec, spec hash, chunk size,
 metadata) and lists the completed chunks; ``DIR/results/chunk-NNNNNN.parquet``
-holds one chunk's rows. Every file is written to a temporary name starting
-with ``.`` in the same folder, fsynced, then ``os.replace``d (atomic on POSIX)
-and the folder fsynced, so a kill at any moment leaves either the old or the
-new complete file. A chunk counts as done only once the manifest lists it;
+holds one chunk's rows. ``DIR`` is a local path or a filesystem URI
+(``afcjax.sweep.folder``). Every file is replaced whole: locally it is written
+to a temporary name starting with ``.`` in the same folder, fsynced, then
+``os.replace``d (atomic on POSIX) and the folder fsynced; on an object store it
+is one PUT. So a kill at any moment leaves either the old or the new complete
+file. One process writes a sweep (the lock ``DIR/.lock``; with ``--engine ray``
+the driver, not the workers). A chunk counts as done only once the manifest lists it;
 a chunk file without a manifest entry (killed between the two writes) is
 recomputed and replaced on resume. Readers (pyarrow datasets) skip names
 starting with ``.``, so leftover temporaries never show up as rows. The manifest
@@ -16,15 +19,16 @@ recomputed on resume (``damaged_chunks``).
 from __future__ import annotations
 
 import dataclasses
-import glob
 import hashlib
 import json
 import os
+import socket
+import time
 
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from afcjax.io.files import atomic_write
+from afcjax.sweep.folder import folder
 from afcjax.validation import ParameterError
 
 MANIFEST = "manifest.json"
@@ -37,26 +41,28 @@ class DamagedSweep(ParameterError):
     """A sweep folder's manifest or a chunk file is damaged (the message names it and the remedy)."""
 
 
+def _chunk_name(chunk: int) -> str:
+    return f"{RESULTS}/chunk-{chunk:06d}.parquet"
+
+
 def chunk_path(out_dir: str, chunk: int) -> str:
-    return os.path.join(out_dir, RESULTS, f"chunk-{chunk:06d}.parquet")
+    """Where chunk ``chunk``'s file is (a path, or a URI for a URI ``out_dir``)."""
+    return folder(out_dir).where(_chunk_name(chunk))
 
 
 def write_manifest(out_dir: str, manifest: dict) -> None:
-    def write(tmp: str) -> None:
-        with open(tmp, "w") as f:
-            json.dump(manifest, f, indent=1)  # key order kept: the stored spec's axis order is its walk order
-
-    atomic_write(os.path.join(out_dir, MANIFEST), write)
+    # key order kept: the stored spec's axis order is its walk order
+    folder(out_dir).write(MANIFEST, json.dumps(manifest, indent=1).encode())
 
 
 def read_manifest(out_dir: str) -> dict | None:
     """The manifest of the sweep in ``out_dir``, or None if there is none; ``DamagedSweep`` if unreadable."""
-    path = os.path.join(out_dir, MANIFEST)
-    if not os.path.exists(path):
+    where = folder(out_dir)
+    path = where.where(MANIFEST)
+    if not where.exists(MANIFEST):
         return None
     try:
-        with open(path) as f:
-            manifest = json.load(f)
+        manifest = json.loads(where.read(MANIFEST))
         if not isinstance(manifest, dict) or not isinstance(manifest.get("completed"), list):
             raise ValueError("not a sweep manifest")
     except (OSError, ValueError) as exc:
@@ -65,79 +71,80 @@ def read_manifest(out_dir: str) -> dict | None:
     return manifest
 
 
-def file_digest(path: str) -> str:
-    """SHA-256 of a file's bytes (hex)."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
+def chunk_digest(out_dir: str, chunk: int) -> str:
+    """SHA-256 (hex) of chunk ``chunk``'s file."""
+    return hashlib.sha256(folder(out_dir).read(_chunk_name(chunk))).hexdigest()
 
 
 def damaged_chunks(out_dir: str, manifest: dict) -> list[int]:
     """Completed chunks whose file is missing or whose bytes differ from the manifest's checksum (manifests
     written before checksums: whose file is not a readable Parquet file)."""
-    sums = manifest.get("checksums")
+    where, sums = folder(out_dir), manifest.get("checksums")
     bad = []
     for c in manifest["completed"]:
-        path = chunk_path(out_dir, c)
-        if not os.path.exists(path):
+        if not where.exists(_chunk_name(c)):
             bad.append(c)
         elif sums is not None:
-            if sums.get(str(c)) != file_digest(path):
+            if sums.get(str(c)) != chunk_digest(out_dir, c):
                 bad.append(c)
         else:
             try:
-                pq.read_metadata(path)
+                pq.read_metadata(pa.BufferReader(where.read(_chunk_name(c))))
             except Exception:  # noqa: BLE001 - any parse failure means the file is damaged
                 bad.append(c)
     return bad
 
 
 def write_chunk(out_dir: str, chunk: int, table: pa.Table) -> str:
-    """Write one chunk atomically; returns its SHA-256 for the manifest."""
-    path = chunk_path(out_dir, chunk)
-    atomic_write(path, lambda tmp: pq.write_table(table, tmp))
-    return file_digest(path)
+    """Write one chunk atomically (whole); returns its SHA-256 for the manifest."""
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink)
+    data = sink.getvalue().to_pybytes()
+    folder(out_dir).write(_chunk_name(chunk), data)
+    return hashlib.sha256(data).hexdigest()
 
 
-LOCK = ".lock"  # DIR/.lock holds the pid of the process running the sweep
+def _read_chunk(out_dir: str, chunk: int, columns: list[str] | None = None) -> pa.Table:
+    return pq.read_table(pa.BufferReader(folder(out_dir).read(_chunk_name(chunk))), columns=columns)
 
 
-def acquire_lock(out_dir: str) -> int | None:
-    """Take ``DIR/.lock`` for this process: None when taken, else the pid of the live process holding it. A lock
-    whose process is gone (killed) is stale and taken over."""
-    path = os.path.join(out_dir, LOCK)
+LOCK = ".lock"  # DIR/.lock names the process running the sweep: its pid (local), or host, pid and start (URI)
+
+
+def acquire_lock(out_dir: str) -> str | None:
+    """Take ``DIR/.lock`` for this process: None when taken, else who holds it (``lock_holder``). A lock whose
+    process is gone (killed) is stale and taken over; on a URI only when that process ran on this host (another
+    host's cannot be checked: delete the lock once that sweep is gone)."""
+    where = folder(out_dir)
+    mine = str(os.getpid()).encode() if where.local else json.dumps(
+        {"host": socket.gethostname(), "pid": os.getpid(), "since": time.strftime("%Y-%m-%d %H:%M:%S %Z")}).encode()
     for _ in range(2):
-        try:
-            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-        except FileExistsError:
-            holder = lock_holder(out_dir)
-            if holder is not None and holder != os.getpid():
-                return holder
-            os.unlink(path)  # stale: its writer died
-            continue
-        with os.fdopen(fd, "w") as fh:
-            fh.write(str(os.getpid()))
-        return None
-    raise OSError(f"could not take the lock {path!r}")
+        if where.create(LOCK, mine):
+            return None
+        holder = lock_holder(out_dir)
+        if holder is not None:
+            return holder
+        where.delete(LOCK)  # stale: its writer died
+    raise OSError(f"could not take the lock {where.where(LOCK)!r}")
 
 
-def lock_holder(out_dir: str) -> int | None:
-    """The pid of a live process holding ``DIR/.lock``, else None (no lock, or a stale one)."""
+def lock_holder(out_dir: str) -> str | None:
+    """Who holds ``DIR/.lock``: "pid N" (a live process on this host; "pid N on host H since T" for a URI's
+    lock taken on another host, which cannot be checked), else None (no lock, a stale one, or this process)."""
+    where = folder(out_dir)
     try:
-        with open(os.path.join(out_dir, LOCK)) as fh:
-            holder = int(fh.read().strip() or 0)
-    except (OSError, ValueError):
+        text = where.read(LOCK).decode().strip()
+        holder = json.loads(text) if not where.local else {"host": socket.gethostname(), "pid": int(text or 0)}
+        host, pid = str(holder["host"]), int(holder["pid"])
+    except (OSError, ValueError, KeyError, TypeError):
         return None
-    return holder if holder > 0 and _alive(holder) else None
+    if host != socket.gethostname():
+        return f"pid {pid} on host {host} since {holder.get('since', '?')}"
+    return f"pid {pid}" if pid > 0 and pid != os.getpid() and _alive(pid) else None
 
 
 def release_lock(out_dir: str) -> None:
-    try:
-        os.unlink(os.path.join(out_dir, LOCK))
-    except FileNotFoundError:
-        pass
+    folder(out_dir).delete(LOCK)
 
 
 def _alive(pid: int) -> bool:
@@ -151,24 +158,25 @@ def _alive(pid: int) -> bool:
 
 
 def chunk_files(out_dir: str) -> list[str]:
-    """The chunk files present in ``DIR/results`` (listed in a manifest or not), sorted."""
-    return sorted(glob.glob(os.path.join(out_dir, RESULTS, "chunk-*.parquet")))
+    """The chunk files present in ``DIR/results`` (listed in a manifest or not), sorted, as ``DIR``-relative names."""
+    return folder(out_dir).list(RESULTS, "chunk-*.parquet")
 
 
 def temporaries(out_dir: str) -> list[str]:
-    """Temporaries left by a killed writer (only ``.``-prefixed ``.tmp-`` names)."""
-    return [p for folder in (out_dir, os.path.join(out_dir, RESULTS)) for p in glob.glob(os.path.join(folder, ".*.tmp-*"))]
+    """Temporaries left by a killed writer (only ``.``-prefixed ``.tmp-`` names), as ``DIR``-relative names."""
+    where = folder(out_dir)
+    return [name for sub in ("", RESULTS) for name in where.list(sub, ".*.tmp-*")]
 
 
 def remove_temporaries(out_dir: str) -> None:
-    for path in temporaries(out_dir):
-        os.unlink(path)
+    for name in temporaries(out_dir):
+        folder(out_dir).delete(name)
 
 
 def unlisted_chunks(out_dir: str, manifest: dict) -> list[str]:
-    """Chunk files in ``DIR/results`` that ``manifest`` does not list as completed."""
-    listed = {os.path.abspath(chunk_path(out_dir, c)) for c in manifest["completed"]}
-    return [p for p in chunk_files(out_dir) if os.path.abspath(p) not in listed]
+    """Chunk files in ``DIR/results`` that ``manifest`` does not list as completed (``DIR``-relative names)."""
+    listed = {_chunk_name(c) for c in manifest["completed"]}
+    return [name for name in chunk_files(out_dir) if name not in listed]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -179,7 +187,7 @@ class Health:
     manifest); completed: chunks the manifest lists; damaged: listed chunks whose file is missing or whose
     bytes differ from the manifest's SHA-256; unlisted: chunk files the manifest does not list (a kill between
     a chunk and its manifest entry, or a foreign file; never read, recomputed on resume); temporaries: leftover
-    ``.``-prefixed temporaries; lock_pid: pid of a live sweep holding ``DIR/.lock`` (None: free or stale);
+    ``.``-prefixed temporaries; lock: who holds ``DIR/.lock`` (``lock_holder``; None: free or stale);
     rows, duplicates: rows of the listed chunks and repeated ``walk_index`` values among them (None when a
     chunk is damaged); complete: the manifest's flag.
     """
@@ -190,7 +198,7 @@ class Health:
     damaged: tuple[int, ...] = ()
     unlisted: tuple[str, ...] = ()
     temporaries: tuple[str, ...] = ()
-    lock_pid: int | None = None
+    lock: str | None = None
     rows: int | None = None
     duplicates: int | None = None
     complete: bool = False
@@ -213,8 +221,8 @@ class Health:
             out.append(f"chunk files the manifest does not list (never read): {len(self.unlisted)}")
         if self.temporaries:
             out.append(f"leftover temporaries: {len(self.temporaries)}")
-        if self.lock_pid is not None:
-            out.append(f"in use by a running sweep (pid {self.lock_pid})")
+        if self.lock is not None:
+            out.append(f"in use by a running sweep ({self.lock})")
         return out
 
 
@@ -230,20 +238,20 @@ def verify(out_dir: str) -> Health:
     rows = duplicates = None
     if not damaged:
         index = [i for c in manifest["completed"]
-                 for i in pq.read_table(chunk_path(out_dir, c), columns=["walk_index"])["walk_index"].to_pylist()]
+                 for i in _read_chunk(out_dir, c, ["walk_index"])["walk_index"].to_pylist()]
         rows, duplicates = len(index), len(index) - len(set(index))
     return Health(manifest="ok", n_chunks=manifest["metadata"]["n_chunks"], completed=tuple(manifest["completed"]),
                   damaged=damaged, unlisted=tuple(unlisted_chunks(out_dir, manifest)),
-                  temporaries=tuple(temporaries(out_dir)), lock_pid=lock_holder(out_dir),
+                  temporaries=tuple(temporaries(out_dir)), lock=lock_holder(out_dir),
                   rows=rows, duplicates=duplicates, complete=bool(manifest.get("complete")))
 
 
 def remove_unlisted(out_dir: str) -> list[str]:
     """Delete the chunk files the manifest does not list (``pyarrow.parquet.read_table(DIR/results)`` would read
-    them); returns their paths."""
+    them); returns their ``DIR``-relative names."""
     removed = unlisted_chunks(out_dir, read_manifest(out_dir))
-    for path in removed:
-        os.unlink(path)
+    for name in removed:
+        folder(out_dir).delete(name)
     return removed
 
 
@@ -256,7 +264,7 @@ def read_results(out_dir: str) -> pa.Table:
     if bad:
         raise DamagedSweep(f"sweep in {out_dir!r}: chunk(s) {bad} are missing or damaged (checksum); "
                            "`afcjax sweep SPEC --out DIR --resume` recomputes them")
-    tables = [pq.read_table(chunk_path(out_dir, c)) for c in sorted(manifest["completed"])]
+    tables = [_read_chunk(out_dir, c) for c in sorted(manifest["completed"])]
     if not tables:
         raise FileNotFoundError(f"sweep in {out_dir!r} has no completed chunk yet")
     names = tables[0].column_names  # chunks of other sessions may order their columns differently
