@@ -25,6 +25,11 @@
 # smooth model must transfer).
 #
 # Run: `AFCJAX_NOTEBOOK_SIZE=smoke|full python analysis/notebooks/02_pothole_strategy_tuning.py`.
+#
+# **Caveat (session 12, docs/tuning.md "Rounding and the gradient").** At full size this notebook's float32
+# gradient is rounding: `python -m analysis.gradient_precision` finds it pointing opposite to the float64 one.
+# The float64 gradient is right but grows 3-10x per cycle on damped ground (the AFC's orbit is unstable
+# there), so it predicts the loss only within ~1e-6 of z. Read the Adam trace with that in mind.
 
 # %%
 import jax
