@@ -4,9 +4,12 @@ The module's cluster: a head without CPUs and two worker nodes of one CPU each, 
 `ray start` on 127.0.0.1 in its own process group (teardown kills those groups, and nothing else, even when a
 test fails). The reference is a single-process run with one CPU device (`afcjax --cpu-devices 1 sweep`), the
 device count of a one-CPU task, so rows must agree bit for bit. The reference and the workers share one JAX
-persistent compilation cache, so the workers load the walk program instead of compiling it.
+persistent compilation cache: a worker process started after the first (a retry, another test's run) loads
+the workers' program instead of compiling it.
 
-JIT budget: one program (16 walks on 1 device), compiled once by the reference.
+JIT budget: the 200-walk program (16 walks on 1 device) twice, with progress callbacks by the reference
+and without by the workers (tasks report no progress), compiled once each and shared through the cache; the
+float64 test's program once each in the same way.
 """
 import contextlib
 import json
@@ -20,6 +23,7 @@ import sys
 import tempfile
 import time
 
+import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
@@ -130,10 +134,10 @@ def cluster(tmp_path_factory):
         shutil.rmtree(short, ignore_errors=True)
 
 
-def _ray_sweep(cluster, out, *extra):
-    """`afcjax sweep SPEC --out OUT --engine ray --address <the cluster>` in a subprocess."""
-    cmd = [sys.executable, "-m", "afcjax.cli", "sweep", cluster["spec"], "--out", out, "--chunk-size", str(CHUNK),
-           "--engine", "ray", "--address", cluster["address"], *extra]
+def _ray_sweep(cluster, out, *extra, spec=None, chunk=CHUNK):
+    """`afcjax sweep SPEC --out OUT --engine ray --address <the cluster>` in a subprocess (SPEC: the module's)."""
+    cmd = [sys.executable, "-m", "afcjax.cli", "sweep", spec or cluster["spec"], "--out", out, "--chunk-size",
+           str(chunk), "--engine", "ray", "--address", cluster["address"], *extra]
     proc = subprocess.Popen(cmd, env=cluster["env"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     cluster["drivers"].append(proc)
     return proc
@@ -181,6 +185,7 @@ def test_sweep_through_the_cluster_equals_one_process(cluster):
     assert session["engine"]["name"] == "ray" and session["engine"]["cpus_per_task"] == 1
     assert sum(w["chunks"] for w in session["engine"]["workers"].values()) == N_CHUNKS
     assert {w["device"]["count"] for w in session["engine"]["workers"].values()} == {1}
+    assert all(0 < w["busy_s"] < session["wall_s"] for w in session["engine"]["workers"].values())
 
 
 def _title(pid: int) -> str:
@@ -257,6 +262,37 @@ def test_a_failing_task_names_its_chunk_and_keeps_the_others(cluster, monkeypatc
     _, err = resumed.communicate(timeout=TIMEOUT)
     assert resumed.returncode == 0, err
     _assert_rows(cluster, out)
+
+
+def test_a_float64_sweep_is_float64_on_the_workers(cluster):
+    """The sweep's precision reaches the workers: a float64 spec gives the rows of the float64 reference."""
+    spec = cluster["root"] / "float64.toml"
+    spec.write_text(TINY.replace("max_time = 4.0", 'max_time = 4.0\nprecision = "float64"'))
+    ref = str(cluster["root"] / "float64-ref")
+    reference = subprocess.run([sys.executable, "-m", "afcjax.cli", "--cpu-devices", "1", "sweep", str(spec), "--out",
+                                ref, "--chunk-size", "8"], env=cluster["env"], capture_output=True, text=True,
+                               timeout=TIMEOUT)
+    assert reference.returncode == 0, reference.stderr
+    out = str(cluster["root"] / "float64")
+    proc = _ray_sweep(cluster, out, spec=str(spec), chunk=8)
+    _, err = proc.communicate(timeout=TIMEOUT)
+    assert proc.returncode == 0, err
+    rows = sweep_store.read_results(out).to_pandas()
+    u_f = rows["u_f_final"].dropna().to_numpy()
+    assert (u_f.astype(np.float32).astype(np.float64) != u_f).any()  # a float32 walk's u_f all round-trip
+    pd.testing.assert_frame_equal(rows, sweep_store.read_results(ref).to_pandas())
+
+
+def test_a_worker_with_other_versions_is_refused():
+    from afcjax.sweep import ray_engine
+    from afcjax.sweep.plan import Chunk
+
+    driver = {"afcjax": "0.1.0", "jax": "0.10.2"}
+    worker = {"host": "node-7", "pid": 99, "node": "n", "device": {}, "run_s": 1.0,
+              "versions": {"afcjax": "0.1.0", "jax": "0.9.0"}}
+    with pytest.raises(ray_engine.TaskFailed, match=r"chunk 3 ran on worker node-7 pid 99 whose versions differ "
+                                                    r"from this process's \(here, there\): jax 0.10.2 vs 0.9.0"):
+        ray_engine.RayEngine()._check(Chunk(3, 0, (24, 25)), worker, driver)
 
 
 @pytest.mark.parametrize("argv, message", [

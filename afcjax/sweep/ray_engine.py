@@ -16,9 +16,9 @@ XLA devices, as ``afcjax --cpu-devices N`` does) and, without GPUs,
 ``JAX_PLATFORMS=cpu``; Ray starts workers of their own for that environment.
 The task checks the device count it got and runs under the sweep's precision.
 Rows are bit-identical to a single-process run with the same per-process
-device count (``afcjax --cpu-devices N sweep ...``; across device counts they
-agree to rounding, see ``afcjax.sweep.plan.compiled_size``), whichever worker
-ran which chunk. Each chunk's Parquet metadata names the worker that computed
+device count and chunk size (``afcjax --cpu-devices N sweep ... --chunk-size C``;
+across device counts they agree to rounding, see
+``afcjax.sweep.plan.compiled_size``), whichever worker ran which chunk. Each chunk's Parquet metadata names the worker that computed
 it (``worker``: host, pid, Ray node) and its ``device``; a worker whose package
 versions differ from the driver's stops the sweep before its chunk is written.
 
@@ -36,6 +36,7 @@ import itertools
 import logging
 import os
 import socket
+import time
 from typing import Any, Callable, Iterator
 
 import jax
@@ -64,7 +65,8 @@ def _worker() -> dict[str, Any]:
 
 def _run_task(shared: Plan, chunk: Chunk, batch: Any, cfg: SimConfig, metadata: dict, devices: int):
     """One chunk in a worker: ``run_chunk`` on the ``devices`` local devices the task was given; returns (its
-    table, ``_worker()``). ``shared``: the plan without its batches (one object for every task)."""
+    table, ``_worker()`` with ``run_s``, the seconds in ``run_chunk``: the compilation or cache load of the
+    worker's first chunk included). ``shared``: the plan without its batches (one object for every task)."""
     worker = _worker()
     if worker["device"]["count"] != devices:
         raise RuntimeError(f"worker {worker['host']} pid {worker['pid']}: JAX has {worker['device']['count']} "
@@ -72,14 +74,16 @@ def _run_task(shared: Plan, chunk: Chunk, batch: Any, cfg: SimConfig, metadata: 
                            "before the task's JAX_NUM_CPU_DEVICES took effect?)")
     plan = dataclasses.replace(shared, batches={chunk.index: batch})
     chunk_metadata = dict(metadata, device=worker["device"], worker={k: worker[k] for k in ("host", "pid", "node")})
+    t0 = time.perf_counter()
     with run.precision(plan.spec):
-        return run.run_chunk(plan, chunk, cfg, chunk_metadata), worker
+        table = run.run_chunk(plan, chunk, cfg, chunk_metadata)
+    return table, worker | {"run_s": time.perf_counter() - t0}
 
 
 class RayEngine:
-    """Chunks as Ray tasks (module docstring). ``address``: a running cluster (``host:port`` of its head, ``auto``
-    for the one ``ray start`` began on this machine or ``RAY_ADDRESS``, ``ray://...`` for Ray Client); None starts
-    a Ray instance on this machine for the run. ``cpus_per_task`` >= 1, ``gpus_per_task`` >= 0 (integers): the
+    """Chunks as Ray tasks (module docstring). ``address``: a running cluster (``host:port`` of its head, or ``auto``
+    for the one ``ray start`` began on this machine or ``RAY_ADDRESS``); None starts a Ray instance on this
+    machine for the run. ``cpus_per_task`` >= 1, ``gpus_per_task`` >= 0 (integers): the
     resources of one task; the task's JAX devices are its GPUs, else that many CPU devices."""
 
     def __init__(self, address: str | None = None, cpus_per_task: int = 1, gpus_per_task: int = 0):
@@ -107,7 +111,8 @@ class RayEngine:
         jax.config.update("jax_platforms", self._platforms)
 
     def describe(self) -> dict[str, Any]:
-        """The session's record: the engine, its task resources and the worker processes seen so far (chunks each)."""
+        """The session's record: the engine, its task resources and the worker processes seen so far (each with
+        its chunks and ``busy_s``, its seconds in ``run_chunk``)."""
         return {"name": "ray", "address": self.address or "local", "cpus_per_task": self.cpus_per_task,
                 "gpus_per_task": self.gpus_per_task, "max_retries": MAX_RETRIES, "workers": dict(self._workers)}
 
@@ -161,5 +166,7 @@ class RayEngine:
                              + ", ".join(f"{k} {a} vs {b}" for k, (a, b) in differ.items())
                              + "; install the same afcjax and packages on every node")
         name = f"{worker['host']}:{worker['pid']}"
-        seen = self._workers.setdefault(name, {"node": worker["node"], "device": worker["device"], "chunks": 0})
+        seen = self._workers.setdefault(name, {"node": worker["node"], "device": worker["device"], "chunks": 0,
+                                               "busy_s": 0.0})
         seen["chunks"] += 1
+        seen["busy_s"] += worker["run_s"]
