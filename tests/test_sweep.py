@@ -592,8 +592,9 @@ def test_resume_of_a_complete_sweep_says_so(tiny, tmp_path, capsys):
 
 
 def test_progress_shows_the_steps_inside_the_running_chunk(tiny, tmp_path, monkeypatch):
-    """Issue 17: a sweep of one chunk sat at "0/N ETA ?" until it ended; the line now says which chunk runs
-    and how many of its blocks of steps are done (here every report is drawn, not one per 15 s)."""
+    """Issue 17: a sweep of one chunk sat at "0/N ETA ?" until it ended; with ``step_progress`` (``afcjax sweep
+    --step-progress``) the line says which chunk runs and how many of its blocks of steps are done (here every
+    report is drawn, not one per 15 s); without it, the line moves once per chunk and the walk has no callback."""
     import io
 
     from afcjax.io.progress import Progress
@@ -601,13 +602,20 @@ def test_progress_shows_the_steps_inside_the_running_chunk(tiny, tmp_path, monke
     detail = Progress.detail
     monkeypatch.setattr(Progress, "detail", lambda self, text, every_s=None: detail(self, text, every_s=0.0))
     log = io.StringIO()
-    sweep_run.run_sweep(sweep_spec.load(tiny["spec"]), str(tmp_path / "p"), chunk_size=8, progress=log)
+    sweep_run.run_sweep(sweep_spec.load(tiny["spec"]), str(tmp_path / "p"), chunk_size=8, progress=log,
+                        engine=sweep_run.LocalEngine(step_progress=True))
     lines = log.getvalue().splitlines()
     assert "(compiling the walk program, then the first chunk)" in lines[1]
     within = [line for line in lines if "blocks of steps" in line]
-    assert any(line.startswith("[") and "0/16 walks" in line and "(chunk 1/2: 1/" in line for line in within)
+    assert any(line.startswith("[") and "0/16 walks" in line and "(chunk 1/2: " in line for line in within)
     assert any("8/16 walks" in line and "(chunk 2/2: " in line for line in within)
     assert lines[-1].startswith("[###") and "16/16 walks" in lines[-1] and "blocks" not in lines[-1]
+    plain = io.StringIO()
+    sweep_run.run_sweep(sweep_spec.load(tiny["spec"]), str(tmp_path / "q"), chunk_size=8, progress=plain)
+    assert "blocks of steps" not in plain.getvalue() and "8/16 walks" in plain.getvalue()
+    assert sweep_store.read_manifest(str(tmp_path / "q"))["sessions"][-1]["engine"] == {"name": "local",
+                                                                                        "step_progress": False}
+    assert cli.main(["sweep", tiny["spec"], "--out", str(tmp_path / "r"), "--step-progress", "--engine", "ray"]) == 2
 
 
 def test_a_damaged_manifest_is_an_error_not_a_traceback(tiny, tmp_path, capsys):

@@ -39,6 +39,9 @@ def add_parsers(sub) -> None:
     p.add_argument("--jobs", type=int, default=1, metavar="N",
                    help="processes that build the walks before the run (default 1; e.g. the CPU count for "
                    "1e5 random terrains, ~3 ms each to build)")
+    p.add_argument("--step-progress", action="store_true",
+                   help="also show the blocks of steps done inside the running chunk (the walk then carries host "
+                   "callbacks: about 25 %% slower on 2 CPU cores; the rows do not change)")
     r = p.add_argument_group("engine (docs/scale-out.md)")
     r.add_argument("--engine", choices=("local", "ray"), default="local",
                    help="where the chunks run: local (this process, its devices; default) or ray (one Ray task per "
@@ -85,15 +88,19 @@ def _alias_help() -> str:
 
 
 def _engine(args):
-    """The engine the options ask for (None: the local one); ``ParameterError`` for options of another engine,
-    out-of-range values or Ray not installed."""
+    """The engine the options ask for; ``ParameterError`` for options of another engine, out-of-range values or
+    Ray not installed."""
+    from afcjax.sweep import run as sweep_run
+
     ray_options = {"--address": args.address, "--cpus-per-task": args.cpus_per_task,
                    "--gpus-per-task": args.gpus_per_task}
     if args.engine != "ray":
         given = [name for name, value in ray_options.items() if value is not None]
         if given:
             raise ParameterError(f"{given[0]} goes with --engine ray")
-        return None
+        return sweep_run.LocalEngine(step_progress=args.step_progress)
+    if args.step_progress:
+        raise ParameterError("--step-progress goes with --engine local (a Ray task reports when its chunk is done)")
     if args.verify is not None and not args.repair:
         raise ParameterError("--engine ray goes with a run: SPEC --out DIR, or --verify DIR --repair")
     if args.address is not None and not args.address.strip():

@@ -178,10 +178,13 @@ def compiled_size(chunk_size: int, n_devices: int) -> int:
 
     XLA's CPU code rounds differently in walks that fall outside full SIMD
     vectors (float32: a batch of 12 differs from 8 or 16 in the 6th digit),
-    so every device always sees whole vectors; on a given device count rows
-    are then the same bit for bit for any chunk size. Across device counts
-    the sharded program rounds differently (float32: ~1e-4 relative in u_f
-    over 3 cycles); statuses agree, floats only to rounding.
+    so every device always sees whole vectors. Rows are the same bit for bit
+    only for the same compiled size and device count: chunks 4 and 8 (both
+    compiled as 8 per device) agree bit for bit, but other compiled sizes and
+    other device counts round differently (float32, session 12,
+    montecarlo-params, 30 cycles: chunk 32 against 256 on 2 devices changed
+    the floats of 240 of 256 rows, statuses equal; 1 device against 2 changed
+    3 of 256 statuses, on walks at the edge of falling).
     """
     per_device = -(-chunk_size // n_devices)
     return n_devices * (-(-per_device // LANES) * LANES)

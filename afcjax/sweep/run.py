@@ -5,9 +5,9 @@ errors cost nothing), groups walks by static configuration (policy, static
 fields, array shapes: one compiled program each) and cuts each group into
 chunks of ``chunk_size`` walks; every chunk is padded (repeating its last
 walk) to ``compiled_size``, so all chunks have one shape and compile once.
-Walks are independent, so rows do not depend on the chunk size or the order
-in which chunks run (bit for bit, see ``compiled_size``; across device
-counts to rounding). ``run_sweep`` executes the chunks not
+Walks are independent, so rows do not depend on the order in which chunks
+run; they are the same bit for bit for the same chunk size and device count,
+and agree to rounding across others (see ``compiled_size``). ``run_sweep`` executes the chunks not
 yet recorded in the manifest (``afcjax.sweep.store``) on an engine: ``LocalEngine``
 (this process; ``simulate_batch`` splits each chunk over the local devices when
 there are several) or ``afcjax.sweep.ray_engine.RayEngine`` (Ray tasks). Either
@@ -158,7 +158,15 @@ class Engine(Protocol):
 
 
 class LocalEngine:
-    """This process: the chunks one after another in plan order, each split over the local devices."""
+    """This process: the chunks one after another in plan order, each split over the local devices.
+
+    ``step_progress``: also report the blocks of steps done inside the running chunk (the walk is then
+    compiled with host callbacks, which made a sweep 25-35 % slower on the 2-core CPU, benchmarks/RESULTS.md
+    session 12; rows do not change); by default the line moves once per chunk.
+    """
+
+    def __init__(self, step_progress: bool = False):
+        self.step_progress = step_progress
 
     def __enter__(self) -> "LocalEngine":
         return self
@@ -167,14 +175,14 @@ class LocalEngine:
         return None
 
     def describe(self) -> dict[str, Any]:
-        return {"name": "local"}
+        return {"name": "local", "step_progress": self.step_progress}
 
     def chunks(self, plan, todo, cfg, metadata, detail):
         for number, chunk in enumerate(todo, 1):
             def within(done: int, total: int, number=number) -> None:  # the loop's chunks of steps in this chunk
                 detail(f"chunk {number}/{len(todo)}: {done}/{total} blocks of steps")
 
-            yield chunk, run_chunk(plan, chunk, cfg, metadata, within)
+            yield chunk, run_chunk(plan, chunk, cfg, metadata, within if self.step_progress else None)
 
 
 def run_sweep(
