@@ -147,7 +147,7 @@ def simulate_batch(
     Every leaf of ``params`` carries a leading batch axis (``stack`` /
     ``broadcast``). A NaN or a fall in one walk is that walk's status; the
     others are unaffected. ``throw``: raise ``WalkFailure`` naming the walks that did not complete;
-    ``progress``: as in ``simulate``, called about 20 times for the whole batch.
+    ``progress``: as in ``simulate``, called once per chunk of steps for the whole batch.
     """
     batch_size(params)
     run = RunConfig(policy, cfg, max_cycles, max_time, trajectory_every, progress is not None)

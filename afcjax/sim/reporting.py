@@ -1,6 +1,5 @@
 """Host-side progress listeners of the walking loop: ``RunConfig.report_progress`` makes a compiled walk
-call ``report(chunks_done, n_chunks)`` about 20 times per walk, each after a chunk of steps (a
-``jax.debug.callback``; ``walk.PROGRESS_REPORTS``), which
+call ``report(chunks_done, n_chunks)`` after each chunk of steps (a ``jax.debug.callback``), which
 passes it to the listeners registered with ``reporting``."""
 from __future__ import annotations
 
@@ -13,7 +12,7 @@ _LISTENERS: list[Callable[[int, int], None]] = []
 @contextlib.contextmanager
 def reporting(listener: Callable[[int, int], None]):
     """Within the block, walks run with ``RunConfig.report_progress`` call ``listener(chunks_done, n_chunks)``
-    on the host about 20 times per walk, after a chunk of steps (once for a whole batch, or per device when the
+    on the host after each chunk of steps (once per chunk for a whole batch, or per device when the
     batch is split over several)."""
     _LISTENERS.append(listener)
     try:

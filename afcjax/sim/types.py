@@ -48,8 +48,9 @@ class RunConfig:
     settings; max_cycles: walking cycles to simulate (the record buffers are (max_cycles,));
     max_time: simulated time limit (s; a walk that reaches it first ends with TIMEOUT);
     trajectory_every: sample (t, q, qd) every n steps (0 = no trajectory); report_progress: call the
-    progress listeners (``afcjax.sim.reporting``) about ``walk.PROGRESS_REPORTS`` times per walk, after a
-    chunk of steps (a host callback; off by default, so the default program has none).
+    progress listeners (``afcjax.sim.reporting``) after every chunk of steps (a host callback; off
+    by default, so the default program has none: any callback made the walk about 25 % slower on
+    XLA:CPU, and reporting 20 times per walk instead of every chunk did not change that, session 12).
     """
 
     policy: Policy = FixedGait()

@@ -37,8 +37,6 @@ from afcjax.sim.stages import (WalkCarry, book_touchdown, carry_time, init_carry
                                step_and_detect)
 from afcjax.sim.types import RunConfig, WalkParams
 
-PROGRESS_REPORTS = 20  # with RunConfig.report_progress: host callbacks per walk (each stalls the devices)
-
 
 class Walks(NamedTuple):
     """How the loop maps its per-walk stages: over one walk (``batched=False``: each stage as written) or
@@ -121,7 +119,6 @@ def _simulate(params: WalkParams, run: RunConfig, start, walks: Walks) -> WalkRe
     max_cycles, dt = run.max_cycles, run.sim.dt
     chunk = run.trajectory_every if run.trajectory_every > 0 else 250
     n_chunks = max(1, math.ceil(run.max_time / dt / chunk))
-    report_every = max(1, n_chunks // PROGRESS_REPORTS)
     advance = jax.checkpoint(_advance, static_argnums=(1, 3))  # reverse mode keeps only the carries
 
     def run_chunk(carry: WalkCarry, target) -> WalkCarry:
@@ -139,9 +136,8 @@ def _simulate(params: WalkParams, run: RunConfig, start, walks: Walks) -> WalkRe
         carry = jax.lax.cond(walks.any(carry.status == st.RUNNING), jax.checkpoint(run_chunk), lambda c, _: c,
                              carry, target)
         sample = (walks.map(lambda c: carry_time(run, c))(carry), carry.q, carry.qd) if run.trajectory_every > 0 else None
-        if run.report_progress:  # a host callback stalls the devices: about PROGRESS_REPORTS per walk, not every chunk
-            due = ((index + 1) % report_every == 0) | (index + 1 == n_chunks)
-            jax.lax.cond(due, lambda i: jax.debug.callback(report, i + 1, n_chunks), lambda i: None, index)
+        if run.report_progress:
+            jax.debug.callback(report, index + 1, n_chunks)
         return carry, sample
 
     if start is None:
