@@ -42,6 +42,7 @@ import jax.numpy as jnp
 
 from afcjax.physics import dynamics as dyn
 from afcjax.physics import kinematics as kin
+from afcjax.physics import trig
 from afcjax.physics.params import GaitParams, RobotParams
 
 
@@ -123,9 +124,9 @@ def _swing_feedforward(robot: RobotParams, theta, psi, theta_dd, psi_dd):
     """
     mt, ms, a1, a2, l1 = robot.thigh_mass, robot.shank_mass, robot.thigh_com, robot.shank_com, robot.thigh_length
     g = robot.gravity
-    m_tt, m_tp, m_pp = dyn.leg_inertia(robot, jnp.cos(psi))
-    g_t = g * ((mt * a1 + ms * l1) * jnp.sin(theta) + ms * a2 * jnp.sin(theta + psi))
-    g_p = g * ms * a2 * jnp.sin(theta + psi)
+    m_tt, m_tp, m_pp = dyn.leg_inertia(robot, trig.cos(psi))
+    g_t = g * ((mt * a1 + ms * l1) * trig.sin(theta) + ms * a2 * trig.sin(theta + psi))
+    g_p = g * ms * a2 * trig.sin(theta + psi)
     return m_tt * theta_dd + m_tp * psi_dd + g_t, m_tp * theta_dd + m_pp * psi_dd + g_p
 
 
@@ -147,7 +148,7 @@ def joint_torques(robot: RobotParams, gait: GaitParams, cyc: GaitPhase, q, qd):
     weight = robot.total_mass * robot.gravity * r / height
     leg_force = weight + gait.leg_stiffness * (r_target - r) + gait.leg_damping * (r_target_dot - r_dot)
     l1, l2 = robot.thigh_length, robot.shank_length
-    dr_dpsi = -l1 * l2 * jnp.sin(psi_st) / jnp.maximum(r, 1e-3)
+    dr_dpsi = -l1 * l2 * trig.sin(psi_st) / jnp.maximum(r, 1e-3)
     tau_stance_knee = leg_force * dr_dpsi
 
     ff_thigh, ff_knee = _swing_feedforward(robot, theta_sw, psi_sw, accels[2], accels[3])

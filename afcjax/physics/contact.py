@@ -51,6 +51,7 @@ import numpy as np
 
 from afcjax.physics import kinematics as kin
 from afcjax.physics import terrain as terr
+from afcjax.physics import trig
 from afcjax.physics.config import SimConfig
 from afcjax.physics.linalg import lu_solve_nopivot
 from afcjax.physics.params import RobotParams
@@ -86,9 +87,9 @@ def foot_jacobian(robot: RobotParams, q):
     for leg in (kin.LEG_A, kin.LEG_B):
         theta, psi = q[2 + 2 * leg], q[3 + 2 * leg]
         phi = theta + psi
-        for trig, base in ((jnp.sin, [zero, one]), (jnp.cos, [one, zero])):  # y row (normal), then x row
-            shank = robot.shank_length * trig(phi)
-            thigh = robot.thigh_length * trig(theta) + shank
+        for along, base in ((trig.sin, [zero, one]), (trig.cos, [one, zero])):  # y row (normal), then x row
+            shank = robot.shank_length * along(phi)
+            thigh = robot.thigh_length * along(theta) + shank
             legs = [zero] * 4
             legs[2 * leg], legs[2 * leg + 1] = thigh, shank
             rows.append(jnp.stack(base + legs))

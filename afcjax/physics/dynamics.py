@@ -24,6 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from afcjax.physics import kinematics as kin
+from afcjax.physics import trig
 from afcjax.physics.params import RobotParams
 
 # NumPy constant (not jnp): it takes the dtype of the traced values it meets, so float64 stays float64.
@@ -76,14 +77,14 @@ def _leg_terms(robot: RobotParams, theta, psi, theta_dot, psi_dot):
     m_t, m_s = robot.thigh_mass, robot.shank_mass
     l1, a1, a2 = robot.thigh_length, robot.thigh_com, robot.shank_com
     phi1, phi1_dot = theta + psi, theta_dot + psi_dot
-    u0 = jnp.stack([jnp.sin(theta), -jnp.cos(theta)])
-    u1 = jnp.stack([jnp.sin(phi1), -jnp.cos(phi1)])
-    e0 = jnp.stack([jnp.cos(theta), jnp.sin(theta)])
-    e1 = jnp.stack([jnp.cos(phi1), jnp.sin(phi1)])
+    u0 = jnp.stack([trig.sin(theta), -trig.cos(theta)])
+    u1 = jnp.stack([trig.sin(phi1), -trig.cos(phi1)])
+    e0 = jnp.stack([trig.cos(theta), trig.sin(theta)])
+    e1 = jnp.stack([trig.cos(phi1), trig.sin(phi1)])
     dshank_dtheta = l1 * e0 + a2 * e1
     g_theta = m_t * a1 * e0 + m_s * dshank_dtheta
     g_psi = m_s * a2 * e1
-    m_tt, m_tp, m_pp = leg_inertia(robot, jnp.cos(psi))
+    m_tt, m_tp, m_pp = leg_inertia(robot, trig.cos(psi))
     gravity = jnp.stack([jnp.zeros_like(robot.gravity), -jnp.asarray(robot.gravity)])
     # CoM accelerations at zero qdd, minus gravity (centripetal terms only: angles enter linearly).
     b_thigh = -a1 * theta_dot**2 * u0 - gravity

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from afcjax.physics import trig
 from afcjax.physics.params import RobotParams
 
 LEG_A, LEG_B = 0, 1
@@ -25,7 +26,7 @@ NQ = 6
 
 
 def _down(phi):
-    return jnp.stack([jnp.sin(phi), -jnp.cos(phi)], axis=-1)
+    return jnp.stack([trig.sin(phi), -trig.cos(phi)], axis=-1)
 
 
 def leg_angles(q, leg):
@@ -107,5 +108,5 @@ def leg_inverse_kinematics(robot: RobotParams, offset):
     cos_psi = jnp.clip((r**2 - l1**2 - l2**2) / (2.0 * l1 * l2), -1.0, 1.0)
     psi = -jnp.arccos(cos_psi)
     gamma = jnp.arctan2(offset[0], -offset[1])
-    beta = jnp.arctan2(l2 * jnp.sin(psi), l1 + l2 * jnp.cos(psi))
+    beta = jnp.arctan2(l2 * trig.sin(psi), l1 + l2 * trig.cos(psi))
     return gamma - beta, psi

@@ -52,34 +52,41 @@ class Walks(NamedTuple):
         return jnp.any(flags) if self.batched else flags
 
 
-def _per_walk_cond(walks: Walks, pred, true_fn, false_fn, *args):
-    """``lax.cond(pred, true_fn, false_fn, *args)`` for each walk. For a batch, ``jax.vmap`` of a cond would
-    run both branches in every step and select per walk; here the batch runs the false branch alone
-    when no walk takes the true one, and both with the per-walk select only when some walk does."""
-    one = lambda p, *a: jax.lax.cond(p, true_fn, false_fn, *a)
-    if not walks.batched:
-        return one(pred, *args)
-    return jax.lax.cond(jnp.any(pred), jax.vmap(one), lambda _, *a: jax.vmap(false_fn)(*a), pred, *args)
+def _advance(params: WalkParams, run: RunConfig, c: WalkCarry, target, walks: Walks) -> WalkCarry:
+    """One scan iteration: one controller evaluation and one physics step for each walk that is running and
+    below ``target`` full steps (the others keep their carry).
 
-
-def _advance(params: WalkParams, run: RunConfig, c: WalkCarry, walks: Walks) -> WalkCarry:
-    """One scan iteration (only meaningful while RUNNING): one controller evaluation, one physics step.
-
-    Normally the step is accepted. If the swing foot lands in it, the walk
-    advances only to the event inside the step, where the event is booked
-    (record, policy update, leg swap); the next iteration starts from there.
-    Only an iteration in which some walk lands pays for the bookkeeping (``_per_walk_cond``).
+    The step is first accepted as an ordinary one (``no_touchdown``), which changes only the motion fields
+    of the carry. A walk whose swing foot lands in it advances only to the event inside the step instead,
+    where the event is booked (``book_touchdown``: record, policy update, leg swap); that branch runs only
+    in iterations where some walk lands, and a landing with every record slot full waits in place for the
+    next chunk (whose flush empties the slots). For a batch the branch is taken at the batch level: one
+    ``lax.cond`` for the whole batch, then a per-walk select, instead of ``jax.vmap`` of a cond, which
+    would run both branches in every step.
     """
-    tau, new, touchdown = walks.map(lambda p, cc: step_and_detect(p, run, cc))(params, c)
-    event = _per_walk_cond(walks, touchdown, lambda p, cc, nn: book_touchdown(p, run, cc, nn),
-                           lambda p, cc, nn: no_touchdown(run, cc, nn), params, c, new)
-    status = walks.map(lambda p, cc, e, td: status_of(p, run, cc, e, td))(params, c, event, touchdown)
-    return walks.map(lambda cc, nn, t, td, e, s: next_carry(run, cc, nn, t, td, e, s))(c, new, tau, touchdown, event, status)
+    on = lambda fn: walks.map(fn)
+    tau, new, touchdown = on(lambda p, cc: step_and_detect(p, run, cc))(params, c)
+    ordinary = jnp.zeros((), bool)
+
+    def accept_ordinary(p, cc, nn, t):
+        event = no_touchdown(run, cc, nn)
+        return next_carry(run, cc, nn, t, ordinary, event, status_of(p, run, cc, event, ordinary))
+
+    def book(p, cc, nn, t):
+        event = book_touchdown(p, run, cc, nn)
+        return next_carry(run, cc, nn, t, ~ordinary, event, status_of(p, run, cc, event, ~ordinary))
+
+    running = (c.status == st.RUNNING) & (c.step < target)
+    lands = running & touchdown & (c.n_unwritten < UNWRITTEN_SLOTS)
+    moved = on(_hold)(running & ~touchdown, on(accept_ordinary)(params, c, new, tau), c)
+    landed = lambda m: on(_hold)(lands, on(book)(params, c, new, tau), m)
+    return jax.lax.cond(walks.any(lands), landed, lambda m: m, moved)
 
 
 def _hold(active, new: WalkCarry, old: WalkCarry) -> WalkCarry:
     """``new`` where the walk is ``active``, else ``old``; the record buffer stays the old one (``_advance``
-    leaves it alone: no per-step select of it)."""
+    leaves it alone: no per-step select of it). Leaves that ``new`` passes through from ``old`` cost no
+    select (XLA folds ``where(p, x, x)``)."""
     held = jax.tree.map(lambda a, b: jnp.where(active, a, b), new._replace(records=()), old._replace(records=()))
     return held._replace(records=old.records)
 
@@ -119,14 +126,11 @@ def _simulate(params: WalkParams, run: RunConfig, start, walks: Walks) -> WalkRe
     max_cycles, dt = run.max_cycles, run.sim.dt
     chunk = run.trajectory_every if run.trajectory_every > 0 else 250
     n_chunks = max(1, math.ceil(run.max_time / dt / chunk))
-    advance = jax.checkpoint(_advance, static_argnums=(1, 3))  # reverse mode keeps only the carries
+    advance = jax.checkpoint(_advance, static_argnums=(1, 4))  # reverse mode keeps only the carries
 
     def run_chunk(carry: WalkCarry, target) -> WalkCarry:
         def body(c, _):
-            new = advance(params, run, c, walks)
-            blocked = (new.cycle > c.cycle) & (c.n_unwritten >= UNWRITTEN_SLOTS)
-            active = (c.status == st.RUNNING) & (c.step < target) & ~blocked
-            return walks.map(_hold)(active, new, c), None
+            return advance(params, run, c, target, walks), None
 
         c = jax.lax.scan(body, carry, None, length=chunk + 1)[0]
         return walks.map(lambda cc: _flush(max_cycles, cc))(c)
