@@ -6,7 +6,7 @@
 # MuJoCo Warp cannot be measured this way: the warp-lang wheel is 150 MB, over the tool's 64 MiB carry.
 set -u -o pipefail
 out=${1:?output folder}
-python -m pip install -q --no-deps --no-compile --target /tmp/site out/s11/whl/*.whl || exit 1
+python -m pip install -q --no-deps --no-compile --target /tmp/site "${WHL:-out/s11/whl}"/*.whl || exit 1
 export PYTHONPATH=$PWD:/tmp/site${PYTHONPATH:+:$PYTHONPATH} PYTHONUNBUFFERED=1
 { nvidia-smi -L; python -c "import jax, mujoco; print('jax', jax.__version__, jax.devices(), 'mujoco', mujoco.__version__)"; } 2>&1 | tee "$out/s11.log"
 run() { local limit=$1; shift; echo "## $(date -u +%H:%M:%S) timeout $limit: $*" | tee -a "$out/s11.log"; local t0=$SECONDS

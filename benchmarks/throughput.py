@@ -14,7 +14,8 @@ which is what one walk costs a user: under ``vmap`` every ``lax.cond`` runs both
 loses ~2.7x at batch 1 to that (3.3e3 vs 8.9e3 steps/s on the 2-core CPU).
 - ``physics``: one ``afcjax.step`` per instance per step (closed-form mass matrix and bias forces,
   implicit 3-pass contact solve, joint PD torques holding a posture on compliant ground), no walking
-  logic;
+  logic; sine and cosine as ``walk_batch`` would trace them for the batch (``afcjax.sim.walk.vector_trig``:
+  the vectorising polynomials of ``afcjax.physics.trig`` from 128 walks per CPU device);
 - ``walk``: the full walking loop (gait controller, events, records, status): ``afcjax.simulate_batch``
   (``walk_batch`` over the local devices);
 - ``walk_vmap``: the same walks as ``jax.vmap(walk)`` on one device, if ``--vmap-walk`` (the loop before
@@ -46,9 +47,9 @@ if __name__ == "__main__":  # before the first JAX computation
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
-from afcjax.physics import integrator  # noqa: E402
+from afcjax.physics import integrator, trig  # noqa: E402
 from afcjax.sim.initial import initial_state  # noqa: E402
-from afcjax.sim.walk import walk  # noqa: E402
+from afcjax.sim.walk import vector_trig, walk  # noqa: E402
 
 
 def best_seconds(fn, *args, repeats: int) -> float:
@@ -93,7 +94,11 @@ def physics_rate(batch, n_steps: int, repeats: int, dt: float = 1e-4) -> float:
 
     if batch == SINGLE:
         return n_steps / best_seconds(jax.jit(one), base, repeats=repeats)
-    return _size(batch) * n_steps / best_seconds(jax.jit(over_local_devices(jax.vmap(one))), params,
+    def batch_of_walks(p):  # the sine and cosine ``walk_batch`` would trace for this batch (afcjax.physics.trig)
+        with trig.polynomial(vector_trig(p)):
+            return jax.vmap(one)(p)
+
+    return _size(batch) * n_steps / best_seconds(jax.jit(over_local_devices(batch_of_walks)), params,
                                                  repeats=repeats)
 
 

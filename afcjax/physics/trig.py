@@ -1,4 +1,4 @@
-"""Sine and cosine as polynomials that XLA vectorises (float32), with ``jnp.sin``/``jnp.cos`` for float64.
+"""Sine and cosine: ``jnp.sin``/``jnp.cos``, or for large float32 batches on the CPU polynomials that XLA vectorises.
 
 Why: XLA:CPU evaluates ``sin`` and ``cos`` one element at a time (about 2.8 ns per element on the
 development CPU, against 0.015 ns for a vectorised multiply-add; benchmarks/RESULTS.md, session 13),
@@ -9,19 +9,43 @@ The method (Cephes ``sinf``/``cosf``, S. L. Moshier): the quadrant n = round(x *
 argument r = x - n pi/2 in three parts of pi/2 (Cody-Waite: exact products for |n| < 2^12, so
 |x| < 6400 rad keeps full accuracy; angles here are a few radians), r in [-pi/4, pi/4], then the
 minimax polynomials of sin r (degree 7) and cos r (degree 8), the pair chosen and signed by n mod 4.
-Accuracy: within 2 ulp of the correctly rounded value for |x| <= 6400 (tests/test_trig.py measures it
-against numpy's float64 sine); ``jnp.sin`` of XLA:CPU is itself not correctly rounded, so a walk differs
-from one computed with it by rounding.
+Accuracy: within 3 ulp of the correctly rounded value for |x| <= 100 rad and 1e-7 absolute up to 6400
+(tests/test_trig.py measures it against numpy's float64 sine), where XLA's ``jnp.sin`` is within 0.6 ulp:
+a walk computed with the polynomials differs from one without by rounding.
 
-Float64 arrays (the precision switch, ``afcjax.enable_float64``) use ``jnp.sin`` and ``jnp.cos``
-unchanged: the float64 mode is for precision, not speed. Derivatives are exact for the approximation's
-purpose: d sin = cos dx and d cos = -sin dx through ``jax.custom_jvp``, with the same polynomials, so
+When: only inside ``with polynomial(True):`` (a trace-time setting, like a precision context), and only for
+float32. ``afcjax.sim.walk.walk_batch`` turns it on for a batch of at least ``POLYNOMIAL_MIN_BATCH`` walks per
+device on the CPU: there it made the walk 1.37-1.45x faster (128 and 512 walks per core), while at 32 walks
+per core, and for a single walk, it was 27 % and 5 % slower, and programs took longer to compile. XLA
+copies the cheap polynomial into each fusion that uses it, where it keeps one ``sin`` call; that costs
+more than the vector loop gains in short loops. Everything else (one walk, float64, GPUs, the tools'
+own small batches) uses ``jnp.sin`` and ``jnp.cos``.
+
+Derivatives: d sin = cos dx and d cos = -sin dx through ``jax.custom_jvp``, with the same functions, so
 nested forward mode and reverse mode work as for ``jnp.sin``.
 """
 from __future__ import annotations
 
+import contextlib
+import contextvars
+
 import jax
 import jax.numpy as jnp
+
+POLYNOMIAL_MIN_BATCH = 128  # walks per device (benchmarks/RESULTS.md, session 13)
+_POLYNOMIAL = contextvars.ContextVar("afcjax_trig_polynomial", default=False)
+
+
+@contextlib.contextmanager
+def polynomial(enabled: bool = True):
+    """Trace ``sin``/``cos`` of float32 values as the vectorisable polynomials while inside (trace time:
+    a function compiled inside keeps the choice; wrap the traced function's body, not its call)."""
+    token = _POLYNOMIAL.set(bool(enabled))
+    try:
+        yield
+    finally:
+        _POLYNOMIAL.reset(token)
+
 
 _TWO_OVER_PI = 0.636619772367581343
 # pi/2 in three float32 parts (each exactly representable; the first two have trailing zero bits so
@@ -57,20 +81,20 @@ def _sin_f32(x, quarter_turns: int):
     return jnp.where(k >= 2, -value, value)
 
 
-def _is_float32(x) -> bool:
-    return jnp.result_type(x) == jnp.float32
+def _use_polynomial(x) -> bool:
+    return _POLYNOMIAL.get() and jnp.result_type(x) == jnp.float32
 
 
 @jax.custom_jvp
 def sin(x):
-    """sin(x) (elementwise, radians): vectorisable polynomial for float32, ``jnp.sin`` for float64."""
-    return _sin_f32(x, 0) if _is_float32(x) else jnp.sin(x)
+    """sin(x) (elementwise, radians): ``jnp.sin``, or the float32 polynomial inside ``polynomial(True)``."""
+    return _sin_f32(x, 0) if _use_polynomial(x) else jnp.sin(x)
 
 
 @jax.custom_jvp
 def cos(x):
-    """cos(x) (elementwise, radians): vectorisable polynomial for float32, ``jnp.cos`` for float64."""
-    return _sin_f32(x, 1) if _is_float32(x) else jnp.cos(x)
+    """cos(x) (elementwise, radians): ``jnp.cos``, or the float32 polynomial inside ``polynomial(True)``."""
+    return _sin_f32(x, 1) if _use_polynomial(x) else jnp.cos(x)
 
 
 @sin.defjvp

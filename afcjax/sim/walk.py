@@ -30,6 +30,7 @@ import jax
 import jax.numpy as jnp
 
 from afcjax.physics import kinematics as kin
+from afcjax.physics import trig
 from afcjax.sim import status as st
 from afcjax.sim.records import UNWRITTEN_SLOTS, WalkResult, unpack_records
 from afcjax.sim.reporting import report
@@ -155,6 +156,13 @@ def _simulate(params: WalkParams, run: RunConfig, start, walks: Walks) -> WalkRe
     return result._replace(trajectory=samples)
 
 
+def vector_trig(params: WalkParams) -> bool:
+    """Whether a batch traces sine and cosine as vectorising polynomials (``afcjax.physics.trig``): float32
+    batches of at least ``trig.POLYNOMIAL_MIN_BATCH`` walks (on this device) compiled for the CPU."""
+    leaf = jax.tree.leaves(params)[0]
+    return jax.default_backend() == "cpu" and leaf.dtype == jnp.float32 and leaf.shape[0] >= trig.POLYNOMIAL_MIN_BATCH
+
+
 def walk(params: WalkParams, run: RunConfig = RunConfig(), start=None) -> WalkResult:
     """Simulate one walk of up to ``run.max_cycles`` cycles or ``run.max_time`` seconds.
 
@@ -178,5 +186,8 @@ def walk_batch(params: WalkParams, run: RunConfig = RunConfig(), start=None) -> 
     same as alone (to rounding), but with the loop's branches taken at the batch level: the touchdown
     bookkeeping (event location, record, policy update) runs only in the steps where some walk of the
     batch lands, instead of in every step as ``vmap`` of ``walk``'s cond would, and a chunk runs only
-    while some walk is running. Benchmarks: benchmarks/RESULTS.md (session 11)."""
-    return _simulate(params, run, start, Walks(batched=True))
+    while some walk is running. A float32 batch of at least ``trig.POLYNOMIAL_MIN_BATCH`` walks on the CPU
+    evaluates sine and cosine as vectorising polynomials (``afcjax.physics.trig``), so its walks differ from
+    the same walks alone by rounding. Benchmarks: benchmarks/RESULTS.md (sessions 11 and 13)."""
+    with trig.polynomial(vector_trig(params)):
+        return _simulate(params, run, start, Walks(batched=True))
