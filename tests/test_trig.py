@@ -5,7 +5,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import afcjax
 from afcjax.physics import trig
+from afcjax.sim.walk import vector_trig
 
 PAIRS = [(trig.sin, np.sin, jnp.sin), (trig.cos, np.cos, jnp.cos)]
 
@@ -56,8 +58,6 @@ def test_outside_the_context_float32_is_jnp_unchanged():
 
 
 def test_walk_batch_uses_the_polynomials_from_the_threshold_on():
-    import afcjax
-    from afcjax.sim.walk import vector_trig
     base = afcjax.WalkParams(afcjax.RobotParams(), afcjax.flat_ground(48e4, 100.0), afcjax.GaitParams())
     assert not vector_trig(afcjax.broadcast(base, trig.POLYNOMIAL_MIN_BATCH - 1))
     assert vector_trig(afcjax.broadcast(base, trig.POLYNOMIAL_MIN_BATCH)) == (jax.default_backend() == "cpu")

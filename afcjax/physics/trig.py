@@ -16,7 +16,7 @@ a walk computed with the polynomials differs from one without by rounding.
 When: only inside ``with polynomial(True):`` (a trace-time setting, like a precision context), and only for
 float32. ``afcjax.sim.walk.walk_batch`` turns it on for a batch of at least ``POLYNOMIAL_MIN_BATCH`` walks per
 device on the CPU: there it made the walk 1.37-1.45x faster (128 and 512 walks per core), while at 32 walks
-per core, and for a single walk, it was 27 % and 5 % slower, and programs took longer to compile. XLA
+per core, and for a single walk, it was 21 % and 4 % slower, and programs took longer to compile. XLA
 copies the cheap polynomial into each fusion that uses it, where it keeps one ``sin`` call; that costs
 more than the vector loop gains in short loops. Everything else (one walk, float64, GPUs, the tools'
 own small batches) uses ``jnp.sin`` and ``jnp.cos``.

@@ -42,7 +42,7 @@ from afcjax.sim.types import RunConfig, WalkParams
 class Walks(NamedTuple):
     """How the loop maps its per-walk stages: over one walk (``batched=False``: each stage as written) or
     over a batch with a leading axis on every leaf (``batched=True``: each stage under ``jax.vmap``, and
-    the branches of the loop decided at the batch level, ``_per_walk_cond``)."""
+    the branches of the loop decided at the batch level, ``_advance``)."""
 
     batched: bool
 
@@ -65,22 +65,22 @@ def _advance(params: WalkParams, run: RunConfig, c: WalkCarry, target, walks: Wa
     ``lax.cond`` for the whole batch, then a per-walk select, instead of ``jax.vmap`` of a cond, which
     would run both branches in every step.
     """
-    on = lambda fn: walks.map(fn)
-    tau, new, touchdown = on(lambda p, cc: step_and_detect(p, run, cc))(params, c)
-    ordinary = jnp.zeros((), bool)
+    tau, new, touchdown = walks.map(lambda p, cc: step_and_detect(p, run, cc))(params, c)
 
-    def accept_ordinary(p, cc, nn, t):
-        event = no_touchdown(run, cc, nn)
-        return next_carry(run, cc, nn, t, ordinary, event, status_of(p, run, cc, event, ordinary))
+    def accepted(landing: bool):
+        """The next carry of every walk if its step is an ordinary one (False) or a touchdown (True)."""
+        flag = jnp.asarray(landing)
 
-    def book(p, cc, nn, t):
-        event = book_touchdown(p, run, cc, nn)
-        return next_carry(run, cc, nn, t, ~ordinary, event, status_of(p, run, cc, event, ~ordinary))
+        def one(p, cc, nn, t):
+            event = book_touchdown(p, run, cc, nn) if landing else no_touchdown(run, cc, nn)
+            return next_carry(run, cc, nn, t, flag, event, status_of(p, run, cc, event, flag))
+
+        return walks.map(one)(params, c, new, tau)
 
     running = (c.status == st.RUNNING) & (c.step < target)
     lands = running & touchdown & (c.n_unwritten < UNWRITTEN_SLOTS)
-    moved = on(_hold)(running & ~touchdown, on(accept_ordinary)(params, c, new, tau), c)
-    landed = lambda m: on(_hold)(lands, on(book)(params, c, new, tau), m)
+    moved = walks.map(_hold)(running & ~touchdown, accepted(False), c)
+    landed = lambda m: walks.map(_hold)(lands, accepted(True), m)
     return jax.lax.cond(walks.any(lands), landed, lambda m: m, moved)
 
 
