@@ -13,6 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+import afcjax
 from analysis import gradient_check
 
 X_FC, K = gradient_check.X_FC, gradient_check.K
@@ -52,3 +53,30 @@ def test_ten_cycle_objective_has_no_jumps_and_its_gradient_matches_central_diffe
     assert abs(float(grad[0]) - fd_x[1]) < 0.01 * abs(fd_x[1]), (grad, fd_x)
     assert abs(float(grad[0]) - fd_x[0]) < 0.05 * abs(fd_x[0]), (grad, fd_x)
     assert abs(float(grad[0])) > 1.0  # m/s per m: a real dependence, not a vanishing gradient
+
+
+def test_the_pothole_walks_width_derivative_matches_central_differences_and_is_locally_constant(x64):
+    """Forward-mode d margin / dW through the strategy's walk over a pothole (Fig. 5 layout at W = 0.22 m on
+    k = 3e4 N/m, c = 200 N*s/m, improved strategy, smooth contact, 8 cycles; margin = soft-min of u_f) equals the
+    1e-6 m central difference within 2 %, and is the same at widths 1e-9 m apart. A change that kept every walk
+    bit for bit (the golden walks) gave tangents 15 % apart at such widths and 50 % off the difference (session
+    15: joint torques returned as a tuple, benchmarks/RESULTS.md); this is the check that caught it."""
+    from afcjax.control.strategy import PotholeStrategy
+    from afcjax.paper import reproduce
+    from afcjax.tune import objectives
+    from afcjax.tune.sensitivity import Direction, derivatives
+
+    run = afcjax.RunConfig(policy=PotholeStrategy(), sim=afcjax.SimConfig(contact_model="smooth"), max_cycles=8,
+                           max_time=6.8)
+    case = next(p for label, p in reproduce.fig5_cases((0.22,)) if label["variant"] == "both")
+    terrain = case.terrain.replace(unit_stiffness=np.full_like(np.asarray(case.terrain.unit_stiffness), 3e4),
+                                   unit_damping=np.full_like(np.asarray(case.terrain.unit_damping), 200.0))
+    offsets = (-1e-6, -1e-9, 0.0, 1e-9, 1e-6)  # m: the central difference's two walks, and widths 1e-9 m apart
+    batch = afcjax.stack([case.replace(terrain=terrain.replace(pothole_end=terrain.pothole_end + e)) for e in offsets])
+    margin = lambda p: objectives.soft_min_speed(afcjax.walk(p, run), temperature=0.05)
+    values, slopes = map(np.asarray, derivatives(margin, batch, [Direction("terrain.pothole_end")]))
+    fd = (values[4] - values[0]) / 2e-6
+    assert abs(fd) > 1e-3  # m/s per m: the margin depends on the width here
+    assert abs(slopes[2, 0] - fd) < 0.02 * abs(fd), (slopes, fd)
+    # 1e-9 m moves the slope by its own derivative, 2e-6 of it here; the defect above moved it 15 %
+    np.testing.assert_allclose(slopes[1:4, 0], slopes[2, 0], rtol=1e-4)

@@ -10,6 +10,7 @@ import afcjax
 from afcjax.physics import kinematics as kin
 from afcjax.sim.records import WalkResult, empty_records
 from afcjax.tune import floquet, objectives, optimize
+from afcjax.tune.sensitivity import Direction, central_differences, derivatives
 from afcjax.tune.problems import GAIT_AND_AFC
 from afcjax.tune.space import Knob, ParameterSpace
 
@@ -52,6 +53,28 @@ def test_missing_cycles_cost_one_each_and_pull_the_soft_minimum_to_zero():
     assert float(objectives.soft_min_speed(result, 0.01)) < 0.01
     assert float(objectives.cost_of_transport(result, afcjax.RobotParams())) == pytest.approx(
         10.0 / (afcjax.RobotParams().total_mass * 9.81), rel=1e-3)
+
+
+def test_sensitivities_by_autodiff_and_differences_agree_on_a_known_function(x64):
+    """f = k^2 c of each ground: d f / d log k = 2 f and d f / d log c = f; an additive direction d f / d k = 2 k c.
+    Several difference steps at once give (B, D, S), one step (B, D)."""
+    batch = afcjax.stack([afcjax.WalkParams(afcjax.RobotParams(), afcjax.flat_ground(k, c), afcjax.GaitParams())
+                          for k, c in ((3e4, 200.0), (48e4, 51200.0))])
+    f = lambda p: p.terrain.unit_stiffness[0] ** 2 * p.terrain.unit_damping[0]
+    directions = [Direction("terrain.unit_stiffness", log=True), Direction("terrain.unit_damping", log=True),
+                  Direction("terrain.unit_stiffness")]
+    values, slopes = map(np.asarray, derivatives(f, batch, directions))
+    k, c = (np.asarray(x)[:, 0] for x in (batch.terrain.unit_stiffness, batch.terrain.unit_damping))
+    np.testing.assert_allclose(values, k ** 2 * c, rtol=1e-12)
+    expected = np.stack([2 * values, values, 2 * k * c], axis=1)
+    np.testing.assert_allclose(slopes, expected, rtol=1e-12)
+    several = np.asarray(central_differences(f, batch, directions, (1e-4, 1e-6)))
+    assert several.shape == (2, 3, 2)
+    np.testing.assert_allclose(several[:, :, 0], expected, rtol=1e-6)
+    # 1e-6 added to k = 4.8e5 is represented only to its float64 spacing, 5.8e-11: a 6e-5 relative step error
+    np.testing.assert_allclose(several[:, :, 1], expected, rtol=2e-4)
+    one = np.asarray(central_differences(f, batch, directions, 1e-4))
+    np.testing.assert_allclose(one, several[:, :, 0], rtol=1e-12)
 
 
 def test_floquet_reduction_puts_the_stance_foot_at_the_origin_and_mirrors_the_legs():

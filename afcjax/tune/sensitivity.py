@@ -7,7 +7,9 @@ additive (leaf + delta). ``derivatives`` evaluates d outcome / d delta at
 delta = 0 in one forward-mode pass (``jax.jacfwd``); ``central_differences`` the
 same from [f(+h) - f(-h)] / 2h, so the two can be checked against each other
 with exactly the same perturbation. Both take one walk's ``outcome(params)``
-and a batched ``WalkParams`` and ``vmap`` over it.
+and a batched ``WalkParams``, ``vmap`` over it and compile the whole batch as
+one program (``jax.jit``): run eagerly, every ``lax.scan`` of the walk was
+compiled on its own at each call (notebook 3 spent minutes compiling).
 """
 from __future__ import annotations
 
@@ -16,6 +18,7 @@ from typing import Callable, Sequence
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from afcjax.tune.space import leaf_at, replace_at
 
@@ -51,13 +54,17 @@ def derivatives(outcome: Callable, params, directions: Sequence[Direction]):
         slopes, value = jax.jacfwd(moved, has_aux=True)(jnp.zeros(len(directions), jnp.result_type(float)))
         return value, slopes
 
-    return jax.vmap(one)(params)
+    return jax.jit(jax.vmap(one))(params)
 
 
-def central_differences(outcome: Callable, params, directions: Sequence[Direction], step: float):
-    """(B, D) central differences [f(+step) - f(-step)] / (2 step) along each direction."""
-    def one(p):
-        h = jnp.asarray(step, jnp.result_type(float))
+def central_differences(outcome: Callable, params, directions: Sequence[Direction], step):
+    """(B, D) central differences [f(+step) - f(-step)] / (2 step) along each direction; ``step`` a float,
+    or a sequence of S steps: (B, D, S), all of them in one compiled program (the step is traced)."""
+    steps = jnp.atleast_1d(jnp.asarray(step, jnp.result_type(float)))
+
+    def one(p, h):
         return jnp.stack([(outcome(d.apply(p, h)) - outcome(d.apply(p, -h))) / (2 * h) for d in directions])
 
-    return jax.vmap(one)(params)
+    over_steps = jax.vmap(one, in_axes=(None, 0), out_axes=-1)  # (D, S) for one walk
+    differences = jax.jit(jax.vmap(over_steps, in_axes=(0, None)))(params, steps)
+    return differences if np.ndim(step) else differences[..., 0]

@@ -68,7 +68,7 @@ with afcjax.float64():
 
     directions = [Direction("terrain.unit_stiffness", log=True), Direction("terrain.unit_damping", log=True)]
     values, ad = map(np.asarray, derivatives(steady_speed, batch, directions))
-    fd = np.stack([np.asarray(central_differences(steady_speed, batch, directions, h)) for h in STEPS], axis=2)
+    fd = np.asarray(central_differences(steady_speed, batch, directions, STEPS))  # (B, D, steps)
     walked = np.asarray(afcjax.simulate_batch(batch, run.policy, run.sim, max_cycles=CYCLES,
                                               max_time=run.max_time).status) == afcjax.status.COMPLETED
 tags = np.stack([verdict(ad[:, d], fd[:, d]) for d in range(len(directions))], axis=1)  # (B, 2)
@@ -134,7 +134,7 @@ def width_check(cases, run):
 
     widen = [Direction("terrain.pothole_end")]  # moves the far edge: the width grows by delta (m)
     values, slopes = map(np.asarray, derivatives(margin, cases, widen))
-    fd = np.stack([np.asarray(central_differences(margin, cases, widen, h))[:, 0] for h in STEPS], axis=1)
+    fd = np.asarray(central_differences(margin, cases, widen, STEPS))[:, 0]  # (B, steps)
     status = np.asarray(afcjax.simulate_batch(cases, run.policy, run.sim, max_cycles=run.max_cycles,
                                               max_time=run.max_time).status)
     return values, slopes[:, 0], fd, status
@@ -144,12 +144,14 @@ with afcjax.float64():
     fig5_run = afcjax.RunConfig(policy=PotholeStrategy(), sim=afcjax.SimConfig(contact_model="smooth"),
                                 max_cycles=FIG5_CYCLES, max_time=0.6 * FIG5_CYCLES + 2.0)
     fig5_case = next(p for label, p in reproduce.fig5_cases((GRID_WIDTH,)) if label["variant"] == "both")
-    grid_cases = afcjax.stack([fig5_case.replace(terrain=fig5_case.terrain.replace(
+    grid_cases = [fig5_case.replace(terrain=fig5_case.terrain.replace(
         unit_stiffness=np.full_like(np.asarray(fig5_case.terrain.unit_stiffness), k),
-        unit_damping=np.full_like(np.asarray(fig5_case.terrain.unit_damping), c))) for k, c in grounds])
-    g_values, g_slope, g_fd, g_status = width_check(grid_cases, fig5_run)
-    width_cases = afcjax.stack([p for label, p in reproduce.fig5_cases(WIDTHS) if label["variant"] == "both"])
-    w_values, w_slope, w_fd, w_status = width_check(width_cases, fig5_run)
+        unit_damping=np.full_like(np.asarray(fig5_case.terrain.unit_damping), c))) for k, c in grounds]
+    width_cases = [p for label, p in reproduce.fig5_cases(WIDTHS) if label["variant"] == "both"]
+    # one batch, so one compiled program for both: the grid's walks first, then the widths'
+    checked = width_check(afcjax.stack(grid_cases + width_cases), fig5_run)
+    g_values, g_slope, g_fd, g_status = (a[:len(grid_cases)] for a in checked)
+    w_values, w_slope, w_fd, w_status = (a[len(grid_cases):] for a in checked)
 g_verdict, w_verdict = verdict(g_slope, g_fd), verdict(w_slope, w_fd)
 completed = afcjax.status.COMPLETED
 for (k, c), v, a, f, s, tag in zip(grounds, g_values, g_slope, g_fd, g_status, g_verdict):

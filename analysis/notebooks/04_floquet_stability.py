@@ -42,8 +42,10 @@ from afcjax.physics import kinematics as kin
 from afcjax.tune import floquet
 
 K_GRID = pick((3e4, 48e4), (3e4, 6e4, 12e4, 24e4, 48e4))  # N/m, Table 3
-C_GRID = pick((200.0, 51200.0), (200.0, 800.0, 3200.0, 12800.0, 51200.0))  # N*s/m, Table 4
-WARM_CYCLES, NEWTON, STRIDES = pick(12, 30), pick(6, 12), pick(4, 40)
+C_GRID = pick((200.0,), (200.0, 800.0, 3200.0, 12800.0, 51200.0))  # N*s/m, Table 4
+# smoke: 2 grounds and 5 Newton iterations (each a stride walk with 11-13 forward tangents per ground) keep the
+# CI run to a few minutes and still converge on the fixed gait's grounds (full size: docs/tuning.md)
+WARM_CYCLES, NEWTON, STRIDES = pick(12, 30), pick(5, 12), pick(4, 40)
 PERTURBATION = 1e-6  # size of the perturbation of r* (the state's own units: m, rad, m/s, rad/s)
 CONVERGED = 1e-8  # Newton residual |P(r*) - r*| (inf-norm) below which r* counts as a fixed point
 LINEAR = (1e-9, 1e-4)  # |J^n delta| over which the perturbed walk is compared with the linearisation (mixed
