@@ -54,6 +54,13 @@ def verdict(slope, fd):
     return np.where(close(fd[:, 0]), "agrees", np.where(close(fd[:, 1]), "local", "differs"))
 
 
+def colour_limit(grid, tags):
+    """Symmetric colour range of a derivative map: its largest |value| over the cells whose derivative is not
+    'differs' (those are printed in their cells but would set the range alone and wash out the rest)."""
+    trusted = np.where(tags.reshape(grid.shape) != "differs", np.abs(grid), np.nan)
+    return np.nanmax(trusted) if np.isfinite(trusted).any() else np.nanmax(np.abs(grid))
+
+
 print(f"size {SIZE}: {len(K_GRID)} x {len(C_GRID)} grounds, {CYCLES} cycles")
 
 # %%
@@ -88,7 +95,7 @@ fig, axes = plt.subplots(1, 3, figsize=(16, 5.2))
 panels = [(values, "steady u_f (m/s)"), (ad[:, 0], "d u_f / d log k (m/s)"), (ad[:, 1], "d u_f / d log c (m/s)")]
 for ax, (data, title) in zip(axes, panels):
     grid = np.where(walked, data, np.nan).reshape(shape)  # a walk that fell has no steady speed
-    limit = np.nanmax(np.abs(grid)) if "d u_f" in title else None
+    limit = colour_limit(grid, cell) if "d u_f" in title else None
     image = ax.imshow(grid, origin="lower", cmap="RdBu_r" if limit else "viridis",
                       vmin=-limit if limit else None, vmax=limit)
     ax.set_xticks(range(len(C_GRID)), [f"{c:g}" for c in C_GRID])
@@ -104,7 +111,8 @@ for ax, (data, title) in zip(axes, panels):
 fig.suptitle(f"Fixed gait on Table 3 x 4: steady speed (mean u_f, cycles 3-{CYCLES}) and its sensitivities by "
              f"forward-mode autodiff (sharp contact, float64)\nno mark: central difference (step {STEPS[0]:g} in log) within "
              f"2 % in both directions ({np.sum((cell == 'agrees') & walked)} of {walked.sum()} cells); ~: within 2 % of the "
-             f"{STEPS[1]:g} difference only (not smooth on the {STEPS[0]:g} scale); *: differs from both")
+             f"{STEPS[1]:g} difference only (not smooth on the {STEPS[0]:g} scale);\n*: differs from both "
+             f"(colours span the cells without *)")
 fig.tight_layout()
 fig.savefig(FIGURES / "notebook3-ground-sensitivity.png", dpi=120)
 
@@ -167,7 +175,7 @@ for where, tags in (("grid", g_verdict), ("widths", w_verdict)):
 fig, axes = plt.subplots(1, 3, figsize=(17, 5.2))
 for ax, data, title in ((axes[0], g_values, "margin (m/s)"), (axes[1], g_slope, "d margin / d W by autodiff (m/s per m)")):
     grid = np.where(g_status == completed, data, np.nan).reshape(shape)
-    limit = np.nanmax(np.abs(grid)) if "d margin" in title else None
+    limit = colour_limit(grid, g_verdict) if "d margin" in title else None
     image = ax.imshow(grid, origin="lower", cmap="RdBu_r" if limit else "viridis", vmin=-limit if limit else None,
                       vmax=limit)
     for i in range(shape[0]):
@@ -196,6 +204,6 @@ axes[2].grid(alpha=0.3)
 fig.suptitle(f"Fig. 5 walk (pothole at span step {FIG5_STEP}, improved strategy, u_fd = {reproduce.POTHOLE_SPEED} m/s, "
              f"{FIG5_CYCLES} cycles, smooth contact, float64): margin = soft-min of u_f (T = 0.05 m/s) and its width "
              f"derivative\nno mark: autodiff within 2 % of the 1e-4 m difference; ~: within 2 % of the 1e-6 m difference only "
-             f"(a touchdown jumps within 1e-4 m); *: differs from both")
+             f"(a touchdown jumps within 1e-4 m); *: differs from both (colours span the cells without *)")
 fig.tight_layout()
 fig.savefig(FIGURES / "notebook3-fig5-width-sensitivity.png", dpi=120)
