@@ -28,5 +28,6 @@ def test_walks_are_the_saved_ones(saved, precision, name):
             np.testing.assert_array_equal(value, old[key], err_msg=key)
         else:
             np.testing.assert_array_equal(np.isnan(value), np.isnan(old[key]), err_msg=key)
-            scale = float(np.nanmax(np.abs(old[key]))) or 1.0
+            finite = np.abs(old[key])[np.isfinite(old[key])]
+            scale = float(finite.max()) if finite.size and finite.max() > 0 else 1.0  # all-NaN or zero leaf: absolute
             np.testing.assert_allclose(value, old[key], rtol=0, atol=tolerance * scale, equal_nan=True, err_msg=key)

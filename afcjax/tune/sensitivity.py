@@ -9,7 +9,9 @@ same from [f(+h) - f(-h)] / 2h, so the two can be checked against each other
 with exactly the same perturbation. Both take one walk's ``outcome(params)``
 and a batched ``WalkParams``, ``vmap`` over it and compile the whole batch as
 one program (``jax.jit``): run eagerly, every ``lax.scan`` of the walk was
-compiled on its own at each call (notebook 3 spent minutes compiling).
+compiled on its own at each call (notebook 3 spent minutes compiling). Each
+call compiles afresh (its ``outcome`` is a new function), so pass the whole
+batch to one call rather than calling once per walk.
 """
 from __future__ import annotations
 
