@@ -23,6 +23,8 @@ Without the diff only the array-carry rate is printed (the package's step). Undo
 from __future__ import annotations
 
 import argparse
+import pathlib
+import sys
 import time
 
 import afcjax
@@ -39,12 +41,8 @@ from afcjax.sim.batch import over_local_devices  # noqa: E402
 from afcjax.sim.initial import initial_state  # noqa: E402
 from afcjax.sim.walk import vector_trig  # noqa: E402
 
-
-def _params(batch: int):
-    base = afcjax.WalkParams(afcjax.RobotParams(), afcjax.flat_ground(48e4, 100.0), afcjax.GaitParams())
-    params = afcjax.broadcast(base, batch)
-    k = jnp.linspace(3e4, 6e5, batch)[:, None]
-    return base, params.replace(terrain=params.terrain.replace(unit_stiffness=k))
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
+from throughput import _params  # noqa: E402  (the physics benchmark's batch: the same walks)
 
 
 def _finish_unrolled(model, pre, tau):
