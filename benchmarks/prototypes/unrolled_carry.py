@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import pathlib
 import sys
-import time
 
 import afcjax
 
@@ -42,7 +41,7 @@ from afcjax.sim.initial import initial_state  # noqa: E402
 from afcjax.sim.walk import vector_trig  # noqa: E402
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
-from throughput import _params  # noqa: E402  (the physics benchmark's batch: the same walks)
+from throughput import _params, best_seconds  # noqa: E402  (the physics benchmark's batch and timer)
 
 
 def _finish_unrolled(model, pre, tau):
@@ -84,14 +83,7 @@ def rate(batch: int, n_steps: int, repeats: int, unrolled: bool) -> float:
         with trig.polynomial(vector_trig(p)):
             return jax.vmap(one)(p)
 
-    fn = jax.jit(over_local_devices(batch_fn))
-    jax.block_until_ready(fn(params))
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn(params))
-        best = min(best, time.perf_counter() - t0)
-    return batch * n_steps / best
+    return batch * n_steps / best_seconds(jax.jit(over_local_devices(batch_fn)), params, repeats=repeats)
 
 
 def main() -> None:
