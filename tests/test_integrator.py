@@ -122,3 +122,21 @@ def test_onsets_agree_without_damping(x64):
     ground = terrain.flat(48e4, 0.0)
     finals = [_final_state_onset(ground, onset, q0, qd0) for onset in ("crossing", "step_start")]
     np.testing.assert_array_equal(finals[0], finals[1])
+
+
+def test_a_nan_stiffness_under_a_pressed_foot_gives_a_nan_normal_force():
+    """A NaN ground parameter (one that bypassed validation) must reach the state, so the walk reports it as
+    NONFINITE; before, the frictionless pass's `P_n > 0` was False for NaN, the foot dropped out of the solve
+    and its normal force was a silent 0 (only the tangential row still carried the NaN)."""
+    from afcjax.sim.initial import initial_state
+
+    params = afcjax.WalkParams(ROBOT, afcjax.flat_ground(3e4, 200.0), afcjax.GaitParams(initial_speed=0.0))
+    q0, qd0 = initial_state(params, afcjax.FixedGait().init(params)[0])
+    q0 = q0.at[1].add(-0.001)  # both feet 1 mm into the ground
+    ground = params.terrain.replace(unit_stiffness=jnp.full_like(params.terrain.unit_stiffness, jnp.nan))
+    step = jax.jit(lambda g: integrator.step(integrator.Model(ROBOT, g, afcjax.SimConfig()),
+                                             integrator.State.of(q0, qd0), integrator.Control(jnp.zeros(3))))
+    assert np.all(np.isfinite(np.asarray(step(params.terrain).info.force)))  # the same state on real ground
+    nan = step(ground)
+    assert np.all(np.isnan(np.asarray(nan.info.force)[0::2]))
+    assert not np.any(np.isfinite(np.asarray(nan.qd)[:2]))

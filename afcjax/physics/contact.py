@@ -215,7 +215,10 @@ def contact_impulses(cfg: SimConfig, terrain: Terrain, W, w_free, ground: Ground
     G_stick = _interleave(dt * gate * c, dt * gate * terrain.tangential_damping)
     active = gate > 0
     if cfg.contact_passes >= 2:
-        active = active & (_normal_solve(W, w_free, a, G_normal) > 0)
+        # ~(P_n <= 0) rather than P_n > 0: the same for every number, but a NaN impulse (a NaN parameter)
+        # keeps its foot active, so the NaN reaches the state and the walk ends NONFINITE instead of the
+        # foot silently losing its ground (tests/test_integrator.py).
+        active = active & ~(_normal_solve(W, w_free, a, G_normal) <= 0)
         on = active.astype(d.dtype)
         a = a * _interleave(on, on)
         G_stick = G_stick * _interleave(on, on)
