@@ -14,8 +14,9 @@ which is what one walk costs a user: under ``vmap`` every ``lax.cond`` runs both
 loses ~2.7x at batch 1 to that (3.3e3 vs 8.9e3 steps/s on the 2-core CPU).
 - ``physics``: one ``afcjax.step`` per instance per step (closed-form mass matrix and bias forces,
   implicit 3-pass contact solve, joint PD torques holding a posture on compliant ground), no walking
-  logic; sine and cosine as ``walk_batch`` would trace them for the batch (``afcjax.sim.walk.vector_trig``:
-  the vectorising polynomials of ``afcjax.physics.trig`` from 128 walks per CPU device);
+  logic; laid out and with sine and cosine as ``walk_batch`` would trace them for the batch
+  (``afcjax.sim.walk.vector_batch``: from 128 float32 walks per CPU device the state carried as its
+  entries through ``afcjax.unroll.unrolled`` and the vectorising polynomials of ``afcjax.physics.trig``);
 - ``walk``: the full walking loop (gait controller, events, records, status): ``afcjax.simulate_batch``
   (``walk_batch`` over the local devices);
 - ``walk_vmap``: the same walks as ``jax.vmap(walk)`` on one device, if ``--vmap-walk`` (the loop before
@@ -47,9 +48,10 @@ if __name__ == "__main__":  # before the first JAX computation
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
+from afcjax import unroll  # noqa: E402
 from afcjax.physics import integrator, trig  # noqa: E402
 from afcjax.sim.initial import initial_state  # noqa: E402
-from afcjax.sim.walk import vector_trig, walk  # noqa: E402
+from afcjax.sim.walk import vector_batch, walk  # noqa: E402
 
 
 def best_seconds(fn, *args, repeats: int) -> float:
@@ -82,21 +84,26 @@ def physics_rate(batch, n_steps: int, repeats: int, dt: float = 1e-4) -> float:
     q0, _ = initial_state(base, afcjax.FixedGait().init(base)[0])
     joints = lambda x: jnp.stack([x[4] - x[2], x[3], x[5]])
 
-    def one(p):
-        def body(carry, _):
-            q, qd = carry
+    def one(p, unrolled: bool = False):
+        def step(q, qd):
             tau = -200.0 * (joints(q) - joints(q0)) - 10.0 * joints(qd)
             q1, qd1, _ = integrator.step(integrator.Model(p.robot, p.terrain, cfg), integrator.State.of(q, qd),
                                           integrator.Control(tau, jnp.zeros(2)))
-            return (q1, qd1), None
+            return q1, qd1
 
-        return jax.lax.scan(body, (q0, jnp.zeros(6).at[0].set(0.1)), None, length=n_steps)[0]
+        start = (q0, jnp.zeros(6).at[0].set(0.1))
+        if unrolled:  # the state carried as its entries, as walk_batch's loop carries it (afcjax.unroll)
+            step, start = unroll.unrolled(step), unroll.split_small(start)
+        final = jax.lax.scan(lambda carry, _: (step(*carry), None), start, None, length=n_steps)[0]
+        return unroll.join(final)
 
     if batch == SINGLE:
         return n_steps / best_seconds(jax.jit(one), base, repeats=repeats)
-    def batch_of_walks(p):  # the sine and cosine ``walk_batch`` would trace for this batch (afcjax.physics.trig)
-        with trig.polynomial(vector_trig(p)):
-            return jax.vmap(one)(p)
+
+    def batch_of_walks(p):  # the layout and the sine and cosine ``walk_batch`` would trace for this batch
+        vector = vector_batch(p)
+        with trig.polynomial(vector):
+            return jax.vmap(lambda pp: one(pp, vector))(p)
 
     return _size(batch) * n_steps / best_seconds(jax.jit(over_local_devices(batch_of_walks)), params,
                                                  repeats=repeats)

@@ -7,7 +7,7 @@ import pytest
 
 import afcjax
 from afcjax.physics import trig
-from afcjax.sim.walk import vector_trig
+from afcjax.sim.walk import vector_batch
 
 PAIRS = [(trig.sin, np.sin, jnp.sin), (trig.cos, np.cos, jnp.cos)]
 
@@ -59,8 +59,8 @@ def test_outside_the_context_float32_is_jnp_unchanged():
 
 def test_walk_batch_uses_the_polynomials_from_the_threshold_on():
     base = afcjax.WalkParams(afcjax.RobotParams(), afcjax.flat_ground(48e4, 100.0), afcjax.GaitParams())
-    assert not vector_trig(afcjax.broadcast(base, trig.POLYNOMIAL_MIN_BATCH - 1))
-    assert vector_trig(afcjax.broadcast(base, trig.POLYNOMIAL_MIN_BATCH)) == (jax.default_backend() == "cpu")
+    assert not vector_batch(afcjax.broadcast(base, trig.POLYNOMIAL_MIN_BATCH - 1))
+    assert vector_batch(afcjax.broadcast(base, trig.POLYNOMIAL_MIN_BATCH)) == (jax.default_backend() == "cpu")
 
 
 def test_derivatives_are_the_other_function_to_second_order_and_in_reverse_mode(polynomial):

@@ -29,6 +29,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from afcjax import unroll
 from afcjax.physics import kinematics as kin
 from afcjax.physics import trig
 from afcjax.sim import status as st
@@ -42,12 +43,21 @@ from afcjax.sim.types import RunConfig, WalkParams
 class Walks(NamedTuple):
     """How the loop maps its per-walk stages: over one walk (``batched=False``: each stage as written) or
     over a batch with a leading axis on every leaf (``batched=True``: each stage under ``jax.vmap``, and
-    the branches of the loop decided at the batch level, ``_advance``)."""
+    the branches of the loop decided at the batch level, ``_advance``). ``unrolled=True`` (a batch only):
+    inside a chunk the carry's small arrays are held as their entries and the stages of one iteration run
+    as ``afcjax.unroll.unrolled`` (structure of arrays: twelve (B,) arrays for q and qd instead of two (B, 6)
+    ones)."""
 
     batched: bool
+    unrolled: bool = False
 
     def map(self, fn):
+        """``fn`` (one walk) over the walks, outside the chunk loop."""
         return jax.vmap(fn) if self.batched else fn
+
+    def map_step(self, fn):
+        """``fn`` (one walk) over the walks inside the chunk loop, on the carry's layout there."""
+        return jax.vmap(unroll.unrolled(fn)) if self.unrolled else self.map(fn)
 
     def any(self, flags):
         return jnp.any(flags) if self.batched else flags
@@ -65,7 +75,7 @@ def _advance(params: WalkParams, run: RunConfig, c: WalkCarry, target, walks: Wa
     ``lax.cond`` for the whole batch, then a per-walk select, instead of ``jax.vmap`` of a cond, which
     would run both branches in every step.
     """
-    tau, new, touchdown = walks.map(lambda p, cc: step_and_detect(p, run, cc))(params, c)
+    tau, new, touchdown = walks.map_step(lambda p, cc: step_and_detect(p, run, cc))(params, c)
 
     def accepted(landing: bool):
         """The next carry of every walk if its step is an ordinary one (False) or a touchdown (True)."""
@@ -75,12 +85,12 @@ def _advance(params: WalkParams, run: RunConfig, c: WalkCarry, target, walks: Wa
             event = book_touchdown(p, run, cc, nn) if landing else no_touchdown(run, cc, nn)
             return next_carry(run, cc, nn, t, flag, event, status_of(p, run, cc, event, flag))
 
-        return walks.map(one)(params, c, new, tau)
+        return walks.map_step(one)(params, c, new, tau)
 
     running = (c.status == st.RUNNING) & (c.step < target)
     lands = running & touchdown & (c.n_unwritten < UNWRITTEN_SLOTS)
-    moved = walks.map(_hold)(running & ~touchdown, accepted(False), c)
-    landed = lambda m: walks.map(_hold)(lands, accepted(True), m)
+    moved = walks.map_step(_hold)(running & ~touchdown, accepted(False), c)
+    landed = lambda m: walks.map_step(_hold)(lands, accepted(True), m)
     return jax.lax.cond(walks.any(lands), landed, lambda m: m, moved)
 
 
@@ -133,7 +143,11 @@ def _simulate(params: WalkParams, run: RunConfig, start, walks: Walks) -> WalkRe
         def body(c, _):
             return advance(params, run, c, target, walks), None
 
+        if walks.unrolled:  # the stacks are here, outside the loop, never inside its body
+            carry = jax.vmap(unroll.split_small)(carry)
         c = jax.lax.scan(body, carry, None, length=chunk + 1)[0]
+        if walks.unrolled:
+            c = jax.vmap(unroll.join)(c)
         return walks.map(lambda cc: _flush(max_cycles, cc))(c)
 
     def frame(carry: WalkCarry, index):
@@ -156,9 +170,10 @@ def _simulate(params: WalkParams, run: RunConfig, start, walks: Walks) -> WalkRe
     return result._replace(trajectory=samples)
 
 
-def vector_trig(params: WalkParams) -> bool:
-    """Whether a batch traces sine and cosine as vectorising polynomials (``afcjax.physics.trig``): float32
-    batches of at least ``trig.POLYNOMIAL_MIN_BATCH`` walks (on this device) compiled for the CPU."""
+def vector_batch(params: WalkParams) -> bool:
+    """Whether a batch is traced for the CPU's vector units: sine and cosine as vectorising polynomials
+    (``afcjax.physics.trig``) and the loop on split arrays (``Walks.unrolled``, ``afcjax.unroll``). For
+    float32 batches of at least ``trig.POLYNOMIAL_MIN_BATCH`` walks (on this device) compiled for the CPU."""
     leaf = jax.tree.leaves(params)[0]
     return jax.default_backend() == "cpu" and leaf.dtype == jnp.float32 and leaf.shape[0] >= trig.POLYNOMIAL_MIN_BATCH
 
@@ -187,7 +202,9 @@ def walk_batch(params: WalkParams, run: RunConfig = RunConfig(), start=None) -> 
     bookkeeping (event location, record, policy update) runs only in the steps where some walk of the
     batch lands, instead of in every step as ``vmap`` of ``walk``'s cond would, and a chunk runs only
     while some walk is running. A float32 batch of at least ``trig.POLYNOMIAL_MIN_BATCH`` walks on the CPU
-    evaluates sine and cosine as vectorising polynomials (``afcjax.physics.trig``), so its walks differ from
-    the same walks alone by rounding. Benchmarks: benchmarks/RESULTS.md (sessions 11 and 13)."""
-    with trig.polynomial(vector_trig(params)):
-        return _simulate(params, run, start, Walks(batched=True))
+    (``vector_batch``) evaluates sine and cosine as vectorising polynomials (``afcjax.physics.trig``) and
+    runs its loop on split arrays (``afcjax.unroll``), so its walks differ from the same walks alone by
+    rounding. Benchmarks: benchmarks/RESULTS.md (sessions 11, 13 and 18)."""
+    vector = vector_batch(params)
+    with trig.polynomial(vector):
+        return _simulate(params, run, start, Walks(batched=True, unrolled=vector))
