@@ -133,3 +133,37 @@ def test_a_batch_walked_on_split_arrays_is_the_same_walks(x64):
         a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
         scale = np.max(np.abs(a[np.isfinite(a)]), initial=1.0)
         np.testing.assert_allclose(b, a, rtol=0, atol=1e-9 * scale, err_msg=jax.tree_util.keystr(path[0]))
+
+
+def _chunk_loop_carries(closed_jaxpr) -> list:
+    """The carry shapes of every ``scan`` in a jaxpr, nested ones included."""
+    found = []
+
+    def visit(jaxpr):
+        for eqn in jaxpr.eqns:
+            if eqn.primitive.name == "scan":
+                n = eqn.params["num_consts"]
+                found.append([tuple(v.aval.shape) for v in eqn.invars[n:n + eqn.params["num_carry"]]])
+            for sub in jax.extend.core.jaxprs_in_params(eqn.params):
+                visit(sub)
+
+    visit(closed_jaxpr.jaxpr)
+    return found
+
+
+def test_walk_batch_splits_its_loop_from_the_threshold_on():
+    """From ``trig.POLYNOMIAL_MIN_BATCH`` float32 walks on the CPU, the chunk loop carries q as (B,) arrays,
+    not one (B, 6) array (traced only)."""
+    from afcjax.physics import trig
+    from afcjax.sim.walk import walk_batch
+
+    if jax.default_backend() != "cpu":
+        pytest.skip("the split layout is for CPU batches only")
+    base = afcjax.WalkParams(afcjax.RobotParams(), afcjax.flat_ground(48e4, 100.0), afcjax.GaitParams())
+    run = afcjax.RunConfig(max_cycles=2, max_time=0.05)
+    for n, split in ((trig.POLYNOMIAL_MIN_BATCH - 1, False), (trig.POLYNOMIAL_MIN_BATCH, True)):
+        carries = _chunk_loop_carries(jax.make_jaxpr(functools.partial(walk_batch, run=run))(afcjax.broadcast(base, n)))
+        walk_loops = [shapes for shapes in carries if len(shapes) > 12]  # the chunks' and the steps' scans
+        assert len(walk_loops) == 2, carries
+        steps_split = [(n, 6) not in shapes and shapes.count((n,)) >= 12 for shapes in walk_loops]
+        assert steps_split == [False, split], (n, walk_loops)  # the chunk scan's carry is never split
