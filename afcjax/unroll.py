@@ -40,7 +40,8 @@ times over: in the physics step, the six velocity updates each recomputed the co
 floating-point value that the jaxpr uses more than once is divided by a traced one (``1 + 0 * x``, with x
 one of the split inputs made finite). The division is exact, so values and derivatives do not change, and
 XLA does not duplicate a division into its consumers: the value is computed once. This made the unrolled
-physics step 2.8x faster at 512 walks per CPU device (benchmarks/RESULTS.md, session 18).
+physics step about 3x faster at 512 walks per CPU device (3.0-3.5e6 -> 1.01e7 steps/s; benchmarks/RESULTS.md,
+session 18).
 
 The results equal ``fn``'s up to the order of the sums in ``dot_general`` and the reductions. Used by
 ``afcjax.sim.walk.walk_batch`` for large CPU batches (``walk.vector_batch``).
