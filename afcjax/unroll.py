@@ -186,7 +186,13 @@ def _result(value, shape):
 
 
 def _bind(prim, params, ins) -> list:
-    out = prim.bind(*ins, **params)
+    """``prim`` on ``ins``, evaluated at trace time if every input is known (so constants stay known, e.g.
+    scatter indices and the products of known entries)."""
+    if all(_concrete(x) for x in ins):
+        with jax.ensure_compile_time_eval():
+            out = prim.bind(*ins, **params)
+    else:
+        out = prim.bind(*ins, **params)
     return list(out) if prim.multiple_results else [out]
 
 
@@ -243,9 +249,6 @@ class _Interpreter:
         if any(not isinstance(x, _Split) and 0 in np.shape(x) for x in ins):  # an empty operand: nothing to split
             return _bind(prim, params, [_as_plain(x) for x in ins])
         if not any(isinstance(x, _Split) for x in ins):
-            if all(_concrete(x) for x in ins):  # constants stay known (e.g. scatter indices)
-                with jax.ensure_compile_time_eval():
-                    return _bind(prim, params, ins)
             return _bind(prim, params, ins)
         if name in _ELEMENTWISE:
             return _elementwise(prim, params, ins)
@@ -261,23 +264,12 @@ class _Interpreter:
         return _bind(prim, params, [_as_plain(x) for x in ins])
 
 
-def _scalar(prim, params, args):
-    """``prim`` on scalars, evaluated at trace time if every argument is known."""
-    if all(_concrete(a) for a in args):
-        with jax.ensure_compile_time_eval():
-            out = prim.bind(*args, **params)
-        return out if prim.multiple_results else np.asarray(out)
-    return prim.bind(*args, **params)
-
-
 def _elementwise(prim, params, ins) -> list:
     split = [_as_split(x).a for x in ins]
     shape = np.broadcast_shapes(*[a.shape for a in split])  # lax broadcasts dimensions of size 1
     cols = [np.broadcast_to(a, shape).reshape(-1) for a in split]
-    results = [_scalar(prim, params, [c[i] for c in cols]) for i in range(int(np.prod(shape)))]
-    if prim.multiple_results:
-        return [_Split(_objects([r[k] for r in results], shape)) for k in range(len(results[0]))]
-    return [_Split(_objects(results, shape))]
+    return [_Split(_objects([_bind(prim, params, [c[i] for c in cols])[0] for i in range(int(np.prod(shape)))],
+                            shape))]
 
 
 def _fold(op, terms):
@@ -318,6 +310,5 @@ def _move(prim, params, ins, data, out_shape) -> _Split:
         positions[i] = np.arange(start, start + a.size, dtype=np.int32).reshape(a.shape)
         pieces.append(a.reshape(-1))
         start += a.size
-    with jax.ensure_compile_time_eval():
-        where = np.asarray(_bind(prim, params, positions)[0])
+    where = np.asarray(_bind(prim, params, positions)[0])  # positions are known: evaluated at trace time
     return _Split(np.concatenate(pieces)[where.reshape(-1)].reshape(out_shape))

@@ -13,9 +13,13 @@ from afcjax.physics import integrator
 from afcjax.sim.initial import initial_state
 
 
+def _on_split(fn):
+    """``unrolled(fn)`` on split arguments, its results joined back (for one instance)."""
+    return lambda *a: unroll.join(unroll.unrolled(fn)(*unroll.split_small(a)))
+
+
 def _split_vmap(fn, *args):
-    """``vmap(unrolled(fn))`` on split arguments, joined back."""
-    return jax.jit(jax.vmap(lambda *a: unroll.join(unroll.unrolled(fn)(*unroll.split_small(a)))))(*args)
+    return jax.jit(jax.vmap(_on_split(fn)))(*args)
 
 
 def _rules(x, m, k):
@@ -100,7 +104,7 @@ def test_derivatives_through_split_arrays_are_the_step_s(x64):
     step, args = _random_steps(8, smooth=True, seed=1)
     q, qd, tau, terrain = args
     loss = lambda fn: lambda q, qd, tau, terrain: jnp.sum(fn(q, qd, tau, terrain)[1] ** 2)
-    split = lambda q, qd, tau, terrain: unroll.join(unroll.unrolled(step)(*unroll.split_small((q, qd, tau, terrain))))
+    split = _on_split(step)
     ref = jax.jit(jax.vmap(jax.grad(loss(step), argnums=(0, 1, 2))))(*args)
     got = jax.jit(jax.vmap(jax.grad(loss(split), argnums=(0, 1, 2))))(*args)
     for a, b in zip(ref, got):
