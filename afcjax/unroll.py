@@ -30,7 +30,12 @@ values are either ordinary arrays ("plain") or NumPy object arrays of scalars ("
 - calls (``jit``, ``custom_jvp_call``, ``custom_vjp_call``) are evaluated through their bodies. A
   ``jax.custom_jvp`` rule inside ``fn`` is therefore not used: derivatives of the result are those of the
   rule's primal implementation (for ``afcjax.physics.trig``'s sine and cosine, the same to rounding);
-- anything else (loops, indexing by a value computed at run time) gets its split inputs stacked back into
+- data movement indexed by values known only at run time (a leg's row of a 2x2 matrix, a ground unit) is
+  a selection among the entries each result entry can be (``move_by_cases``), when the data has at most
+  ``MAX_ELEMENTS`` entries;
+- an operation on an empty array (a ground without potholes) that has an empty result is not computed, and
+  a reduction of one is its identity, known at trace time;
+- anything else (loops, indexing at run time into more entries) gets its split inputs stacked back into
   arrays and is bound as it is ("fallback", counted in ``fallback_counts`` at trace time).
 
 **One value, one computation.** XLA:CPU fuses an element-wise producer into each of its consumers and,
@@ -44,7 +49,9 @@ physics step about 3x faster at 512 walks per CPU device (3.0-3.5e6 -> 1.01e7 st
 session 18).
 
 The results equal ``fn``'s up to the order of the sums in ``dot_general`` and the reductions. Used by
-``afcjax.sim.walk.walk_batch`` for large CPU batches (``walk.vector_batch``).
+``afcjax.sim.walk.walk_batch`` for large CPU batches (``walk.vector_batch``) and by ``afcjax.fused`` for
+the body of a GPU kernel (without the divisions: ``unrolled(fn, computed_once=False)``), where a value with
+only its entries as (block,) vectors is what Triton can hold.
 """
 from __future__ import annotations
 
@@ -55,6 +62,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.extend import core as jcore
+
+from afcjax._split import (Split, as_plain, as_split, bind, concrete, dot_general, elementwise, move, move_by_cases,
+                           objects, reduce)
 
 MAX_ELEMENTS = 16  # arrays of 2..MAX_ELEMENTS entries are split: state vectors, 4x4 contact matrices, ...
 
@@ -119,10 +129,12 @@ def join(tree):
     return jax.tree.map(lambda x: x.array() if _is_unrolled(x) else x, tree, is_leaf=_is_unrolled)
 
 
-def unrolled(fn: Callable) -> Callable:
+def unrolled(fn: Callable, computed_once: bool = True) -> Callable:
     """``fn`` evaluated on split arrays (module docstring). The returned function takes and returns PyTrees
     that may hold ``Unrolled`` leaves; its results of 2..``MAX_ELEMENTS`` entries are ``Unrolled``, the others
-    arrays. For one instance: apply ``jax.vmap`` outside."""
+    arrays. For one instance: apply ``jax.vmap`` outside. ``computed_once=False`` leaves out the divisions
+    that keep XLA from recomputing shared values (module docstring), for a compiler that computes every value
+    once anyway: the body of one GPU kernel (``afcjax.fused``)."""
 
     def wrapped(*args):
         leaves, treedef = jax.tree.flatten(args, is_leaf=_is_unrolled)
@@ -130,79 +142,29 @@ def unrolled(fn: Callable) -> Callable:
                  else jax.ShapeDtypeStruct(jnp.shape(x), jnp.result_type(x)) for x in leaves]
         closed, out_shapes = jax.make_jaxpr(lambda *xs: fn(*jax.tree.unflatten(treedef, xs)),
                                             return_shape=True)(*avals)
-        values = [_Split(_objects(x.entries, x.shape)) if _is_unrolled(x) else x for x in leaves]
-        outs = _Interpreter(values).eval(closed.jaxpr, closed.consts, values)
+        values = [Split(objects(x.entries, x.shape)) if _is_unrolled(x) else x for x in leaves]
+        outs = _Interpreter(values, computed_once).eval(closed.jaxpr, closed.consts, values)
         out_leaves, out_def = jax.tree.flatten(out_shapes)
         return jax.tree.unflatten(out_def, [_result(v, s.shape) for v, s in zip(outs, out_leaves)])
 
     return wrapped
 
 
-class _Split:
-    """An interpreter value held as a NumPy object array of scalars."""
-
-    __slots__ = ("a",)
-
-    def __init__(self, a: np.ndarray):
-        self.a = a
-
-
-def _objects(items, shape) -> np.ndarray:
-    """A NumPy object array of ``shape`` holding ``items`` (row-major) as they are."""
-    out = np.empty(len(items), dtype=object)
-    for i, item in enumerate(items):
-        out[i] = item
-    return out.reshape(shape)
-
-
-def _concrete(value) -> bool:
-    """Known at trace time (a NumPy or Python value, or a JAX array that is not a tracer)."""
-    return isinstance(value, (np.ndarray, np.generic, int, float, bool)) or (
-        isinstance(value, jax.Array) and not isinstance(value, jax.core.Tracer))
-
-
-def _as_split(value) -> _Split:
-    if isinstance(value, _Split):
-        return value
-    x = np.asarray(value) if _concrete(value) else value
-    if np.ndim(x) == 0:
-        return _Split(_objects([x], ()))
-    flat = x.reshape(-1)
-    return _Split(_objects([flat[i] for i in range(flat.shape[0])], np.shape(x)))
-
-
-def _as_plain(value):
-    if not isinstance(value, _Split):
-        return value
-    a = value.a
-    return a.item() if a.ndim == 0 else jnp.stack(list(a.reshape(-1))).reshape(a.shape)
-
-
 def _result(value, shape):
     """An interpreter value as ``unrolled``'s result: ``Unrolled`` for 2..MAX_ELEMENTS entries, else an array."""
     if 1 < int(np.prod(shape)) <= MAX_ELEMENTS:
-        return Unrolled(shape, tuple(_as_split(value).a.reshape(-1)))
-    return jnp.asarray(_as_plain(value)).reshape(shape)
-
-
-def _bind(prim, params, ins) -> list:
-    """``prim`` on ``ins``, evaluated at trace time if every input is known (so constants stay known, e.g.
-    scatter indices and the products of known entries)."""
-    if all(_concrete(x) for x in ins):
-        with jax.ensure_compile_time_eval():
-            out = prim.bind(*ins, **params)
-    else:
-        out = prim.bind(*ins, **params)
-    return list(out) if prim.multiple_results else [out]
+        return Unrolled(shape, tuple(as_split(value).a.reshape(-1)))
+    return jnp.asarray(as_plain(value)).reshape(shape)
 
 
 class _Interpreter:
     """Evaluates a jaxpr on plain and split values (module docstring); holds the traced one by which
     shared values are divided."""
 
-    def __init__(self, inputs):
-        first = next((e for v in inputs if isinstance(v, _Split) for e in v.a.reshape(-1)
-                      if not _concrete(e) and jnp.issubdtype(e.dtype, jnp.floating)), None)
+    def __init__(self, inputs, computed_once: bool = True):
+        traced = (e for v in inputs if isinstance(v, Split) for e in v.a.reshape(-1)
+                  if not concrete(e) and jnp.issubdtype(e.dtype, jnp.floating))
+        first = next(traced, None) if computed_once else None
         self.one = None if first is None else jnp.where(jnp.isfinite(first), first, 0) * 0 + 1
         self.ones: dict = {}  # dtype -> the one in that dtype
         self.kept: dict = {}  # id of a scalar computed once -> the scalar (kept alive, so ids stay unique)
@@ -220,25 +182,25 @@ class _Interpreter:
         for eqn in jaxpr.eqns:
             outs = self.apply(eqn, [read(v) for v in eqn.invars])
             for v, x in zip(eqn.outvars, outs):
-                if isinstance(x, _Split) and x.a.size == 0:  # nothing to split: an empty array
+                if isinstance(x, Split) and x.a.size == 0:  # nothing to split: an empty array
                     x = jnp.zeros(v.aval.shape, v.aval.dtype)
-                elif isinstance(x, _Split) and uses[v] > 1 and eqn.primitive.name not in _DATA_OPERANDS:
+                elif isinstance(x, Split) and uses[v] > 1 and eqn.primitive.name not in _DATA_OPERANDS:
                     x = self.computed_once(x)
                 env[v] = x
         return [read(v) for v in jaxpr.outvars]
 
-    def computed_once(self, x: _Split) -> _Split:
+    def computed_once(self, x: Split) -> Split:
         """``x`` with each of its floating-point scalars divided by the traced one (module docstring)."""
         if self.one is None:
             return x
         out = []
         for e in x.a.reshape(-1):
-            if not _concrete(e) and jnp.issubdtype(e.dtype, jnp.floating) and id(e) not in self.kept:
+            if not concrete(e) and jnp.issubdtype(e.dtype, jnp.floating) and id(e) not in self.kept:
                 one = self.ones.setdefault(e.dtype, self.one.astype(e.dtype))
                 e = e / one
                 self.kept[id(e)] = e
             out.append(e)
-        return _Split(_objects(out, x.a.shape))
+        return Split(objects(out, x.a.shape))
 
     def apply(self, eqn, ins) -> list:
         prim, params, name = eqn.primitive, eqn.params, eqn.primitive.name
@@ -246,69 +208,27 @@ class _Interpreter:
             sub = params[_CALLS[name]]
             jaxpr, consts = (sub.jaxpr, sub.consts) if hasattr(sub, "consts") else (sub, ())
             return self.eval(jaxpr, consts, ins)
-        if any(not isinstance(x, _Split) and 0 in np.shape(x) for x in ins):  # an empty operand: nothing to split
-            return _bind(prim, params, [_as_plain(x) for x in ins])
-        if not any(isinstance(x, _Split) for x in ins):
-            return _bind(prim, params, ins)
+        if any(not isinstance(x, Split) and 0 in np.shape(x) for x in ins):  # an empty operand: nothing to split
+            if all(0 in v.aval.shape for v in eqn.outvars):  # nor to compute (e.g. a comparison with no potholes)
+                return [jnp.zeros(v.aval.shape, v.aval.dtype) for v in eqn.outvars]
+            if name in _REDUCTIONS:  # of nothing: the identity, known at trace time
+                return bind(prim, params, [np.zeros(np.shape(ins[0]), jnp.result_type(ins[0]))])
+            return bind(prim, params, [as_plain(x) for x in ins])
+        if not any(isinstance(x, Split) for x in ins):
+            return bind(prim, params, ins)
         if name in _ELEMENTWISE:
-            return _elementwise(prim, params, ins)
+            return elementwise(prim, params, ins)
         if name in _REDUCTIONS:
-            return [_reduce(_REDUCTIONS[name], _as_split(ins[0]).a, params["axes"])]
+            return [reduce(_REDUCTIONS[name], as_split(ins[0]).a, params["axes"])]
         if name == "dot_general":
-            return [_dot_general(_as_split(ins[0]).a, _as_split(ins[1]).a, params["dimension_numbers"])]
+            return [dot_general(as_split(ins[0]).a, as_split(ins[1]).a, params["dimension_numbers"])]
         if name in _DATA_OPERANDS:
             data = _DATA_OPERANDS[name] or tuple(range(len(ins)))
-            if all(_concrete(x) for i, x in enumerate(ins) if i not in data):
-                return [_move(prim, params, ins, data, eqn.outvars[0].aval.shape)]
-        fallback_counts[name] += 1
-        return _bind(prim, params, [_as_plain(x) for x in ins])
-
-
-def _elementwise(prim, params, ins) -> list:
-    split = [_as_split(x).a for x in ins]
-    shape = np.broadcast_shapes(*[a.shape for a in split])  # lax broadcasts dimensions of size 1
-    cols = [np.broadcast_to(a, shape).reshape(-1) for a in split]
-    return [_Split(_objects([_bind(prim, params, [c[i] for c in cols])[0] for i in range(int(np.prod(shape)))],
-                            shape))]
-
-
-def _fold(op, terms):
-    total = terms[0]
-    for t in terms[1:]:
-        total = op(total, t)
-    return total
-
-
-def _reduce(op, a: np.ndarray, axes) -> _Split:
-    keep = [d for d in range(a.ndim) if d not in axes]
-    moved = np.transpose(a, keep + sorted(axes))
-    out_shape = moved.shape[:len(keep)]
-    moved = moved.reshape(out_shape + (-1,))
-    return _Split(_objects([_fold(op, list(moved[i])) for i in np.ndindex(*out_shape)], out_shape))
-
-
-def _dot_general(lhs: np.ndarray, rhs: np.ndarray, dimension_numbers) -> _Split:
-    (lc, rc), (lb, rb) = dimension_numbers
-    lf = [d for d in range(lhs.ndim) if d not in lc and d not in lb]
-    rf = [d for d in range(rhs.ndim) if d not in rc and d not in rb]
-    nb, k = len(lb), int(np.prod([lhs.shape[d] for d in lc], dtype=int))
-    l = np.transpose(lhs, list(lb) + lf + list(lc))
-    r = np.transpose(rhs, list(rb) + rf + list(rc))
-    batch, lfs, rfs = l.shape[:nb], l.shape[nb:nb + len(lf)], r.shape[nb:nb + len(rf)]
-    l = l.reshape(batch + (int(np.prod(lfs, dtype=int)), k))
-    r = r.reshape(batch + (int(np.prod(rfs, dtype=int)), k))
-    out = [_fold(jax.lax.add, [l[b + (m, j)] * r[b + (n, j)] for j in range(k)])
-           for b in np.ndindex(*batch) for m in range(l.shape[-2]) for n in range(r.shape[-2])]
-    return _Split(_objects(out, batch + lfs + rfs))
-
-
-def _move(prim, params, ins, data, out_shape) -> _Split:
-    """Data movement on split values: ``prim`` applied to integer positions tells where each scalar goes."""
-    pieces, positions, start = [], list(ins), 0
-    for i in data:
-        a = _as_split(ins[i]).a
-        positions[i] = np.arange(start, start + a.size, dtype=np.int32).reshape(a.shape)
-        pieces.append(a.reshape(-1))
-        start += a.size
-    where = np.asarray(_bind(prim, params, positions)[0])  # positions are known: evaluated at trace time
-    return _Split(np.concatenate(pieces)[where.reshape(-1)].reshape(out_shape))
+            if all(concrete(x) for i, x in enumerate(ins) if i not in data):
+                return [move(prim, params, ins, data, eqn.outvars[0].aval.shape)]
+            moved = move_by_cases(prim, params, ins, data, eqn.outvars[0].aval.shape, MAX_ELEMENTS)
+            if moved is not None:
+                return [moved]
+        if any(isinstance(x, Split) and x.a.ndim for x in ins):  # a scalar is passed as it is: no stack
+            fallback_counts[name] += 1
+        return bind(prim, params, [as_plain(x) for x in ins])

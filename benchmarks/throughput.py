@@ -49,6 +49,7 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
 from afcjax import unroll  # noqa: E402
+from afcjax.fused import fused_scan  # noqa: E402
 from afcjax.physics import integrator, trig  # noqa: E402
 from afcjax.sim.initial import initial_state  # noqa: E402
 from afcjax.sim.walk import vector_batch, walk  # noqa: E402
@@ -78,20 +79,29 @@ def _size(batch) -> int:
     return 1 if batch == SINGLE else int(batch)
 
 
-def physics_rate(batch, n_steps: int, repeats: int, dt: float = 1e-4) -> float:
-    base, params = _params(_size(batch))
+def _posture_hold(base, dt: float):
+    """The physics rows' step of one instance, ``step(p, (q, qd)) -> (q, qd)`` (joint PD torques holding the
+    standing posture, one ``integrator.step``), and its start (standing, 0.1 m/s forward)."""
     cfg = afcjax.SimConfig(dt=dt)
     q0, _ = initial_state(base, afcjax.FixedGait().init(base)[0])
     joints = lambda x: jnp.stack([x[4] - x[2], x[3], x[5]])
 
-    def one(p, unrolled: bool = False):
-        def step(q, qd):
-            tau = -200.0 * (joints(q) - joints(q0)) - 10.0 * joints(qd)
-            q1, qd1, _ = integrator.step(integrator.Model(p.robot, p.terrain, cfg), integrator.State.of(q, qd),
-                                          integrator.Control(tau, jnp.zeros(2)))
-            return q1, qd1
+    def step(p, state):
+        q, qd = state
+        tau = -200.0 * (joints(q) - joints(q0)) - 10.0 * joints(qd)
+        q1, qd1, _ = integrator.step(integrator.Model(p.robot, p.terrain, cfg), integrator.State.of(q, qd),
+                                      integrator.Control(tau, jnp.zeros(2)))
+        return q1, qd1
 
-        start = (q0, jnp.zeros(6).at[0].set(0.1))
+    return step, (q0, jnp.zeros(6).at[0].set(0.1))
+
+
+def physics_rate(batch, n_steps: int, repeats: int, dt: float = 1e-4) -> float:
+    base, params = _params(_size(batch))
+    hold, start0 = _posture_hold(base, dt)
+
+    def one(p, unrolled: bool = False):
+        step, start = (lambda q, qd: hold(p, (q, qd))), start0
         if unrolled:  # the state carried as its entries, as walk_batch's loop carries it (afcjax.unroll)
             step, start = unroll.unrolled(step), unroll.split_small(start)
         final = jax.lax.scan(lambda carry, _: (step(*carry), None), start, None, length=n_steps)[0]
@@ -107,6 +117,18 @@ def physics_rate(batch, n_steps: int, repeats: int, dt: float = 1e-4) -> float:
 
     return _size(batch) * n_steps / best_seconds(jax.jit(over_local_devices(batch_of_walks)), params,
                                                  repeats=repeats)
+
+
+def fused_physics_rate(batch, n_steps: int, repeats: int, dt: float = 1e-4) -> float | None:
+    """The physics row's steps as one Pallas kernel per block of instances, all ``n_steps`` in the kernel
+    (``afcjax.fused.fused_scan``); a GPU only (elsewhere the kernel is interpreted: None)."""
+    if jax.default_backend() != "gpu" or batch == SINGLE:
+        return None
+    base, params = _params(_size(batch))
+    hold, start = _posture_hold(base, dt)
+    start = jax.tree.map(lambda x: jnp.broadcast_to(x, (_size(batch),) + x.shape), start)
+    fn = jax.jit(lambda p, s: fused_scan(hold, p, s, n_steps))
+    return _size(batch) * n_steps / best_seconds(fn, (params.robot, params.terrain), start, repeats=repeats)
 
 
 def walk_rate(batch, n_steps: int, repeats: int, dt: float = 1e-4) -> float:
@@ -146,6 +168,7 @@ def main() -> None:
     ap.add_argument("--mujoco", action="store_true", help="also time plain MuJoCo (C) with mujoco.rollout")
     ap.add_argument("--threads", type=int, default=os.cpu_count(), help="mujoco.rollout threads (default: cores)")
     ap.add_argument("--skip-walk", action="store_true")
+    ap.add_argument("--fused", action="store_true", help="also time the physics as one Pallas kernel (GPU only)")
     ap.add_argument("--vmap-walk", action="store_true", help="also time jax.vmap(walk) on one device (the old loop)")
     ap.add_argument("--cpu-devices", type=int, default=None, help="XLA CPU devices (default: every core)")
     ap.add_argument("--json", help="append results to this JSON-lines file")
@@ -160,19 +183,20 @@ def main() -> None:
         "devices": len(jax.local_devices()),
     }
     print(f"# {info}")
-    print(f"{'batch':>7} {'physics steps/s':>16} {'walk steps/s':>14} {'walk_vmap':>10} {'mjx steps/s':>13} "
+    print(f"{'batch':>7} {'physics steps/s':>16} {'fused':>10} {'walk steps/s':>14} {'walk_vmap':>10} {'mjx steps/s':>13} "
           f"{'mujoco steps/s':>15} {'physics/mjx':>12} {'physics/mujoco':>15} {'walk/mujoco':>12}")
     rows = []
     fmt = lambda v: f"{v:.3g}" if v else "-"
     ratio = lambda a, b: f"{a / b:.3g}" if a and b else "-"
     for b in args.batches:
         row = {"batch": b, "physics": physics_rate(b, args.steps, args.repeats)}
+        row["physics_fused"] = fused_physics_rate(b, args.steps, args.repeats) if args.fused else None
         row["walk"] = None if args.skip_walk else walk_rate(b, args.steps, args.repeats)
         row["walk_vmap"] = walk_vmap_rate(b, args.steps, args.repeats) if args.vmap_walk and b != SINGLE else None
         row["mjx"] = mjx_rate(b, args.steps, args.repeats) if args.mjx else None
         row["mujoco"] = mujoco_rate(b, args.steps, args.repeats, args.threads) if args.mujoco else None
         row["mujoco_threads"] = (1 if b == SINGLE else args.threads) if args.mujoco else None
-        print(f"{str(b):>7} {fmt(row['physics']):>16} {fmt(row['walk']):>14} {fmt(row['walk_vmap']):>10} {fmt(row['mjx']):>13} "
+        print(f"{str(b):>7} {fmt(row['physics']):>16} {fmt(row['physics_fused']):>10} {fmt(row['walk']):>14} {fmt(row['walk_vmap']):>10} {fmt(row['mjx']):>13} "
               f"{fmt(row['mujoco']):>15} {ratio(row['physics'], row['mjx']):>12} "
               f"{ratio(row['physics'], row['mujoco']):>15} {ratio(row['walk'], row['mujoco']):>12}", flush=True)
         rows.append(row)

@@ -8,7 +8,7 @@ import pytest
 PACKAGE = pathlib.Path(__file__).resolve().parent.parent / "afcjax"
 # Lowest first. A module may import its own layer and those before it.
 LAYERS = (
-    ("afcjax._struct", "afcjax.validation", "afcjax.unroll"),
+    ("afcjax._struct", "afcjax.validation", "afcjax._split", "afcjax.unroll", "afcjax.fused"),
     ("afcjax.physics",),
     ("afcjax.control",),
     ("afcjax.sim",),

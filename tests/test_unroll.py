@@ -24,7 +24,8 @@ def _split_vmap(fn, *args):
 
 def _rules(x, m, k):
     """One of each kind of operation the interpreter handles: element-wise with size-1 broadcasting,
-    reductions, products, data movement with known indices, calls and a custom derivative."""
+    reductions, products, data movement with known indices and with run-time ones, calls and a custom
+    derivative."""
     col, row = x[:2, None], m[:1, :]
     return dict(
         broadcast=jnp.where(col > row, col * row, jnp.sin(col) - row),
@@ -34,7 +35,9 @@ def _rules(x, m, k):
                x[jnp.array([3, 0, 3])], x.at[1].set(2.0 * x[2]), jnp.pad(x[:3], (1, 2)),
                jax.lax.dynamic_slice(x, (2,), (3,)), jnp.flip(m, 1), jnp.broadcast_to(x[:3], (2, 3))),
         calls=(jax.jit(lambda a: jnp.clip(a, -0.5, 0.5) ** 2)(x), afcjax.physics.trig.cos(x)),
-        traced_index=x[k],  # indexed by a value known only at run time: the fallback
+        traced_index=(x[k], x.at[k].set(3.0), jnp.take(x, jnp.stack([k, 5 - k]), mode="clip"), m[k % 2],
+                      jax.lax.dynamic_slice(m, (k % 2, k), (1, 2))),  # known only at run time: by cases
+        too_large=jnp.concatenate([x, x, x])[k],  # by a run-time index into 18 entries: the fallback
     )
 
 
@@ -42,7 +45,7 @@ def test_every_rule_gives_the_function_s_values(x64):
     key = jax.random.split(jax.random.PRNGKey(0), 2)
     x = jax.random.normal(key[0], (5, 6))
     m = jax.random.normal(key[1], (5, 2, 3))
-    k = jnp.arange(5) % 6
+    k = jnp.array([0, 3, 5, -1, 7])  # in range, wrapped (-1) and out of range (clamped, dropped)
     before = dict(unroll.fallback_counts)
     got = _split_vmap(_rules, x, m, k)
     ref = jax.vmap(_rules)(x, m, k)

@@ -1,0 +1,49 @@
+"""The fused physics kernel (``afcjax.fused``) compiled for the device, against the reference step.
+
+    python benchmarks/prototypes/fused_on_gpu.py [--n 1000] [--steps 1 10 100]
+
+tests/test_fused.py checks the kernel interpreted on the CPU and its lowering to Triton; this compiles and
+runs it (Triton on a GPU) on ``tests/test_unroll.py``'s 1,000 random physics states, both contact models,
+float32 and float64, and prints the largest difference from ``jax.vmap`` of the step in a ``fori_loop``
+relative to each quantity's scale, after each number of steps (benchmarks/RESULTS.md, session 19).
+"""
+import argparse
+import os
+import sys
+import types
+
+import jax
+import numpy as np
+
+try:  # the tests' helpers import pytest; the GPU image may not have it
+    __import__("pytest")
+except ImportError:
+    _identity = lambda *a, **k: (lambda f: f)
+    sys.modules["pytest"] = types.SimpleNamespace(mark=types.SimpleNamespace(parametrize=_identity))
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "..", "tests"))
+from test_fused import _loop, _physics  # noqa: E402
+
+from afcjax.fused import fused_scan  # noqa: E402
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--n", type=int, default=1000)
+    ap.add_argument("--steps", type=int, nargs="+", default=[1, 10, 100])
+    args = ap.parse_args()
+    print(f"# {jax.devices()[0]} jax {jax.__version__}", flush=True)
+    for x64 in (False, True):
+        jax.config.update("jax_enable_x64", x64)
+        for smooth in (False, True):
+            step, params, carry = _physics(args.n, smooth)
+            for n_steps in args.steps:
+                got = jax.jit(lambda p, c: fused_scan(step, p, c, n_steps))(params, carry)
+                ref = _loop(step, n_steps)(params, carry)
+                errs = [float(np.max(np.abs(np.asarray(b) - np.asarray(a))) / np.max(np.abs(np.asarray(a))))
+                        for a, b in zip(ref, got)]
+                print(f"float{64 if x64 else 32} {'smooth' if smooth else 'sharp'} steps={n_steps}: "
+                      f"max |fused - ref| / scale: q {errs[0]:.2e}, qd {errs[1]:.2e}", flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,72 @@
+"""``afcjax.fused.fused_scan``: many steps in one Pallas kernel give the steps' values (interpreted on the
+CPU: the physics on 1,000 random states, a generic step with tiles, integers and padding), the physics
+kernel lowers to Triton for a GPU, and a step the kernel cannot hold is rejected with its operations named."""
+import re
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from afcjax.fused import fused_scan
+from test_unroll import _random_steps
+
+
+def _loop(step, n_steps):
+    """The reference: ``n_steps`` of ``step`` per instance, as a ``fori_loop`` under ``vmap``."""
+    return jax.jit(jax.vmap(lambda p, c: jax.lax.fori_loop(0, n_steps, lambda _, cc: step(p, cc), c)))
+
+
+def _physics(n: int, smooth: bool):
+    """The physics step on ``_random_steps``' states as ``step(params, carry)``: ground and torques fixed,
+    (q, qd) stepped."""
+    step, (q, qd, tau, terrain) = _random_steps(n, smooth)
+    return (lambda p, c: step(c[0], c[1], p[1], p[0])[:2]), (terrain, tau), (q, qd)
+
+
+@pytest.mark.parametrize("smooth", [False, True], ids=["sharp", "smooth"])
+def test_the_physics_fused_is_the_physics_stepped_on_1000_random_states(x64, smooth):
+    step, params, carry = _physics(1000, smooth)  # 1000: padded to 8 blocks of 128
+    got = jax.jit(lambda p, c: fused_scan(step, p, c, 4))(params, carry)
+    ref = _loop(step, 4)(params, carry)
+    for name, a, b in zip(("q", "qd"), ref, got):
+        scale = np.max(np.abs(np.asarray(a)))
+        np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-11, atol=1e-12 * scale, err_msg=name)
+
+
+def test_tiles_integers_and_padding_come_back_in_place(x64):
+    """A step with a per-instance table of 32 entries (a tile, not split), an integer counter and a state
+    of 1 and of 3 entries, on a batch of 5 (padded to one block of 8)."""
+    def step(p, c):
+        x, v, n = c
+        return x + p["gain"] * jnp.sum(p["table"] * v[0]), v[::-1] * 0.5 + x, n + 1
+
+    key = jax.random.split(jax.random.PRNGKey(3), 3)
+    params = {"gain": jax.random.normal(key[0], (5,)), "table": jax.random.normal(key[1], (5, 32))}
+    carry = (jax.random.normal(key[2], (5, 1)), jnp.ones((5, 3)), jnp.zeros(5, jnp.int32))
+    got = fused_scan(step, params, carry, 7, block=8)
+    ref = _loop(step, 7)(params, carry)
+    for a, b in zip(ref, got):
+        assert b.shape == a.shape and b.dtype == a.dtype
+        np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-13)
+    assert np.asarray(got[2]).tolist() == [7] * 5
+
+
+def test_the_physics_kernel_lowers_to_triton_for_a_gpu():
+    """Cross-platform lowering on the CPU (no GPU needed): every operation of the step has a Triton lowering
+    rule, and the kernel is one Triton call. (Compiling its Triton IR to GPU code happens on a GPU only.)"""
+    step, params, carry = _physics(256, smooth=False)
+    lowered = jax.jit(lambda p, c: fused_scan(step, p, c, 10, interpret=False)).trace(params, carry).lower(
+        lowering_platforms=("cuda",))
+    calls = re.findall(r"custom_call @([\w$.]+)", lowered.as_text())
+    assert calls == ["__gpu$xla.gpu.triton"], calls
+
+
+def test_a_step_the_kernel_cannot_hold_is_rejected_with_its_operations_named():
+    def step(p, c):  # indexing into 20 split entries at run time needs them stacked
+        return c + jnp.concatenate([c, c, c, c, c])[p]
+
+    with pytest.raises(ValueError, match="dynamic_slice"):
+        fused_scan(step, jnp.zeros(4, jnp.int32), jnp.ones((4, 4)), 2, block=4)
+    with pytest.raises(ValueError, match="block: expected a power of two, got 96"):
+        fused_scan(lambda p, c: c, jnp.zeros(4), jnp.ones(4), 2, block=96)
