@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Session 19 on the GPU machine (device tool, repository root, no network, jax with CUDA in the image):
-# (1) the fused physics kernel (afcjax.fused, Pallas/Triton) on 1,000 random states against the reference
-# step (tests/test_fused.py with interpret off: does the Triton kernel compile and agree on a GPU?), then
+# (1) the fused kernels (afcjax.fused, Pallas/Triton): the physics on 1,000 random states against the reference
+# step, and Fig. 5's walks with RunConfig.fused_kernels against without (do the Triton kernels compile and agree
+# on a GPU?), then
 # (2) benchmarks/throughput.py at large batches with the fused row beside the physics and the walk, then
 # (3) the same with walk_batch's split-array layout forced on, and (4) the clip reproducer (session 18).
 # OUT/s19.log has every step between `## HH:MM:SS ...` and `## exit RC after S s`; OUT/tp-*.json the rows.
@@ -14,7 +15,7 @@ export PYTHONPATH=$PWD${PYTHONPATH:+:$PYTHONPATH} PYTHONUNBUFFERED=1
 step() { local limit=$1; shift; echo "## $(date -u +%H:%M:%S) timeout $limit: $*" | tee -a "$log"; local t0=$SECONDS
   timeout "$limit" "$@" 2>&1 | tail -30 | tee -a "$log"; echo "## exit ${PIPESTATUS[0]} after $((SECONDS - t0)) s" | tee -a "$log"; }
 step 60 bash -c 'nvidia-smi -L; python -V; python -c "import jax, jaxlib; print(jax.__version__, jaxlib.__version__, jax.devices())"'
-step 150 python benchmarks/prototypes/fused_on_gpu.py
+step 240 python benchmarks/prototypes/fused_on_gpu.py
 step "$T" python benchmarks/throughput.py --batches $batches --steps "$steps" --repeats 2 --fused --json "$out/tp-fused.json"
 step "$T" python benchmarks/prototypes/forced_vector_batch.py --batches $batches --steps "$steps" --repeats 2 \
   --json "$out/tp-unrolled.json"

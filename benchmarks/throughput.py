@@ -1,6 +1,6 @@
 """Integration steps per second: afcjax's step and walking loop, and MuJoCo MJX, same batch and dt.
 
-    python benchmarks/throughput.py --batches single 1 64 1024 16384 [--mjx] [--mujoco] [--vmap-walk]
+    python benchmarks/throughput.py --batches single 1 64 1024 16384 [--mjx] [--mujoco] [--vmap-walk] [--fused]
                                     [--cpu-devices N] [--steps 2000] [--json OUT.json]
 
 On the CPU the batch is split over ``--cpu-devices`` XLA devices (default: every core,
@@ -19,6 +19,10 @@ loses ~2.7x at batch 1 to that (3.3e3 vs 8.9e3 steps/s on the 2-core CPU).
   entries through ``afcjax.unroll.unrolled`` and the vectorising polynomials of ``afcjax.physics.trig``);
 - ``walk``: the full walking loop (gait controller, events, records, status): ``afcjax.simulate_batch``
   (``walk_batch`` over the local devices);
+- ``physics_fused`` and ``walk_fused`` (the two ``fused`` columns), if ``--fused`` on a GPU: the same steps
+  with the state in registers over many steps of one Pallas kernel (``afcjax.fused``): the physics as one
+  kernel of ``--steps`` steps, the walk with ``RunConfig.fused_kernels`` (the ordinary steps in kernels,
+  touchdowns in XLA);
 - ``walk_vmap``: the same walks as ``jax.vmap(walk)`` on one device, if ``--vmap-walk`` (the loop before
   session 11: its touchdown bookkeeping runs in every step under ``vmap``);
 - ``mjx``: ``mujoco.mjx.step`` on the equivalent MJCF biped (``afcjax.mjx.bench``), if ``--mjx``;
@@ -131,10 +135,17 @@ def fused_physics_rate(batch, n_steps: int, repeats: int, dt: float = 1e-4) -> f
     return _size(batch) * n_steps / best_seconds(fn, (params.robot, params.terrain), start, repeats=repeats)
 
 
-def walk_rate(batch, n_steps: int, repeats: int, dt: float = 1e-4) -> float:
+def walk_rate(batch, n_steps: int, repeats: int, dt: float = 1e-4, fused: bool = False) -> float | None:
+    """The walk row; with ``fused``, the ordinary steps in GPU kernels (``RunConfig.fused_kernels``; a GPU
+    only, else None)."""
+    if fused and (jax.default_backend() != "gpu" or batch == SINGLE):
+        return None
     base, params = _params(_size(batch))
-    run = afcjax.simulate if batch == SINGLE else afcjax.simulate_batch
-    fn = lambda p: run(p, cfg=afcjax.SimConfig(dt=dt), max_cycles=1000, max_time=n_steps * dt, validate=False)
+    options = dict(cfg=afcjax.SimConfig(dt=dt), max_cycles=1000, max_time=n_steps * dt, validate=False)
+    if batch == SINGLE:
+        fn = lambda p: afcjax.simulate(p, **options)
+    else:
+        fn = lambda p: afcjax.simulate_batch(p, fused_kernels=fused, **options)
     return _size(batch) * n_steps / best_seconds(fn, base if batch == SINGLE else params, repeats=repeats)
 
 
@@ -168,7 +179,8 @@ def main() -> None:
     ap.add_argument("--mujoco", action="store_true", help="also time plain MuJoCo (C) with mujoco.rollout")
     ap.add_argument("--threads", type=int, default=os.cpu_count(), help="mujoco.rollout threads (default: cores)")
     ap.add_argument("--skip-walk", action="store_true")
-    ap.add_argument("--fused", action="store_true", help="also time the physics as one Pallas kernel (GPU only)")
+    ap.add_argument("--fused", action="store_true",
+                    help="also time the physics and the walk with their steps in Pallas kernels (GPU only)")
     ap.add_argument("--vmap-walk", action="store_true", help="also time jax.vmap(walk) on one device (the old loop)")
     ap.add_argument("--cpu-devices", type=int, default=None, help="XLA CPU devices (default: every core)")
     ap.add_argument("--json", help="append results to this JSON-lines file")
@@ -183,7 +195,8 @@ def main() -> None:
         "devices": len(jax.local_devices()),
     }
     print(f"# {info}")
-    print(f"{'batch':>7} {'physics steps/s':>16} {'fused':>10} {'walk steps/s':>14} {'walk_vmap':>10} {'mjx steps/s':>13} "
+    print(f"{'batch':>7} {'physics steps/s':>16} {'fused':>10} {'walk steps/s':>14} {'fused':>10} {'walk_vmap':>10} "
+          f"{'mjx steps/s':>13} "
           f"{'mujoco steps/s':>15} {'physics/mjx':>12} {'physics/mujoco':>15} {'walk/mujoco':>12}")
     rows = []
     fmt = lambda v: f"{v:.3g}" if v else "-"
@@ -192,11 +205,13 @@ def main() -> None:
         row = {"batch": b, "physics": physics_rate(b, args.steps, args.repeats)}
         row["physics_fused"] = fused_physics_rate(b, args.steps, args.repeats) if args.fused else None
         row["walk"] = None if args.skip_walk else walk_rate(b, args.steps, args.repeats)
+        row["walk_fused"] = walk_rate(b, args.steps, args.repeats, fused=True) if args.fused else None
         row["walk_vmap"] = walk_vmap_rate(b, args.steps, args.repeats) if args.vmap_walk and b != SINGLE else None
         row["mjx"] = mjx_rate(b, args.steps, args.repeats) if args.mjx else None
         row["mujoco"] = mujoco_rate(b, args.steps, args.repeats, args.threads) if args.mujoco else None
         row["mujoco_threads"] = (1 if b == SINGLE else args.threads) if args.mujoco else None
-        print(f"{str(b):>7} {fmt(row['physics']):>16} {fmt(row['physics_fused']):>10} {fmt(row['walk']):>14} {fmt(row['walk_vmap']):>10} {fmt(row['mjx']):>13} "
+        print(f"{str(b):>7} {fmt(row['physics']):>16} {fmt(row['physics_fused']):>10} {fmt(row['walk']):>14} "
+              f"{fmt(row['walk_fused']):>10} {fmt(row['walk_vmap']):>10} {fmt(row['mjx']):>13} "
               f"{fmt(row['mujoco']):>15} {ratio(row['physics'], row['mjx']):>12} "
               f"{ratio(row['physics'], row['mujoco']):>15} {ratio(row['walk'], row['mujoco']):>12}", flush=True)
         rows.append(row)

@@ -70,3 +70,35 @@ def test_a_step_the_kernel_cannot_hold_is_rejected_with_its_operations_named():
         fused_scan(step, jnp.zeros(4, jnp.int32), jnp.ones((4, 4)), 2, block=4)
     with pytest.raises(ValueError, match="block: expected a power of two, got 96"):
         fused_scan(lambda p, c: c, jnp.zeros(4), jnp.ones(4), 2, block=96)
+
+
+def test_walks_with_fused_kernels_are_the_walks(x64):
+    """Two of Fig. 5's paper-preset walks (one stalls in cycle 7 before the pothole, one completes 7 cycles)
+    and one on NaN ground, with ``RunConfig.fused_kernels`` (interpreted) against the scan: statuses and
+    cycles identical, the rest to rounding. (All of Fig. 5's paper batch, 14 cycles, agreed the same way:
+    benchmarks/RESULTS.md session 19; on a GPU: benchmarks/prototypes/fused_on_gpu.py.)"""
+    import functools
+
+    import afcjax
+    from afcjax.control.strategy import PotholeStrategy
+    from afcjax.paper import reproduce
+    from afcjax.sim import status as st
+    from afcjax.sim import walk as walk_module
+
+    cases = [p for _, p in reproduce.fig5_cases((0.21, 0.27), preset="paper")]
+    nan = cases[0].replace(terrain=cases[0].terrain.replace(
+        unit_stiffness=jnp.full_like(cases[0].terrain.unit_stiffness, jnp.nan)))
+    params = afcjax.stack([cases[1], cases[2], nan])
+    run = afcjax.RunConfig(PotholeStrategy(), max_cycles=7, max_time=6.0)
+    simulate = lambda fused: jax.jit(functools.partial(
+        walk_module._simulate, run=run, start=None, walks=walk_module.Walks(True, fused=fused)))(params)
+    ref, got = simulate(False), simulate(True)
+    assert np.asarray(ref.status).tolist() == [st.STALL, st.COMPLETED, st.NONFINITE], ref.status
+    np.testing.assert_array_equal(got.status, ref.status)
+    np.testing.assert_array_equal(got.cycles, ref.cycles)
+    # the kernel and XLA order some sums differently (rounding, ~1e-16), and contact amplifies it over the
+    # cycles (measured up to 9e-11 of a leaf's scale over 14 cycles); the bound is test_unroll's, 1e-9
+    for path, a, b in zip(jax.tree_util.tree_leaves_with_path(ref), jax.tree.leaves(ref), jax.tree.leaves(got)):
+        a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+        scale = np.max(np.abs(a[np.isfinite(a)]), initial=1.0)
+        np.testing.assert_allclose(b, a, rtol=0, atol=1e-9 * scale, err_msg=jax.tree_util.keystr(path[0]))

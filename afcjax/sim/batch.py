@@ -141,16 +141,18 @@ def simulate_batch(
     validate: bool = True,
     throw: bool = False,
     progress: Callable[[int, int], None] | None = None,
+    fused_kernels: bool = False,
 ) -> WalkResult:
     """Run a batch of walks in one jitted call (``walk_batch``, over every local device).
 
     Every leaf of ``params`` carries a leading batch axis (``stack`` /
     ``broadcast``). A NaN or a fall in one walk is that walk's status; the
     others are unaffected. ``throw``: raise ``WalkFailure`` naming the walks that did not complete;
-    ``progress``: as in ``simulate``, called once per chunk of steps for the whole batch.
+    ``progress``: as in ``simulate``, called once per chunk of steps for the whole batch;
+    ``fused_kernels``: the ordinary steps in GPU kernels (``RunConfig``).
     """
     batch_size(params)
-    run = RunConfig(policy, cfg, max_cycles, max_time, trajectory_every, progress is not None)
+    run = RunConfig(policy, cfg, max_cycles, max_time, trajectory_every, progress is not None, fused_kernels)
     return _run(_walk_many, params, run, validate, throw, progress)
 
 

@@ -50,7 +50,9 @@ class RunConfig:
     trajectory_every: sample (t, q, qd) every n steps (0 = no trajectory); report_progress: call the
     progress listeners (``afcjax.sim.reporting``) after every chunk of steps (a host callback; off
     by default, so the default program has none: any callback made the walk about 25 % slower on
-    XLA:CPU, and reporting 20 times per walk instead of every chunk did not change that, session 12).
+    XLA:CPU, and reporting 20 times per walk instead of every chunk did not change that, session 12);
+    fused_kernels: a batch's ordinary steps run in GPU kernels (``afcjax.fused``, ``walk_batch`` only;
+    forward only: a kernel has no derivative; off the GPU the kernels are interpreted, for tests, slowly).
     """
 
     policy: Policy = FixedGait()
@@ -59,6 +61,7 @@ class RunConfig:
     max_time: float = 20.0
     trajectory_every: int = 0
     report_progress: bool = False
+    fused_kernels: bool = False
 
     def __post_init__(self):
         if not _is_count(self.max_cycles) or not 1 <= self.max_cycles <= MAX_CYCLES_LIMIT:
@@ -67,6 +70,8 @@ class RunConfig:
             raise ParameterError("trajectory_every must be an integer >= 0 (0 = no trajectory); "
                                  f"got {self.trajectory_every!r}")
         check_range("max_time", self.max_time, 0.0, MAX_TIME_LIMIT, unit="s", lo_open=True)
+        if not isinstance(self.fused_kernels, bool):
+            raise ParameterError(f"fused_kernels must be True or False; got {self.fused_kernels!r}")
         object.__setattr__(self, "max_cycles", int(self.max_cycles))
         object.__setattr__(self, "trajectory_every", int(self.trajectory_every))
         object.__setattr__(self, "max_time", float(self.max_time))

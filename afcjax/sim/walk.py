@@ -23,6 +23,7 @@ One scan iteration is ``_advance``; the static run settings are one ``RunConfig`
 """
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -30,6 +31,7 @@ import jax
 import jax.numpy as jnp
 
 from afcjax import unroll
+from afcjax.fused import fused_scan
 from afcjax.physics import kinematics as kin
 from afcjax.physics import trig
 from afcjax.sim import status as st
@@ -38,6 +40,7 @@ from afcjax.sim.reporting import report
 from afcjax.sim.stages import (WalkCarry, book_touchdown, carry_time, init_carry, next_carry, no_touchdown, status_of,
                                step_and_detect)
 from afcjax.sim.types import RunConfig, WalkParams
+from afcjax.validation import ParameterError
 
 
 class Walks(NamedTuple):
@@ -46,10 +49,11 @@ class Walks(NamedTuple):
     the branches of the loop decided at the batch level, ``_advance``). ``unrolled=True`` (a batch only):
     inside a chunk the carry's small arrays are held as their entries and the stages of one iteration run
     as ``afcjax.unroll.unrolled`` (structure of arrays: twelve (B,) arrays for q and qd instead of two (B, 6)
-    ones)."""
+    ones). ``fused=True`` (a batch only): each chunk's ordinary steps run in GPU kernels (``_fused_chunk``)."""
 
     batched: bool
     unrolled: bool = False
+    fused: bool = False
 
     def map(self, fn):
         """``fn`` (one walk) over the walks, outside the chunk loop."""
@@ -63,9 +67,16 @@ class Walks(NamedTuple):
         return jnp.any(flags) if self.batched else flags
 
 
-def _advance(params: WalkParams, run: RunConfig, c: WalkCarry, target, walks: Walks) -> WalkCarry:
-    """One scan iteration: one controller evaluation and one physics step for each walk that is running and
-    below ``target`` full steps (the others keep their carry).
+def _accepted(params: WalkParams, run: RunConfig, c: WalkCarry, new, tau, landing: bool) -> WalkCarry:
+    """The next carry of one walk if its step is an ordinary one (``landing`` False) or a touchdown (True)."""
+    flag = jnp.asarray(landing)
+    event = book_touchdown(params, run, c, new) if landing else no_touchdown(run, c, new)
+    return next_carry(run, c, new, tau, flag, event, status_of(params, run, c, event, flag))
+
+
+def _advance(params: WalkParams, run: RunConfig, c: WalkCarry, target, walks: Walks, active=True) -> WalkCarry:
+    """One scan iteration: one controller evaluation and one physics step for each walk that is running,
+    below ``target`` full steps and ``active`` (the others keep their carry).
 
     The step is first accepted as an ordinary one (``no_touchdown``), which changes only the motion fields
     of the carry. A walk whose swing foot lands in it advances only to the event inside the step instead,
@@ -76,22 +87,53 @@ def _advance(params: WalkParams, run: RunConfig, c: WalkCarry, target, walks: Wa
     would run both branches in every step.
     """
     tau, new, touchdown = walks.map_step(lambda p, cc: step_and_detect(p, run, cc))(params, c)
-
-    def accepted(landing: bool):
-        """The next carry of every walk if its step is an ordinary one (False) or a touchdown (True)."""
-        flag = jnp.asarray(landing)
-
-        def one(p, cc, nn, t):
-            event = book_touchdown(p, run, cc, nn) if landing else no_touchdown(run, cc, nn)
-            return next_carry(run, cc, nn, t, flag, event, status_of(p, run, cc, event, flag))
-
-        return walks.map_step(one)(params, c, new, tau)
-
-    running = (c.status == st.RUNNING) & (c.step < target)
+    accepted = lambda landing: walks.map_step(lambda p, cc, nn, t: _accepted(p, run, cc, nn, t, landing))(
+        params, c, new, tau)
+    running = active & (c.status == st.RUNNING) & (c.step < target)
     lands = running & touchdown & (c.n_unwritten < UNWRITTEN_SLOTS)
     moved = walks.map_step(_hold)(running & ~touchdown, accepted(False), c)
     landed = lambda m: walks.map_step(_hold)(lands, accepted(True), m)
     return jax.lax.cond(walks.any(lands), landed, lambda m: m, moved)
+
+
+def _ordinary(run: RunConfig, budget: int, fixed, state):
+    """One iteration of one walk inside a fused kernel (``_fused_chunk``): ``((carry, used), stop)``, an
+    ordinary step, or a stop where the walk needs what the kernel leaves to XLA (a touchdown: the event and
+    its bookkeeping) or is done with this chunk (not running, at ``target``, or out of the chunk's
+    ``budget`` of iterations; ``used`` counts them)."""
+    params, target = fixed
+    c, used = state
+    tau, new, touchdown = step_and_detect(params, run, c)
+    moved = _accepted(params, run, c, new, tau, landing=False)
+    moved = moved._replace(records=c.records, unwritten=c.unwritten, unwritten_rows=c.unwritten_rows,
+                           n_unwritten=c.n_unwritten)  # an ordinary step writes no record: kept out of the kernel
+    going = (c.status == st.RUNNING) & (c.step < target) & (used < budget)
+    return (moved, used + 1), ~going | touchdown
+
+
+def _fused_chunk(params: WalkParams, run: RunConfig, c: WalkCarry, target, budget: int) -> WalkCarry:
+    """A chunk's ``budget`` iterations of a batch with the ordinary steps in GPU kernels (``afcjax.fused``).
+
+    Each walk takes ordinary steps in a kernel until it needs a touchdown, reaches ``target`` or stops
+    running; then the walks that stopped at a touchdown take their iteration in XLA (``_advance``: the
+    event, its record and the policy update, or an ordinary step if XLA's rounding finds no touchdown),
+    and the kernel continues. A chunk has at most ``UNWRITTEN_SLOTS`` landings (the slots), so
+    ``UNWRITTEN_SLOTS + 1`` kernel rounds give every walk the iterations it would take in ``_advance``'s
+    loop; a touchdown found after its last round waits for the next chunk, as one with full slots does.
+    """
+    fixed = (params, jnp.broadcast_to(target, c.step.shape))
+
+    def book(state):
+        c, used, pending = state
+        return _advance(params, run, c, target, Walks(batched=True), active=pending), used + pending.astype(used.dtype)
+
+    def kernel_round(state, last):
+        (c, used), stopped = fused_scan(functools.partial(_ordinary, run, budget), fixed, state, budget, stops=True)
+        pending = stopped & ~last & (c.status == st.RUNNING) & (c.step < target) & (used < budget)
+        return jax.lax.cond(jnp.any(pending), book, lambda s: s[:2], (c, used, pending)), None
+
+    last = jnp.arange(UNWRITTEN_SLOTS + 1) == UNWRITTEN_SLOTS  # one loop: the kernel is compiled once
+    return jax.lax.scan(kernel_round, (c, jnp.zeros_like(c.step)), last)[0][0]
 
 
 def _hold(active, new: WalkCarry, old: WalkCarry) -> WalkCarry:
@@ -143,11 +185,14 @@ def _simulate(params: WalkParams, run: RunConfig, start, walks: Walks) -> WalkRe
         def body(c, _):
             return advance(params, run, c, target, walks), None
 
-        if walks.unrolled:  # the stacks are here, outside the loop, never inside its body
-            carry = jax.vmap(unroll.split_small)(carry)
-        c = jax.lax.scan(body, carry, None, length=chunk + 1)[0]
-        if walks.unrolled:
-            c = jax.vmap(unroll.join)(c)
+        if walks.fused:
+            c = _fused_chunk(params, run, carry, target, chunk + 1)
+        else:
+            if walks.unrolled:  # the stacks are here, outside the loop, never inside its body
+                carry = jax.vmap(unroll.split_small)(carry)
+            c = jax.lax.scan(body, carry, None, length=chunk + 1)[0]
+            if walks.unrolled:
+                c = jax.vmap(unroll.join)(c)
         return walks.map(lambda cc: _flush(max_cycles, cc))(c)
 
     def frame(carry: WalkCarry, index):
@@ -193,6 +238,8 @@ def walk(params: WalkParams, run: RunConfig = RunConfig(), start=None) -> WalkRe
     slots (``UNWRITTEN_SLOTS``) are full holds its next touchdown and the
     remaining steps for the next chunk (records are written per chunk).
     """
+    if run.fused_kernels:
+        raise ParameterError("fused_kernels: the fused kernels run batches (walk_batch, simulate_batch), not one walk")
     return _simulate(params, run, start, Walks(batched=False))
 
 
@@ -204,7 +251,9 @@ def walk_batch(params: WalkParams, run: RunConfig = RunConfig(), start=None) -> 
     while some walk is running. A float32 batch of at least ``trig.POLYNOMIAL_MIN_BATCH`` walks on the CPU
     (``vector_batch``) evaluates sine and cosine as vectorising polynomials (``afcjax.physics.trig``) and
     runs its loop on split arrays (``afcjax.unroll``), so its walks differ from the same walks alone by
-    rounding. Benchmarks: benchmarks/RESULTS.md (sessions 11, 13 and 18)."""
+    rounding. With ``run.fused_kernels`` each chunk's ordinary steps run in GPU kernels (``_fused_chunk``),
+    the same walks to rounding. Benchmarks: benchmarks/RESULTS.md (sessions 11, 13 and 18)."""
     vector = vector_batch(params)
     with trig.polynomial(vector):
-        return _simulate(params, run, start, Walks(batched=True, unrolled=vector))
+        walks = Walks(batched=True, unrolled=vector and not run.fused_kernels, fused=run.fused_kernels)
+        return _simulate(params, run, start, walks)

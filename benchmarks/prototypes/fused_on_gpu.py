@@ -1,11 +1,15 @@
-"""The fused physics kernel (``afcjax.fused``) compiled for the device, against the reference step.
+"""The fused kernels (``afcjax.fused``) compiled for the device, against the reference step and walks.
 
     python benchmarks/prototypes/fused_on_gpu.py [--n 1000] [--steps 1 10 100]
 
-tests/test_fused.py checks the kernel interpreted on the CPU and its lowering to Triton; this compiles and
-runs it (Triton on a GPU) on ``tests/test_unroll.py``'s 1,000 random physics states, both contact models,
-float32 and float64, and prints the largest difference from ``jax.vmap`` of the step in a ``fori_loop``
-relative to each quantity's scale, after each number of steps (benchmarks/RESULTS.md, session 19).
+tests/test_fused.py checks the kernels interpreted on the CPU and their lowering to Triton; this compiles
+and runs them (Triton on a GPU):
+- the physics step on ``tests/test_unroll.py``'s 1,000 random states, both contact models, float32 and
+  float64: the largest difference from ``jax.vmap`` of the step in a ``fori_loop`` relative to each
+  quantity's scale, after each number of steps;
+- Fig. 5's batch (paper and improved presets, every variant and width, 14 cycles) walked with
+  ``RunConfig.fused_kernels`` and without, float32 and float64: statuses and cycles that differ, and the
+  largest difference of the final state (benchmarks/RESULTS.md, session 19).
 """
 import argparse
 import os
@@ -43,6 +47,27 @@ def main() -> None:
                         for a, b in zip(ref, got)]
                 print(f"float{64 if x64 else 32} {'smooth' if smooth else 'sharp'} steps={n_steps}: "
                       f"max |fused - ref| / scale: q {errs[0]:.2e}, qd {errs[1]:.2e}", flush=True)
+    fig5_walks()
+
+
+def fig5_walks() -> None:
+    import afcjax
+    from afcjax.control.strategy import PotholeStrategy
+    from afcjax.paper import reproduce
+
+    for x64 in (False, True):
+        jax.config.update("jax_enable_x64", x64)
+        params = afcjax.stack([p for preset in ("paper", "improved") for _, p in reproduce.fig5_cases(preset=preset)])
+        runs = {}
+        for fused in (False, True):
+            runs[fused] = afcjax.simulate_batch(params, PotholeStrategy(), max_cycles=14, max_time=10.0,
+                                                fused_kernels=fused)
+        ref, got = runs[False], runs[True]
+        status, cycles = np.asarray(ref.status), np.asarray(ref.cycles)
+        differ = np.flatnonzero((status != np.asarray(got.status)) | (cycles != np.asarray(got.cycles)))
+        dq = np.nanmax(np.abs(np.asarray(got.q) - np.asarray(ref.q)))
+        print(f"float{64 if x64 else 32} Fig. 5, {status.size} walks: statuses {np.bincount(status).tolist()}, "
+              f"walks whose status or cycles differ: {differ.tolist()}, max |q fused - q| {dq:.2e}", flush=True)
 
 
 if __name__ == "__main__":
