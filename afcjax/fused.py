@@ -15,14 +15,21 @@ fast path).
 
 Requirements on ``step(params, carry) -> carry`` (one instance; the carry's structure, shapes and dtypes
 unchanged): every operation must be expressible on split values (``unroll``'s interpreter: element-wise,
-products, reductions, data movement, indexing into arrays of up to ``MAX_ELEMENTS`` entries). Anything
-else (a loop, a ``cond``, indexing into a larger array) would be evaluated on stacked arrays, which a
-Triton kernel cannot hold, so ``fused_scan`` rejects it at trace time with the operations named. Per-instance
-leaves with more than ``MAX_ELEMENTS`` entries are passed as (block, ...) tiles and must have power-of-two
-dimensions on a GPU.
+products, reductions, data movement, indexing into arrays of up to ``MAX_ELEMENTS`` entries; a loop or a
+``cond`` whose operands are scalars is kept as it is). Anything that would need stacked arrays (indexing at
+run time into more entries, a loop carrying a small array) is rejected at trace time with the operations
+named, since a Triton kernel cannot hold them. Per-instance leaves with more than ``MAX_ELEMENTS`` entries
+are passed as (block, ...) tiles and must have power-of-two dimensions on a GPU. Only what changes is the
+kernel's state: carry leaves that ``step`` returns as they came are left out of it, and inputs that no
+result needs (a record buffer passed along) are left out of the kernel.
+
+``stops=True`` lets an instance leave the loop early, ``step(params, carry) -> (carry, stop)``: the walking
+loop's ordinary steps run this way until a walk's foot lands, and XLA takes the landing
+(``afcjax.sim.walk._fused_chunk``, ``RunConfig.fused_kernels``).
 
 The results equal the ``fori_loop``'s to rounding: the sums of ``dot_general`` and the reductions are
-written out in index order, as ``unroll`` does (tests/test_fused.py: 1,000 random physics states).
+written out in index order, as ``unroll`` does (tests/test_fused.py: 1,000 random physics states; walks with
+touchdowns, a fall and a NaN). A kernel has no derivative rule: this path is forward only.
 """
 from __future__ import annotations
 
@@ -51,6 +58,11 @@ class _Leaf(NamedTuple):
     @property
     def size(self) -> int:
         return math.prod(self.shape)
+
+    @property
+    def columns(self) -> range:
+        """One per kernel operand of the leaf."""
+        return range(self.size if self.kind == "split" else 1 if self.kind == "tile" else 0)
 
 
 def _leaf(x) -> _Leaf:
@@ -162,11 +174,11 @@ def fused_scan(step: Callable, params, carry, n_steps: int, *, stops: bool = Fal
 
     def kernel(*refs):
         loaded = iter([r[...] for r in refs[:n_read]])
-        fixed = {i: _instance([next(loaded) for _ in _columns_count(leaves[i])], leaves[i], block) for i in read}
+        fixed = {i: _instance([next(loaded) for _ in leaves[i].columns], leaves[i], block) for i in read}
 
         def advance(columns):
             it = iter(columns)
-            values = {**fixed, **{i: _instance([next(it) for _ in _columns_count(leaves[i])], leaves[i], block)
+            values = {**fixed, **{i: _instance([next(it) for _ in leaves[i].columns], leaves[i], block)
                                   for i in state_in}}
             outs = one(*[values[i] for i in used])
             new = [c for i, x in zip(state, outs) for c in _entries(x, leaves[n_p + i])]
@@ -209,11 +221,7 @@ def fused_scan(step: Callable, params, carry, n_steps: int, *, stops: bool = Fal
     new_leaves = list(inputs[n_p:])
     for i in state:
         leaf = leaves[n_p + i]
-        new_leaves[i] = _joined([next(it) for _ in _columns_count(leaf)], leaf, inputs[n_p + i])
+        new_leaves[i] = _joined([next(it) for _ in leaf.columns], leaf, inputs[n_p + i])
     result = jax.tree.map(lambda x: x[:batch], jax.tree.unflatten(c_def, new_leaves))
     return (result, next(it)[:batch].astype(bool)) if stops else result
 
-
-def _columns_count(leaf: _Leaf) -> range:
-    """One per column ``_columns`` makes of the leaf."""
-    return range(leaf.size if leaf.kind == "split" else 1 if leaf.kind == "tile" else 0)

@@ -24,9 +24,10 @@ def _physics(n: int, smooth: bool):
     return (lambda p, c: step(c[0], c[1], p[1], p[0])[:2]), (terrain, tau), (q, qd)
 
 
-@pytest.mark.parametrize("smooth", [False, True], ids=["sharp", "smooth"])
-def test_the_physics_fused_is_the_physics_stepped_on_1000_random_states(x64, smooth):
-    step, params, carry = _physics(1000, smooth)  # 1000: padded to 8 blocks of 128
+def test_the_physics_fused_is_the_physics_stepped_on_1000_random_states(x64):
+    """The sharp contact model (the default); both models' operations are checked on split values in
+    test_unroll, and the smooth one's in the kernel by benchmarks/prototypes/fused_on_gpu.py."""
+    step, params, carry = _physics(1000, smooth=False)  # 1000: padded to 8 blocks of 128
     got = jax.jit(lambda p, c: fused_scan(step, p, c, 4))(params, carry)
     ref = _loop(step, 4)(params, carry)
     for name, a, b in zip(("q", "qd"), ref, got):
@@ -73,32 +74,42 @@ def test_a_step_the_kernel_cannot_hold_is_rejected_with_its_operations_named():
 
 
 def test_walks_with_fused_kernels_are_the_walks(x64):
-    """Two of Fig. 5's paper-preset walks (one stalls in cycle 7 before the pothole, one completes 7 cycles)
-    and one on NaN ground, with ``RunConfig.fused_kernels`` (interpreted) against the scan: statuses and
-    cycles identical, the rest to rounding. (All of Fig. 5's paper batch, 14 cycles, agreed the same way:
+    """Fixed-gait walks with ``RunConfig.fused_kernels`` (interpreted) against the scan: one completes 3
+    cycles, one steps into a pothole, one is on NaN ground; statuses and cycles identical, the rest to
+    rounding. (Fig. 5's paper batch with the pothole strategy, 14 cycles, agreed the same way:
     benchmarks/RESULTS.md session 19; on a GPU: benchmarks/prototypes/fused_on_gpu.py.)"""
     import functools
 
     import afcjax
-    from afcjax.control.strategy import PotholeStrategy
-    from afcjax.paper import reproduce
     from afcjax.sim import status as st
     from afcjax.sim import walk as walk_module
 
-    cases = [p for _, p in reproduce.fig5_cases((0.21, 0.27), preset="paper")]
-    nan = cases[0].replace(terrain=cases[0].terrain.replace(
-        unit_stiffness=jnp.full_like(cases[0].terrain.unit_stiffness, jnp.nan)))
-    params = afcjax.stack([cases[1], cases[2], nan])
-    run = afcjax.RunConfig(PotholeStrategy(), max_cycles=7, max_time=6.0)
+    walk = lambda k, pothole: afcjax.WalkParams(afcjax.RobotParams(), afcjax.ground([0.0], [k], [200.0], [pothole]),
+                                                afcjax.GaitParams())
+    nan = walk(48e4, (50.0, 0.3))
+    nan = nan.replace(terrain=nan.terrain.replace(unit_stiffness=jnp.full_like(nan.terrain.unit_stiffness, jnp.nan)))
+    params = afcjax.stack([walk(48e4, (50.0, 0.3)), walk(48e4, (0.25, 0.5)), nan])
+    run = afcjax.RunConfig(max_cycles=3, max_time=3.0)
     simulate = lambda fused: jax.jit(functools.partial(
         walk_module._simulate, run=run, start=None, walks=walk_module.Walks(True, fused=fused)))(params)
     ref, got = simulate(False), simulate(True)
-    assert np.asarray(ref.status).tolist() == [st.STALL, st.COMPLETED, st.NONFINITE], ref.status
+    assert np.asarray(ref.status).tolist() == [st.COMPLETED, st.FOOT_IN_POTHOLE, st.NONFINITE], ref.status
     np.testing.assert_array_equal(got.status, ref.status)
     np.testing.assert_array_equal(got.cycles, ref.cycles)
     # the kernel and XLA order some sums differently (rounding, ~1e-16), and contact amplifies it over the
-    # cycles (measured up to 9e-11 of a leaf's scale over 14 cycles); the bound is test_unroll's, 1e-9
+    # cycles (measured up to 9e-11 of a leaf's scale on Fig. 5's walks over 14 cycles); test_unroll's bound
     for path, a, b in zip(jax.tree_util.tree_leaves_with_path(ref), jax.tree.leaves(ref), jax.tree.leaves(got)):
         a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
         scale = np.max(np.abs(a[np.isfinite(a)]), initial=1.0)
         np.testing.assert_allclose(b, a, rtol=0, atol=1e-9 * scale, err_msg=jax.tree_util.keystr(path[0]))
+
+
+def test_fused_kernels_is_checked_at_the_boundary():
+    import afcjax
+    from afcjax.validation import ParameterError
+
+    with pytest.raises(ParameterError, match="fused_kernels must be True or False; got 1"):
+        afcjax.RunConfig(fused_kernels=1)
+    params = afcjax.WalkParams(afcjax.RobotParams(), afcjax.flat_ground(48e4, 100.0), afcjax.GaitParams())
+    with pytest.raises(ParameterError, match="fused_kernels: the fused kernels run batches"):
+        afcjax.walk(params, afcjax.RunConfig(fused_kernels=True))
