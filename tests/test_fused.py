@@ -76,8 +76,8 @@ def test_a_step_the_kernel_cannot_hold_is_rejected_with_its_operations_named():
 def test_walks_with_fused_kernels_are_the_walks(x64):
     """Fixed-gait walks with ``RunConfig.fused_kernels`` (interpreted) against the scan: one completes 3
     cycles, one steps into a pothole, one is on NaN ground; statuses and cycles identical, the rest to
-    rounding. (Fig. 5's paper batch with the pothole strategy, 14 cycles, agreed the same way:
-    benchmarks/RESULTS.md session 19; on a GPU: benchmarks/prototypes/fused_on_gpu.py.)"""
+    rounding. (All of Fig. 5's batch, 72 walks with the pothole strategy over 14 cycles, agreed the same
+    way, statuses and cycles identical: benchmarks/prototypes/fused_on_gpu.py, RESULTS.md session 19.)"""
     import functools
 
     import afcjax

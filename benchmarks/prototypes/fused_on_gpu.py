@@ -1,6 +1,6 @@
 """The fused kernels (``afcjax.fused``) compiled for the device, against the reference step and walks.
 
-    python benchmarks/prototypes/fused_on_gpu.py [--n 1000] [--steps 1 10 100]
+    python benchmarks/prototypes/fused_on_gpu.py [--n 1000] [--steps 1 10 100] [--skip-physics] [--bits 32 64]
 
 tests/test_fused.py checks the kernels interpreted on the CPU and their lowering to Triton; this compiles
 and runs them (Triton on a GPU):
@@ -10,6 +10,7 @@ and runs them (Triton on a GPU):
 - Fig. 5's batch (paper and improved presets, every variant and width, 14 cycles) walked with
   ``RunConfig.fused_kernels`` and without, float32 and float64: statuses and cycles that differ, and the
   largest difference of the final state (benchmarks/RESULTS.md, session 19).
+Off the GPU the kernels are interpreted (slow, but the same check).
 """
 import argparse
 import os
@@ -34,9 +35,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--n", type=int, default=1000)
     ap.add_argument("--steps", type=int, nargs="+", default=[1, 10, 100])
+    ap.add_argument("--skip-physics", action="store_true", help="only the walks")
+    ap.add_argument("--bits", type=int, nargs="+", choices=(32, 64), default=[32, 64], help="float precisions")
     args = ap.parse_args()
     print(f"# {jax.devices()[0]} jax {jax.__version__}", flush=True)
-    for x64 in (False, True):
+    for x64 in ([] if args.skip_physics else [b == 64 for b in args.bits]):
         jax.config.update("jax_enable_x64", x64)
         for smooth in (False, True):
             step, params, carry = _physics(args.n, smooth)
@@ -47,15 +50,15 @@ def main() -> None:
                         for a, b in zip(ref, got)]
                 print(f"float{64 if x64 else 32} {'smooth' if smooth else 'sharp'} steps={n_steps}: "
                       f"max |fused - ref| / scale: q {errs[0]:.2e}, qd {errs[1]:.2e}", flush=True)
-    fig5_walks()
+    fig5_walks(args.bits)
 
 
-def fig5_walks() -> None:
+def fig5_walks(bits) -> None:
     import afcjax
     from afcjax.control.strategy import PotholeStrategy
     from afcjax.paper import reproduce
 
-    for x64 in (False, True):
+    for x64 in (b == 64 for b in bits):
         jax.config.update("jax_enable_x64", x64)
         params = afcjax.stack([p for preset in ("paper", "improved") for _, p in reproduce.fig5_cases(preset=preset)])
         runs = {}
