@@ -15,6 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+
 class Split:
     """An interpreter value held as a NumPy object array of scalars."""
 
@@ -106,16 +107,22 @@ def dot_general(lhs: np.ndarray, rhs: np.ndarray, dimension_numbers) -> Split:
     return Split(objects(out, batch + lfs + rfs))
 
 
+def _positions(operands: list, arrays: dict) -> tuple:
+    """``operands`` with each data operand (``arrays``: operand index -> its split entries) replaced by the
+    integer positions of its entries among all data operands' entries, and the number of those entries."""
+    positions, start = list(operands), 0
+    for i, a in arrays.items():
+        positions[i] = np.arange(start, start + a.size, dtype=np.int32).reshape(a.shape)
+        start += a.size
+    return positions, start
+
+
 def move(prim, params, ins, data, out_shape) -> Split:
     """Data movement on split values: ``prim`` applied to integer positions tells where each scalar goes."""
-    pieces, positions, start = [], list(ins), 0
-    for i in data:
-        a = as_split(ins[i]).a
-        positions[i] = np.arange(start, start + a.size, dtype=np.int32).reshape(a.shape)
-        pieces.append(a.reshape(-1))
-        start += a.size
-    where = np.asarray(bind(prim, params, positions)[0])  # positions are known: evaluated at trace time
-    return Split(np.concatenate(pieces)[where.reshape(-1)].reshape(out_shape))
+    arrays = {i: as_split(ins[i]).a for i in data}
+    where = np.asarray(bind(prim, params, _positions(ins, arrays)[0])[0])  # known positions: at trace time
+    pieces = np.concatenate([a.reshape(-1) for a in arrays.values()])
+    return Split(pieces[where.reshape(-1)].reshape(out_shape))
 
 
 MAX_CASES = 64  # a move indexed at run time is selected among at most this many index values per entry
@@ -148,11 +155,7 @@ def move_by_cases(prim, params, ins, data, out_shape, max_elements: int):
         for i, a in indices.items():
             flat = np.array([values.get((i, j), e) for j, e in enumerate(a.reshape(-1))], dtype=object)
             known[i] = np.asarray([np.asarray(e) for e in flat], dtype=dtypes.get(i, np.int32)).reshape(a.shape)
-        positions = list(known)
-        start = 0
-        for i, a in arrays.items():
-            positions[i] = np.arange(start, start + a.size, dtype=np.int32).reshape(a.shape)
-            start += a.size
+        positions, start = _positions(known, arrays)
         where = np.asarray(bind(prim, params, positions)[0]).reshape(-1)
         return where if ((where >= 0) & (where < start)).all() else None
 

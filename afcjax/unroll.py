@@ -31,7 +31,7 @@ values are either ordinary arrays ("plain") or NumPy object arrays of scalars ("
   ``jax.custom_jvp`` rule inside ``fn`` is therefore not used: derivatives of the result are those of the
   rule's primal implementation (for ``afcjax.physics.trig``'s sine and cosine, the same to rounding);
 - data movement indexed by values known only at run time (a leg's row of a 2x2 matrix, a ground unit) is
-  a selection among the entries each result entry can be (``move_by_cases``), when the data has at most
+  a selection among the entries each result entry can be (``afcjax._split.move_by_cases``), when the data has at most
   ``MAX_ELEMENTS`` entries;
 - an operation on an empty array (a ground without potholes) that has an empty result is not computed, and
   a reduction of one is its identity, known at trace time;

@@ -4,7 +4,9 @@
 # step, and Fig. 5's walks with RunConfig.fused_kernels against without (do the Triton kernels compile and agree
 # on a GPU?), then
 # (2) benchmarks/throughput.py at large batches with the fused row beside the physics and the walk, then
-# (3) the same with walk_batch's split-array layout forced on, and (4) the clip reproducer (session 18).
+# (3) the same with walk_batch's split-array layout forced on, and (4) the torque-clip derivative reproducer on
+# the image's jaxlib CPU backend, with and without benchmarks/prototypes/clip_per_component.diff (session 18's
+# call, benchmarks/device_s18.sh, folded in here: it was never run).
 # OUT/s19.log has every step between `## HH:MM:SS ...` and `## exit RC after S s`; OUT/tp-*.json the rows.
 # Env: S19_BATCHES (default "16384 131072"), S19_STEPS (500), S19_T (timeout of one benchmark, 200 s).
 set -u -o pipefail
@@ -21,3 +23,7 @@ step "$T" python benchmarks/prototypes/forced_vector_batch.py --batches $batches
   --json "$out/tp-unrolled.json"
 clip() { JAX_PLATFORMS=cpu python benchmarks/prototypes/clip_miscompile.py; }
 step 60 bash -c "$(declare -f clip); clip"
+step 10 git apply benchmarks/prototypes/clip_per_component.diff
+step 60 bash -c "$(declare -f clip); clip"
+step 60 bash -c "$(declare -f clip); XLA_FLAGS=--xla_backend_optimization_level=0 clip"
+step 10 git apply -R benchmarks/prototypes/clip_per_component.diff

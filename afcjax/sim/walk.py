@@ -67,6 +67,11 @@ class Walks(NamedTuple):
         return jnp.any(flags) if self.batched else flags
 
 
+def _running(c: WalkCarry, target):
+    """The walk is running and below ``target`` full steps: it takes this chunk's next iteration."""
+    return (c.status == st.RUNNING) & (c.step < target)
+
+
 def _accepted(params: WalkParams, run: RunConfig, c: WalkCarry, new, tau, landing: bool) -> WalkCarry:
     """The next carry of one walk if its step is an ordinary one (``landing`` False) or a touchdown (True)."""
     flag = jnp.asarray(landing)
@@ -89,7 +94,7 @@ def _advance(params: WalkParams, run: RunConfig, c: WalkCarry, target, walks: Wa
     tau, new, touchdown = walks.map_step(lambda p, cc: step_and_detect(p, run, cc))(params, c)
     accepted = lambda landing: walks.map_step(lambda p, cc, nn, t: _accepted(p, run, cc, nn, t, landing))(
         params, c, new, tau)
-    running = active & (c.status == st.RUNNING) & (c.step < target)
+    running = active & _running(c, target)
     lands = running & touchdown & (c.n_unwritten < UNWRITTEN_SLOTS)
     moved = walks.map_step(_hold)(running & ~touchdown, accepted(False), c)
     landed = lambda m: walks.map_step(_hold)(lands, accepted(True), m)
@@ -107,7 +112,7 @@ def _ordinary(run: RunConfig, budget: int, fixed, state):
     moved = _accepted(params, run, c, new, tau, landing=False)
     moved = moved._replace(records=c.records, unwritten=c.unwritten, unwritten_rows=c.unwritten_rows,
                            n_unwritten=c.n_unwritten)  # an ordinary step writes no record: kept out of the kernel
-    going = (c.status == st.RUNNING) & (c.step < target) & (used < budget)
+    going = _running(c, target) & (used < budget)
     return (moved, used + 1), ~going | touchdown
 
 
@@ -125,11 +130,12 @@ def _fused_chunk(params: WalkParams, run: RunConfig, c: WalkCarry, target, budge
 
     def book(state):
         c, used, pending = state
-        return _advance(params, run, c, target, Walks(batched=True), active=pending), used + pending.astype(used.dtype)
+        c = _advance(params, run, c, target, Walks(batched=True), active=pending)
+        return c, used + pending.astype(used.dtype)
 
     def kernel_round(state, last):
         (c, used), stopped = fused_scan(functools.partial(_ordinary, run, budget), fixed, state, budget, stops=True)
-        pending = stopped & ~last & (c.status == st.RUNNING) & (c.step < target) & (used < budget)
+        pending = stopped & ~last & _running(c, target) & (used < budget)
         return jax.lax.cond(jnp.any(pending), book, lambda s: s[:2], (c, used, pending)), None
 
     last = jnp.arange(UNWRITTEN_SLOTS + 1) == UNWRITTEN_SLOTS  # one loop: the kernel is compiled once
