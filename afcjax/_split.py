@@ -92,7 +92,14 @@ def reduce(op, a: np.ndarray, axes) -> Split:
     return Split(objects([fold(op, list(moved[i])) for i in np.ndindex(*out_shape)], out_shape))
 
 
-def dot_general(lhs: np.ndarray, rhs: np.ndarray, dimension_numbers) -> Split:
+def dot_general(lhs: np.ndarray, rhs: np.ndarray, dimension_numbers, dtype) -> Split:
+    """``lax.dot_general`` written out entry by entry, each product and sum in ``dtype`` (the equation's
+    result type: its ``preferred_element_type`` where one is given)."""
+    def cast(a):
+        entries = [e if jnp.result_type(e) == dtype else jax.lax.convert_element_type(e, dtype) for e in a.flat]
+        return objects(entries, a.shape)
+
+    lhs, rhs = cast(lhs), cast(rhs)
     (lc, rc), (lb, rb) = dimension_numbers
     lf = [d for d in range(lhs.ndim) if d not in lc and d not in lb]
     rf = [d for d in range(rhs.ndim) if d not in rc and d not in rb]

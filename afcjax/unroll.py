@@ -221,7 +221,8 @@ class _Interpreter:
         if name in _REDUCTIONS:
             return [reduce(_REDUCTIONS[name], as_split(ins[0]).a, params["axes"])]
         if name == "dot_general":
-            return [dot_general(as_split(ins[0]).a, as_split(ins[1]).a, params["dimension_numbers"])]
+            return [dot_general(as_split(ins[0]).a, as_split(ins[1]).a, params["dimension_numbers"],
+                                eqn.outvars[0].aval.dtype)]
         if name in _DATA_OPERANDS:
             data = _DATA_OPERANDS[name] or tuple(range(len(ins)))
             if all(concrete(x) for i, x in enumerate(ins) if i not in data):

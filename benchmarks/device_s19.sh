@@ -8,7 +8,8 @@
 # the image's jaxlib CPU backend, with and without benchmarks/prototypes/clip_per_component.diff (session 18's
 # call, benchmarks/device_s18.sh, folded in here: it was never run).
 # OUT/s19.log has every step between `## HH:MM:SS ...` and `## exit RC after S s`; OUT/tp-*.json the rows.
-# Env: S19_BATCHES (default "16384 131072"), S19_STEPS (500), S19_T (timeout of one benchmark, 200 s).
+# Env: S19_BATCHES (default "16384 131072"), S19_STEPS (500), S19_T (timeout of one benchmark, 200 s),
+# S19_QUICK=1 (stop after (2), for a call with little device time left).
 set -u -o pipefail
 out=${1:?output folder}
 log=$out/s19.log
@@ -19,6 +20,7 @@ step() { local limit=$1; shift; echo "## $(date -u +%H:%M:%S) timeout $limit: $*
 step 60 bash -c 'nvidia-smi -L; python -V; python -c "import jax, jaxlib; print(jax.__version__, jaxlib.__version__, jax.devices())"'
 step 240 python benchmarks/prototypes/fused_on_gpu.py
 step "$T" python benchmarks/throughput.py --batches $batches --steps "$steps" --repeats 2 --fused --json "$out/tp-fused.json"
+[ "${S19_QUICK:-0}" = 1 ] && exit 0
 step "$T" python benchmarks/prototypes/forced_vector_batch.py --batches $batches --steps "$steps" --repeats 2 \
   --json "$out/tp-unrolled.json"
 clip() { JAX_PLATFORMS=cpu python benchmarks/prototypes/clip_miscompile.py; }

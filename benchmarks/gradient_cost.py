@@ -23,16 +23,7 @@ import jax.numpy as jnp
 
 import afcjax
 from afcjax.tune.problems import GaitTuning, table34_grounds
-
-
-def _best(fn, arg, repeats):
-    jax.block_until_ready(fn(arg))
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn(arg))
-        best = min(best, time.perf_counter() - t0)
-    return best
+from throughput import best_seconds  # same folder: run as python benchmarks/gradient_cost.py
 
 
 def _bytes(compiled) -> dict:
@@ -63,7 +54,7 @@ def main(argv=None) -> dict:
             t0 = time.perf_counter()
             compiled = fn.lower(z, base).compile()
             compile_s = time.perf_counter() - t0
-            seconds = _best(lambda zz: compiled(zz, base), z, args.repeats)
+            seconds = best_seconds(compiled, z, base, repeats=args.repeats)
             rows[name] = {"seconds": seconds, "compile_s": compile_s, **_bytes(compiled)}
             print(f"{name:9s} {seconds:8.2f} s  (compile {compile_s:.0f} s)  "
                   + "  ".join(f"{key} {val:.1f}" for key, val in _bytes(compiled).items()), flush=True)

@@ -25,24 +25,22 @@ def test_ten_cycle_objective_has_no_jumps_and_its_gradient_matches_central_diffe
     offsets = np.arange(n) - n // 2
     x_sweep = X_FC + 1e-7 * offsets  # steps of 1e-7 m
     k_sweep = np.log(K) + 1e-4 * offsets  # steps of 1e-4 in log k
-    xs = np.concatenate([x_sweep, np.full(n, X_FC)])
-    ks = np.concatenate([np.full(n, np.log(K)), k_sweep])
+    x0, k0 = X_FC, np.log(K)
+    steps = np.array([1e-4, 1e-6])
+    four = np.ones(4)
+    # one batch, so one compiled walk: the two sweeps, then the central differences' eight walks
+    xs = np.concatenate([x_sweep, np.full(n, x0), x0 + steps, x0 - steps, x0 * four])
+    ks = np.concatenate([np.full(n, k0), k_sweep, k0 * four, k0 + steps, k0 - steps])
     values, cycles = jax.jit(jax.vmap(_objective))(jnp.asarray(xs), jnp.asarray(ks))
     assert set(np.asarray(cycles).tolist()) == {10}  # every walk of the sweep has all ten touchdowns
-    values = np.asarray(values)
+    values, fd = np.asarray(values[:2 * n]), np.asarray(values[2 * n:])
     for sweep, step in ((values[:n], 1e-7), (values[n:], 1e-4)):
         local = np.diff(sweep) / step
         mean = (sweep[-1] - sweep[0]) / (step * (n - 1))
         assert abs(mean) > 0  # the sweep resolves a real dependence
         assert np.max(np.abs(local / mean - 1)) < 0.10, (local, mean)
 
-    x0, k0 = jnp.float64(X_FC), jnp.log(jnp.float64(K))
-    grad = jax.jit(jax.grad(lambda a, b: _objective(a, b)[0], argnums=(0, 1)))(x0, k0)
-    steps = jnp.array([1e-4, 1e-6])
-    four = jnp.ones(4)
-    fd = np.asarray(jax.jit(jax.vmap(lambda a, b: _objective(a, b)[0]))(
-        jnp.concatenate([x0 + steps, x0 - steps, x0 * four]),
-        jnp.concatenate([k0 * four, k0 + steps, k0 - steps])))
+    grad = jax.jit(jax.grad(lambda a, b: _objective(a, b)[0], argnums=(0, 1)))(jnp.float64(x0), jnp.float64(k0))
     fd_x = (fd[0:2] - fd[2:4]) / (2 * steps)  # central differences in x_fc, steps 1e-4 and 1e-6 m
     fd_k = (fd[4:6] - fd[6:8]) / (2 * steps)  # in log k, steps 1e-4 and 1e-6
     assert abs(float(grad[1]) - fd_k[0]) < 0.01 * abs(fd_k[0]), (grad, fd_k)

@@ -24,13 +24,17 @@ def _split_vmap(fn, *args):
 
 def _rules(x, m, k):
     """One of each kind of operation the interpreter handles: element-wise with size-1 broadcasting,
-    reductions, products, data movement with known indices and with run-time ones, calls and a custom
-    derivative."""
+    reductions, products (one of integers accumulated in floats), data movement with known indices and with
+    run-time ones, calls and a custom derivative."""
     col, row = x[:2, None], m[:1, :]
     return dict(
         broadcast=jnp.where(col > row, col * row, jnp.sin(col) - row),
         reductions=(jnp.sum(m, axis=0), jnp.max(m, axis=1), jnp.min(x), jnp.prod(x[:3])),
-        products=(m @ x[:3], m @ m.T, jnp.einsum("ij,ij->i", m, m)),
+        products=(m @ x[:3], m @ m.T, jnp.einsum("ij,ij->i", m, m),
+                  jax.lax.dot_general(jnp.arange(3) + k, jnp.arange(3) - k, (((0,), (0,)), ((), ())),
+                                      preferred_element_type=x.dtype),
+                  jax.lax.dot_general(x.astype(jnp.float32), x[::-1].astype(jnp.float32), (((0,), (0,)), ((), ())),
+                                      preferred_element_type=x.dtype)),  # float32 entries summed in float64
         moves=(jnp.stack([x[1], x[0]]), jnp.concatenate([x[2:], x[:2]]), m.T.reshape(-1)[::2],
                x[jnp.array([3, 0, 3])], x.at[1].set(2.0 * x[2]), jnp.pad(x[:3], (1, 2)),
                jax.lax.dynamic_slice(x, (2,), (3,)), jnp.flip(m, 1), jnp.broadcast_to(x[:3], (2, 3))),
@@ -50,6 +54,7 @@ def test_every_rule_gives_the_function_s_values(x64):
     got = _split_vmap(_rules, x, m, k)
     ref = jax.vmap(_rules)(x, m, k)
     for path, a, b in zip(jax.tree_util.tree_leaves_with_path(ref), jax.tree.leaves(ref), jax.tree.leaves(got)):
+        assert b.dtype == a.dtype, jax.tree_util.keystr(path)
         np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-14, atol=1e-15,
                                    err_msg=jax.tree_util.keystr(path))
     fallbacks = {name: n - before.get(name, 0) for name, n in unroll.fallback_counts.items()}

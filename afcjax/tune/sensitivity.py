@@ -42,15 +42,20 @@ class Direction:
         return replace_at(params, parts, moved)
 
 
+def _moved(directions, params, deltas):
+    """``params`` moved along every direction by its entry of ``deltas`` (D,); a zero delta leaves a leaf
+    exactly as it was (leaf * exp(0) = leaf + 0 = leaf)."""
+    for d, delta in zip(directions, deltas):
+        params = d.apply(params, delta)
+    return params
+
+
 def derivatives(outcome: Callable, params, directions: Sequence[Direction]):
     """(values (B,), derivatives (B, D)) of ``outcome`` over the batch ``params`` along each direction
     (one forward-mode pass with D tangents per walk)."""
     def one(p):
         def moved(deltas):
-            q = p
-            for d, delta in zip(directions, deltas):
-                q = d.apply(q, delta)
-            value = outcome(q)
+            value = outcome(_moved(directions, p, deltas))
             return value, value
 
         slopes, value = jax.jacfwd(moved, has_aux=True)(jnp.zeros(len(directions), jnp.result_type(float)))
@@ -61,12 +66,18 @@ def derivatives(outcome: Callable, params, directions: Sequence[Direction]):
 
 def central_differences(outcome: Callable, params, directions: Sequence[Direction], step):
     """(B, D) central differences [f(+step) - f(-step)] / (2 step) along each direction; ``step`` a float,
-    or a sequence of S steps: (B, D, S), all of them in one compiled program (the step is traced)."""
-    steps = jnp.atleast_1d(jnp.asarray(step, jnp.result_type(float)))
+    or a sequence of S steps: (B, D, S), all of them in one compiled program (the step is traced).
 
-    def one(p, h):
-        return jnp.stack([(outcome(d.apply(p, h)) - outcome(d.apply(p, -h))) / (2 * h) for d in directions])
+    The 2 D S walks of one batch entry are one ``vmap`` of a single trace of ``outcome`` over the rows
+    +h e_d and -h e_d (each row moves one direction by one step), so tracing and compiling cost about one
+    walk's, not 2 D S."""
+    steps = jnp.atleast_1d(jnp.asarray(step, jnp.result_type(float)))  # (S,)
+    n = len(directions)
+    deltas = (steps[:, None, None, None] * jnp.array([1.0, -1.0])[:, None, None] * jnp.eye(n)).reshape(-1, n)
 
-    over_steps = jax.vmap(one, in_axes=(None, 0), out_axes=-1)  # (D, S) for one walk
-    differences = jax.jit(jax.vmap(over_steps, in_axes=(0, None)))(params, steps)
+    def one(p):
+        values = jax.vmap(lambda row: outcome(_moved(directions, p, row)))(deltas).reshape(len(steps), 2, n)
+        return ((values[:, 0] - values[:, 1]) / (2 * steps[:, None])).T  # (D, S)
+
+    differences = jax.jit(jax.vmap(one))(params)
     return differences if np.ndim(step) else differences[..., 0]
