@@ -416,9 +416,16 @@ def test_resume_after_sigkill_mid_run_matches_uninterrupted(tiny):
 
 
 @pytest.mark.slow
+def _stage(run):
+    """Where a killed sweep left its folder: no manifest yet, k of 4 chunks, or complete."""
+    manifest = sweep_store.read_manifest(run) if os.path.isdir(run) else None
+    return "none" if manifest is None else "complete" if manifest["complete"] else f"{len(manifest['completed'])}/4"
+
+
 def test_fault_injection_kill_at_random_moments_then_resume(tiny):
-    """Issue 13's fault-injection suite: 20 sweeps killed (SIGKILL) at random moments, from process start to the
-    end of the run; each resumed dataset equals the uninterrupted run, walk by walk, with no duplicate."""
+    """Issue 13's fault-injection suite: 20 kills (SIGKILL) at random moments, from process start to the end of
+    the run, in 10 chains: a sweep is killed, its resume is killed too (a kill of a resumed run), and a last
+    resume finishes it; each dataset equals the uninterrupted run, walk by walk, with no duplicate."""
     ref = _rows(tiny["ref"])
     t0 = time.monotonic()
     timed = _sweep_process(tiny["spec"], str(tiny["root"] / "timed"), tiny["cache"])
@@ -426,22 +433,25 @@ def test_fault_injection_kill_at_random_moments_then_resume(tiny):
     duration = time.monotonic() - t0
     rng = np.random.default_rng(13)
     stages = []
-    for k in range(20):
-        run = str(tiny["root"] / f"fault-{k}")
-        proc = _sweep_process(tiny["spec"], run, tiny["cache"])
-        time.sleep(rng.uniform(0.0, 1.1 * duration))
-        proc.kill()
-        proc.communicate()
-        manifest = sweep_store.read_manifest(run) if os.path.isdir(run) else None
-        stages.append("none" if manifest is None else "complete" if manifest["complete"] else
-                      f"{len(manifest['completed'])}/4")
-        resumed = _sweep_process(tiny["spec"], run, tiny["cache"], *(("--resume",) if os.path.isdir(run) else ()))
+
+    def start(run):
+        return _sweep_process(tiny["spec"], run, tiny["cache"], *(("--resume",) if os.path.isdir(run) else ()))
+
+    for chain in range(10):
+        run = str(tiny["root"] / f"fault-{chain}")
+        for _ in range(2):
+            proc = start(run)
+            time.sleep(rng.uniform(0.0, 1.1 * duration))
+            proc.kill()
+            proc.communicate()
+            stages.append(_stage(run))
+        resumed = start(run)
         _, err = resumed.communicate(timeout=300)
-        assert resumed.returncode == 0, (k, stages[-1], err)
+        assert resumed.returncode == 0, (chain, stages[-2:], err)
         rows = _rows(run)
-        assert rows["walk_index"].is_unique, k
+        assert rows["walk_index"].is_unique, chain
         pd.testing.assert_frame_equal(rows, ref)
-    assert len(set(stages)) >= 3, stages  # the kills landed at different stages of the run
+    assert len(stages) == 20 and len(set(stages)) >= 3, stages  # the kills landed at different stages of the run
 
 
 def test_concurrent_starts_into_one_folder_run_once(tiny):
