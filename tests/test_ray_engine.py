@@ -108,7 +108,8 @@ def cluster(tmp_path_factory):
     with open(token, "w") as f:
         f.write(secrets.token_hex(32))  # this cluster's token (Ray's token authentication), not ~/.ray's
     env = dict(os.environ, RAY_AUTH_TOKEN_PATH=token, JAX_COMPILATION_CACHE_DIR=str(root / "jax-cache"),
-               JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0")
+               JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0",
+               RAY_worker_niceness="0")  # workers as the driver's peers (docs/scale-out.md section 1)
     env.pop("XLA_FLAGS", None)
     spec = root / "spec.toml"
     spec.write_text(SPEC)
@@ -186,6 +187,20 @@ def test_sweep_through_the_cluster_equals_one_process(cluster):
     assert sum(w["chunks"] for w in session["engine"]["workers"].values()) == N_CHUNKS
     assert {w["device"]["count"] for w in session["engine"]["workers"].values()} == {1}
     assert all(0 < w["busy_s"] < session["wall_s"] for w in session["engine"]["workers"].values())
+    assert {w["niceness"] for w in session["engine"]["workers"].values()} == {0}  # ray start's RAY_worker_niceness
+
+
+def test_a_local_instance_runs_workers_at_niceness_0_unless_told(monkeypatch):
+    """Ray's workers default to niceness 15 and lose the CPU to any other process (benchmarks/RESULTS.md,
+    session 20: 22 % slower beside one busy process on 2 cores); the instance a sweep starts sets 0, a cluster
+    joined by --address keeps its own setting, and RAY_worker_niceness in the environment decides."""
+    from afcjax.sweep import ray_engine
+
+    monkeypatch.delenv("RAY_worker_niceness", raising=False)
+    assert ray_engine.RayEngine()._local_config() == {"_system_config": {"worker_niceness": 0}}
+    assert ray_engine.RayEngine("127.0.0.1:6379")._local_config() == {}
+    monkeypatch.setenv("RAY_worker_niceness", "15")
+    assert ray_engine.RayEngine()._local_config() == {}
 
 
 def _title(pid: int) -> str:

@@ -58,9 +58,9 @@ class TaskFailed(RuntimeError):
 
 
 def _worker() -> dict[str, Any]:
-    """Who runs this task: host, pid, Ray node id, JAX devices and package versions."""
+    """Who runs this task: host, pid, Ray node id, its scheduling niceness, JAX devices and package versions."""
     return {"host": socket.gethostname(), "pid": os.getpid(), "node": ray.get_runtime_context().get_node_id(),
-            "device": run.device(), "versions": run.versions()}
+            "niceness": os.nice(0), "device": run.device(), "versions": run.versions()}
 
 
 def _run_task(shared: Plan, chunk: Chunk, batch: Any, cfg: SimConfig, metadata: dict, devices: int):
@@ -99,12 +99,22 @@ class RayEngine:
         self._platforms = jax.config.jax_platforms
         jax.config.update("jax_platforms", "cpu")  # the driver only plans: it never takes a GPU the tasks need
         try:
-            ray.init(address=self.address or "local", include_dashboard=False, logging_level=logging.WARNING)
+            ray.init(address=self.address or "local", include_dashboard=False, logging_level=logging.WARNING,
+                     **self._local_config())
         except ConnectionError as exc:  # also ray.exceptions.AuthenticationError
             jax.config.update("jax_platforms", self._platforms)
             where = f"--address {self.address!r}" if self.address else "a local Ray instance"
             raise ParameterError(f"--engine ray: cannot connect to {where}: {exc}") from None
         return self
+
+    def _local_config(self) -> dict[str, Any]:
+        """Settings of the Ray instance started for the run (none when joining a cluster: its ``ray start``
+        set them). Workers at niceness 0: Ray's default of 15 (``worker_niceness``) hands the CPU to the
+        driver and Ray's own processes whenever they run, which on a few cores slows every chunk
+        (benchmarks/RESULTS.md, session 20). ``RAY_worker_niceness`` in the environment is left to decide."""
+        if self.address or "RAY_worker_niceness" in os.environ:
+            return {}
+        return {"_system_config": {"worker_niceness": 0}}
 
     def __exit__(self, *exc) -> None:
         ray.shutdown()
@@ -166,7 +176,7 @@ class RayEngine:
                              + ", ".join(f"{k} {a} vs {b}" for k, (a, b) in differ.items())
                              + "; install the same afcjax and packages on every node")
         name = f"{worker['host']}:{worker['pid']}"
-        seen = self._workers.setdefault(name, {"node": worker["node"], "device": worker["device"], "chunks": 0,
-                                               "busy_s": 0.0})
+        seen = self._workers.setdefault(name, {"node": worker["node"], "niceness": worker["niceness"],
+                                               "device": worker["device"], "chunks": 0, "busy_s": 0.0})
         seen["chunks"] += 1
         seen["busy_s"] += worker["run_s"]
