@@ -1,6 +1,6 @@
 """What Ray costs a sweep on one machine: ``afcjax sweep`` with the local engine against ``--engine ray``.
 
-    python benchmarks/ray_overhead.py SPEC [--max-walks 128] [--chunk-size 64] [--repeats 2] [--cpus N]
+    python benchmarks/ray_overhead.py SPEC [--max-walks 128] [--chunk-size C] [--repeats 2] [--cpus N]
         [--niceness 15 0] [--json OUT.jsonl]
 
 Each configuration runs the same walks into a fresh folder, in a subprocess, all sharing one persistent
@@ -30,8 +30,9 @@ import time
 
 
 def _sweep(spec: str, out: str, args, env: dict, extra=()) -> dict:
-    cmd = [sys.executable, "-m", "afcjax.cli", "sweep", spec, "--out", out, "--chunk-size", str(args.chunk_size),
-           "--max-walks", str(args.max_walks), *extra]
+    chunk = ("--chunk-size", str(args.chunk_size)) if args.chunk_size else ()  # else the sweep's default
+    cmd = [sys.executable, "-m", "afcjax.cli", "sweep", spec, "--out", out, *chunk, "--max-walks", str(args.max_walks),
+           *extra]
     t0 = time.perf_counter()
     done = subprocess.run(cmd, env=env, capture_output=True, text=True)
     wall = time.perf_counter() - t0
@@ -45,7 +46,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("spec")
     ap.add_argument("--max-walks", type=int, default=128)
-    ap.add_argument("--chunk-size", type=int, default=64)
+    ap.add_argument("--chunk-size", type=int, default=None, help="walks per chunk (default: the sweep's own)")
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--cpus", type=int, default=os.cpu_count(), help="CPUs of the one Ray task (default: all)")
     ap.add_argument("--niceness", type=int, nargs="+", default=[15, 0], help="Ray worker niceness values to run")
@@ -58,7 +59,7 @@ def main() -> None:
         (f"ray, niceness {n}", dict(env, RAY_worker_niceness=str(n)),
          ("--engine", "ray", "--cpus-per-task", str(args.cpus))) for n in args.niceness]
     print(f"# {platform.processor() or platform.machine()}, {os.cpu_count()} cores; {args.max_walks} walks of "
-          f"{args.spec} in chunks of {args.chunk_size}; warming the cache ...", flush=True)
+          f"{args.spec} in chunks of {args.chunk_size or 'the default size'}; warming the cache ...", flush=True)
     _sweep(args.spec, os.path.join(root, "warm"), args, env)
     print("| run | configuration | walks/s | sweep session (s) | process (s) |\n| --- | --- | ---: | ---: | ---: |")
     for repeat in range(args.repeats):
