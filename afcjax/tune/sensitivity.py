@@ -73,11 +73,11 @@ def central_differences(outcome: Callable, params, directions: Sequence[Directio
     walk's, not 2 D S."""
     steps = jnp.atleast_1d(jnp.asarray(step, jnp.result_type(float)))  # (S,)
     n = len(directions)
-    deltas = (steps[:, None, None, None] * jnp.array([1.0, -1.0])[:, None, None] * jnp.eye(n)).reshape(-1, n)
 
-    def one(p):
-        values = jax.vmap(lambda row: outcome(_moved(directions, p, row)))(deltas).reshape(len(steps), 2, n)
-        return ((values[:, 0] - values[:, 1]) / (2 * steps[:, None])).T  # (D, S)
+    def one(p, h):  # one walk's parameters, the (S,) steps
+        deltas = (h[:, None, None, None] * jnp.array([1.0, -1.0])[:, None, None] * jnp.eye(n)).reshape(-1, n)
+        values = jax.vmap(lambda row: outcome(_moved(directions, p, row)))(deltas).reshape(len(h), 2, n)
+        return ((values[:, 0] - values[:, 1]) / (2 * h[:, None])).T  # (D, S)
 
-    differences = jax.jit(jax.vmap(one))(params)
+    differences = jax.jit(jax.vmap(one, in_axes=(0, None)))(params, steps)
     return differences if np.ndim(step) else differences[..., 0]
