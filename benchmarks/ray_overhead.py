@@ -13,8 +13,9 @@ compilation cache that a first, untimed local run fills; the configurations alte
   ``RayEngine`` starts its own local instance at 0, so 15 is set here explicitly to measure Ray's default,
   which a cluster started by ``ray start`` keeps.
 
-Prints each run's walks/s as the sweep reports it (its session: planning excluded, Ray's start included)
-and its process wall time. Needs ``afcjax[ray]``.
+Prints each run's walks/s as the sweep reports it (its session: from after ``ray.init`` and before
+planning to the last chunk written, so Ray's start is not in it) and the process's wall time (which has
+it). Needs ``afcjax[ray]``.
 """
 from __future__ import annotations
 

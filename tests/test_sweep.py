@@ -415,13 +415,13 @@ def test_resume_after_sigkill_mid_run_matches_uninterrupted(tiny):
     assert not [f for f in os.listdir(os.path.join(run, "results")) if f.startswith(".")]
 
 
-@pytest.mark.slow
 def _stage(run):
     """Where a killed sweep left its folder: no manifest yet, k of 4 chunks, or complete."""
     manifest = sweep_store.read_manifest(run) if os.path.isdir(run) else None
     return "none" if manifest is None else "complete" if manifest["complete"] else f"{len(manifest['completed'])}/4"
 
 
+@pytest.mark.slow
 def test_fault_injection_kill_at_random_moments_then_resume(tiny):
     """Issue 13's fault-injection suite: 20 kills (SIGKILL) at random moments, from process start to the end of
     the run, in 10 chains: a sweep is killed, its resume is killed too (a kill of a resumed run), and a last
