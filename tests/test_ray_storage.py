@@ -75,7 +75,7 @@ def test_verify_and_repair_on_a_uri(tiny, uri, capsys):
     where.write("results/chunk-000007.parquet", where.read("results/chunk-000000.parquet"))  # a stray copy
     assert cli.main(["sweep", "--verify", uri]) == 1
     report = capsys.readouterr().out
-    assert "damaged or missing chunks: [1]" in report and "does not list (never read): 1" in report
+    assert "damaged or missing chunks: [1]" in report and ": 1: 'results/chunk-000007.parquet'" in report
     assert cli.main(["sweep", "--verify", uri, "--repair"]) == 0
     assert "deleted 1 chunk file(s)" in capsys.readouterr().out
     assert not where.exists("results/chunk-000007.parquet")

@@ -566,7 +566,9 @@ def test_verify_reports_without_changing_and_repair_restores_the_rows(tiny, tmp_
     files = {p: p.read_bytes() for p in (out / sweep_store.RESULTS).iterdir()}
     assert cli.main(["sweep", "--verify", str(out)]) == 1
     report = capsys.readouterr().out
-    assert "damaged or missing chunks: [1]" in report and "does not list (never read): 1" in report
+    assert "damaged or missing chunks: [1]" in report
+    assert "no chunk of this sweep (pyarrow.parquet.read_table would read them; --repair deletes" in report
+    assert ": 1: 'results/chunk-000007.parquet'" in report
     assert {p: p.read_bytes() for p in (out / sweep_store.RESULTS).iterdir()} == files  # nothing changed
     proc = _cli_process(tiny["cache"], "sweep", "--verify", str(out), "--repair")
     report, err = proc.communicate(timeout=300)
@@ -584,6 +586,69 @@ def test_verify_reports_without_changing_and_repair_restores_the_rows(tiny, tmp_
                           (["sweep", "--verify", str(tmp_path / "missing")], "is not a folder")):
         assert cli.main(argv) == 2
         assert message in capsys.readouterr().err
+
+
+def _files(root, leave_out=None) -> dict:
+    """Every file under ``root`` (path -> bytes), those under ``leave_out`` aside."""
+    return {p: p.read_bytes() for p in root.rglob("*")
+            if p.is_file() and (leave_out is None or leave_out not in p.parents)}
+
+
+@pytest.mark.parametrize("name, sibling", [("v[1]", "v1"), ("d *?[2] x", "d ab2 x")])
+def test_a_folder_named_like_a_pattern_never_touches_its_sibling(tiny, tmp_path, capsys, name, sibling):
+    """Issue 37 item 1: `--verify 'DIR[1]' --repair` deleted the chunks of the sibling sweep DIR1: the folder's
+    path was globbed. Verify, repair, resume and the no-manifest refusal on a folder whose name holds glob
+    characters and spaces change nothing outside it."""
+    import shutil
+
+    out, other = tmp_path / name, tmp_path / sibling
+    for folder in (out, other):
+        shutil.copytree(tiny["ref"], folder)
+        (folder / f".{sweep_store.MANIFEST}.tmp-999999").write_bytes(b"{")  # a killed writer's temporary
+    results = out / sweep_store.RESULTS
+    shutil.copy(results / "chunk-000000.parquet", results / "chunk-000007.parquet")  # a stray copy
+    shutil.copy(other / sweep_store.RESULTS / "chunk-000000.parquet", other / sweep_store.RESULTS / "chunk-000009.parquet")
+    outside = _files(tmp_path, leave_out=out)
+    assert cli.main(["sweep", "--verify", str(out)]) == 1
+    report = capsys.readouterr().out
+    assert ": 1: 'results/chunk-000007.parquet'" in report and "leftover temporaries: 1" in report
+    assert cli.main(["sweep", "--verify", str(out), "--repair"]) == 0
+    assert "deleted 1 chunk file(s)" in capsys.readouterr().out and not (results / "chunk-000007.parquet").exists()
+    assert cli.main(["sweep", tiny["spec"], "--out", str(out), "--resume"]) == 0  # complete: removes temporaries
+    assert not (out / f".{sweep_store.MANIFEST}.tmp-999999").exists()
+    assert _rows(str(out)).equals(_rows(tiny["ref"]))
+    (out / sweep_store.MANIFEST).unlink()  # a results/ without its manifest, the sibling's intact
+    assert cli.main(["sweep", tiny["spec"], "--out", str(out)]) == 2
+    assert "holds 4 file(s) under results/" in capsys.readouterr().err
+    assert _files(tmp_path, leave_out=out) == outside
+
+
+def test_stray_files_under_results_are_reported_and_refused(tiny, tmp_path, capsys):
+    """Issue 37 item 7: Parquet files under results/ other than its top-level chunk files were not seen:
+    pyarrow.parquet.read_table(DIR/results) read twice the rows while --verify said intact."""
+    import shutil
+
+    out = tmp_path / "strays"
+    shutil.copytree(tiny["ref"], out)
+    results = out / sweep_store.RESULTS
+    (results / "sub").mkdir()
+    shutil.copy(results / "chunk-000000.parquet", results / "sub" / "part.parquet")
+    shutil.copy(results / "chunk-000001.parquet", results / "extra.parquet")
+    assert len(pq.read_table(str(results))) == N_TINY + 8  # what a plain reader takes for the dataset
+    before = _files(out)
+    assert cli.main(["sweep", "--verify", str(out)]) == 1
+    assert ": 2: 'results/extra.parquet', 'results/sub/part.parquet'" in capsys.readouterr().out
+    assert cli.main(["sweep", "--verify", str(out), "--repair"]) == 2
+    assert "holds 2 file(s) that no sweep wrote ('results/extra.parquet'" in capsys.readouterr().err
+    assert cli.main(["sweep", tiny["spec"], "--out", str(out), "--resume"]) == 2
+    assert "holds 2 file(s) that are no chunk of this sweep" in capsys.readouterr().err
+    assert _files(out) == before  # refused, nothing changed
+    (out / sweep_store.MANIFEST).unlink()
+    for chunk in results.glob("chunk-*.parquet"):
+        chunk.unlink()
+    assert cli.main(["sweep", tiny["spec"], "--out", str(out)]) == 2  # only the strays and no manifest
+    assert "holds 2 file(s) under results/ ('results/extra.parquet', 'results/sub/part.parquet') but no manifest" in \
+        capsys.readouterr().err
 
 
 def test_resume_of_a_complete_sweep_says_so(tiny, tmp_path, capsys):

@@ -31,8 +31,8 @@ def add_parsers(sub) -> None:
                    help="check a sweep folder instead of running one: manifest, every chunk's SHA-256, duplicate "
                    "rows, stray files; exit status 0 = intact, 1 = damaged (no SPEC)")
     p.add_argument("--repair", action="store_true",
-                   help="with --verify: recompute missing or damaged chunks and finish the sweep from the spec "
-                   "stored in its manifest, then delete chunk files the manifest does not list")
+                   help="with --verify: delete chunk files the manifest does not list, then recompute missing or "
+                   "damaged chunks and finish the sweep from the spec stored in its manifest")
     p.add_argument("--chunk-size", type=int, default=None, metavar="N",
                    help="walks per compiled call (default: the walks in equal chunks of at most 256)")
     p.add_argument("--max-walks", type=int, default=None, metavar="N", help="run only the first N walks")
@@ -185,12 +185,17 @@ def _verify(out_dir: str, repair: bool, jobs: int, engine) -> int:
     if "spec_folder" not in manifest:  # written with sorted keys, which can reorder a group's axes (walk order)
         raise ParameterError(f"{out_dir!r} was written before --repair existed and its stored spec may list axes "
                              "out of order; repair it with `afcjax sweep SPEC --out DIR --resume`")
+    others = [name for name in health.strays if not store.is_chunk_name(name)]
+    if others:
+        raise ParameterError(f"cannot repair {out_dir!r}: results/ holds {len(others)} file(s) that no sweep wrote "
+                             f"({store.describe_files(others)}), which pyarrow.parquet.read_table would read as rows; "
+                             "move them away and repair again")
     spec = sweep_spec.parse(manifest["spec"], folder=manifest["spec_folder"])
-    if health.damaged or not health.complete:
-        sweep_run.run_sweep(spec, out_dir, resume=True, jobs=jobs, engine=engine)
-    removed = store.remove_unlisted(out_dir)
+    removed = store.remove_chunk_copies(out_dir)
     if removed:
         print(f"deleted {len(removed)} chunk file(s) the manifest does not list")
+    if health.damaged or not health.complete:
+        sweep_run.run_sweep(spec, out_dir, resume=True, jobs=jobs, engine=engine)
     health = store.verify(out_dir)
     print("after the repair:\n" + "\n".join(health.lines()))
     return 0 if health.intact else 1

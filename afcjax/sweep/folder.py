@@ -20,13 +20,16 @@ moment, sees the old complete file or the new one:
 locally; elsewhere there is no atomic create, so it writes, waits ``SETTLE_S``
 and reads back, and only the last of several simultaneous writers finds its own
 bytes.
+
+Every operation names files inside the folder: the folder's path is never a
+pattern (``list`` matches names read from the folder itself), so a folder named
+``v[1]`` or ``a *?`` cannot reach a sibling.
 """
 from __future__ import annotations
 
 import contextlib
 import fnmatch
 import functools
-import glob
 import os
 import shutil
 import time
@@ -84,8 +87,21 @@ class LocalFolder:
             os.unlink(self.where(name))
 
     def list(self, sub: str, pattern: str) -> list[str]:
-        """Names (relative to the folder) of the files in ``sub`` matching the glob ``pattern``, sorted."""
-        return sorted(os.path.relpath(p, self.root) for p in glob.glob(os.path.join(self.root, sub, pattern)))
+        """Names (relative to the folder) of the files in ``sub`` whose name matches the glob ``pattern``, sorted."""
+        try:
+            entries = list(os.scandir(self.where(sub)))
+        except (FileNotFoundError, NotADirectoryError):
+            return []
+        return sorted(os.path.join(sub, e.name) if sub else e.name for e in entries
+                      if e.is_file() and fnmatch.fnmatchcase(e.name, pattern))
+
+    def walk(self, sub: str) -> list[str]:
+        """Names (relative to the folder, with ``/``) of every file under ``sub``, at any depth, sorted."""
+        found = []
+        for top, _, names in os.walk(self.where(sub)):
+            rel = os.path.relpath(top, self.root).replace(os.sep, "/")
+            found += [name if rel == "." else f"{rel}/{name}" for name in names]
+        return sorted(found)
 
     def remove_all(self) -> None:
         shutil.rmtree(self.root, ignore_errors=True)
@@ -146,6 +162,10 @@ class RemoteFolder:
         infos = self.fs.get_file_info(pafs.FileSelector(self._path(sub), allow_not_found=True))
         return sorted(f"{sub}/{i.base_name}" if sub else i.base_name for i in infos
                       if i.type == pafs.FileType.File and fnmatch.fnmatchcase(i.base_name, pattern))
+
+    def walk(self, sub: str) -> list[str]:
+        infos = self.fs.get_file_info(pafs.FileSelector(self._path(sub), allow_not_found=True, recursive=True))
+        return sorted(i.path[len(self.path) + 1:] for i in infos if i.type == pafs.FileType.File)
 
     def remove_all(self) -> None:
         with contextlib.suppress(FileNotFoundError, OSError):

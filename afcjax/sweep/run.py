@@ -120,11 +120,12 @@ def precision(spec: Spec):
 def _settings(spec: Spec, out_dir: str, chunk_size, max_walks, resume: bool):
     """(manifest or None, chunk_size, max_walks) after the resume checks."""
     existing = store.read_manifest(out_dir)
+    results = folder(out_dir).where(store.RESULTS)
     if existing is None:
-        stale = store.chunk_files(out_dir)
+        stale = store.result_files(out_dir)
         if stale:  # the documented reader, pyarrow.parquet.read_table(DIR/results), would mix them in
-            raise SpecError(f"{out_dir!r} holds {len(stale)} result chunk(s) but no manifest.json (a foreign or "
-                            f"damaged sweep); remove {folder(out_dir).where(store.RESULTS)!r} or use a new --out")
+            raise SpecError(f"{out_dir!r} holds {len(stale)} file(s) under results/ ({store.describe_files(stale)}) "
+                            f"but no manifest.json (a foreign or damaged sweep); remove {results!r} or use a new --out")
         n = spec.n_walks if max_walks is None else min(spec.n_walks, max_walks)
         return None, chunk_size or default_chunk_size(n), max_walks
     if not resume:
@@ -134,6 +135,11 @@ def _settings(spec: Spec, out_dir: str, chunk_size, max_walks, resume: bool):
             f"cannot resume {out_dir!r}: the spec changed (hash {spec.hash[:12]} vs {existing['spec_hash'][:12]} "
             "in the manifest); use a new --out"
         )
+    strays = store.stray_files(out_dir, existing)
+    if strays:
+        raise SpecError(f"cannot resume {out_dir!r}: {results!r} holds {len(strays)} file(s) that are no chunk of this "
+                        f"sweep ({store.describe_files(strays)}), which pyarrow.parquet.read_table would read as rows; "
+                        "move them away (`afcjax sweep --verify DIR --repair` deletes chunk-file copies)")
     meta = existing["metadata"]
     for name, given in (("chunk_size", chunk_size), ("max_walks", max_walks)):
         if given is not None and given != meta[name]:

@@ -11,7 +11,10 @@ file. One process writes a sweep (the lock ``DIR/.lock``; with ``--engine ray``
 the driver, not the workers). A chunk counts as done only once the manifest lists it;
 a chunk file without a manifest entry (killed between the two writes) is
 recomputed and replaced on resume. Readers (pyarrow datasets) skip names
-starting with ``.``, so leftover temporaries never show up as rows. The manifest
+starting with ``.``, so leftover temporaries never show up as rows; any other
+file under ``results/``, at any depth, is a stray (``stray_files``): a plain
+Parquet reader would read it as rows, so ``verify`` reports it and a run refuses
+the folder until it is moved (``--repair`` deletes stray chunk-file copies). The manifest
 records each chunk file's SHA-256 (``checksums``): a damaged, truncated or
 swapped chunk is never read (``read_results`` raises ``DamagedSweep``) and is
 recomputed on resume (``damaged_chunks``).
@@ -22,6 +25,7 @@ import dataclasses
 import hashlib
 import json
 import os
+import re
 import socket
 import time
 
@@ -157,11 +161,6 @@ def _alive(pid: int) -> bool:
     return True
 
 
-def chunk_files(out_dir: str) -> list[str]:
-    """The chunk files present in ``DIR/results`` (listed in a manifest or not), sorted, as ``DIR``-relative names."""
-    return folder(out_dir).list(RESULTS, "chunk-*.parquet")
-
-
 def temporaries(out_dir: str) -> list[str]:
     """Temporaries left by a killed writer (only ``.``-prefixed ``.tmp-`` names), as ``DIR``-relative names."""
     where = folder(out_dir)
@@ -173,10 +172,37 @@ def remove_temporaries(out_dir: str) -> None:
         folder(out_dir).delete(name)
 
 
+def result_files(out_dir: str) -> list[str]:
+    """Every file under ``DIR/results`` at any depth but the temporaries, as ``DIR``-relative names: what
+    ``pyarrow.parquet.read_table(DIR/results)`` reads (it skips only names starting with ``.`` or ``_``)."""
+    leftovers = set(temporaries(out_dir))
+    return [name for name in folder(out_dir).walk(RESULTS) if name not in leftovers]
+
+
+def is_chunk_name(name: str) -> bool:
+    """Whether ``name`` (``DIR``-relative) is a chunk file's: ``results/chunk-NNNNNN.parquet``."""
+    return re.fullmatch(rf"{RESULTS}/chunk-\d{{6}}\.parquet", name) is not None
+
+
 def unlisted_chunks(out_dir: str, manifest: dict) -> list[str]:
-    """Chunk files in ``DIR/results`` that ``manifest`` does not list as completed (``DIR``-relative names)."""
+    """Chunk files of the plan (chunks 0..n_chunks-1) that ``manifest`` does not list as completed: a kill between
+    a chunk and its manifest entry; never read, recomputed and replaced on resume (``DIR``-relative names)."""
     listed = {_chunk_name(c) for c in manifest["completed"]}
-    return [name for name in chunk_files(out_dir) if name not in listed]
+    planned = {_chunk_name(c) for c in range(manifest["metadata"]["n_chunks"])}
+    return [name for name in result_files(out_dir) if name in planned - listed]
+
+
+def stray_files(out_dir: str, manifest: dict) -> list[str]:
+    """Files under ``DIR/results`` that are no chunk of this sweep's plan (another sweep's, a copy, anything put
+    there, in subfolders too): never read by ``read_results``, but read as rows by
+    ``pyarrow.parquet.read_table(DIR/results)``, so a run refuses them (``DIR``-relative names)."""
+    planned = {_chunk_name(c) for c in range(manifest["metadata"]["n_chunks"])}
+    return [name for name in result_files(out_dir) if name not in planned]
+
+
+def describe_files(names: list[str], shown: int = 3) -> str:
+    """A few of ``names`` for a message (quoted, so that control characters in a name stay escaped)."""
+    return ", ".join(map(repr, names[:shown])) + (f" and {len(names) - shown} more" if len(names) > shown else "")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -197,6 +223,7 @@ class Health:
     completed: tuple[int, ...] = ()
     damaged: tuple[int, ...] = ()
     unlisted: tuple[str, ...] = ()
+    strays: tuple[str, ...] = ()
     temporaries: tuple[str, ...] = ()
     lock: str | None = None
     rows: int | None = None
@@ -205,8 +232,9 @@ class Health:
 
     @property
     def intact(self) -> bool:
-        """Every listed chunk is present, matches its checksum and its rows are unique."""
-        return self.manifest == "ok" and not self.damaged and self.duplicates == 0
+        """Every listed chunk is present, matches its checksum and its rows are unique, and ``results/`` holds
+        nothing else a reader would take for rows."""
+        return self.manifest == "ok" and not self.damaged and self.duplicates == 0 and not self.strays
 
     def lines(self) -> list[str]:
         """A human-readable report, one finding per line."""
@@ -218,7 +246,12 @@ class Health:
                f"rows: {self.rows if self.rows is not None else '-'}, duplicate walk_index: "
                f"{self.duplicates if self.duplicates is not None else '-'}"]
         if self.unlisted:
-            out.append(f"chunk files the manifest does not list (never read): {len(self.unlisted)}")
+            out.append(f"chunk files the manifest does not list (never read; --resume recomputes them): "
+                       f"{len(self.unlisted)}")
+        if self.strays:
+            out.append(f"files under results/ that are no chunk of this sweep (pyarrow.parquet.read_table would read "
+                       f"them; --repair deletes chunk-NNNNNN.parquet copies, move the others away): {len(self.strays)}: "
+                       + describe_files(list(self.strays)))
         if self.temporaries:
             out.append(f"leftover temporaries: {len(self.temporaries)}")
         if self.lock is not None:
@@ -242,17 +275,20 @@ def verify(out_dir: str) -> Health:
         rows, duplicates = len(index), len(index) - len(set(index))
     return Health(manifest="ok", n_chunks=manifest["metadata"]["n_chunks"], completed=tuple(manifest["completed"]),
                   damaged=damaged, unlisted=tuple(unlisted_chunks(out_dir, manifest)),
-                  temporaries=tuple(temporaries(out_dir)), lock=lock_holder(out_dir),
+                  strays=tuple(stray_files(out_dir, manifest)), temporaries=tuple(temporaries(out_dir)), lock=lock_holder(out_dir),
                   rows=rows, duplicates=duplicates, complete=bool(manifest.get("complete")))
 
 
-def remove_unlisted(out_dir: str) -> list[str]:
-    """Delete the chunk files the manifest does not list (``pyarrow.parquet.read_table(DIR/results)`` would read
-    them); returns their ``DIR``-relative names."""
-    removed = unlisted_chunks(out_dir, read_manifest(out_dir))
+def remove_chunk_copies(out_dir: str) -> list[str]:
+    """Delete the chunk files (``results/chunk-NNNNNN.parquet``) the manifest does not list, which
+    ``pyarrow.parquet.read_table(DIR/results)`` would read; returns their ``DIR``-relative names. Other files
+    under ``results/`` were not written by a sweep and are left alone."""
+    manifest = read_manifest(out_dir)
+    removed = [name for name in unlisted_chunks(out_dir, manifest) + stray_files(out_dir, manifest)
+               if is_chunk_name(name)]
     for name in removed:
         folder(out_dir).delete(name)
-    return removed
+    return sorted(removed)
 
 
 def read_results(out_dir: str) -> pa.Table:
