@@ -470,8 +470,36 @@ def test_concurrent_starts_into_one_folder_run_once(tiny):
 def test_resume_refuses_a_changed_spec(tiny, capsys):
     changed = _write(tiny["root"], TINY.replace("max_time = 4.0", "max_time = 4.5"), "changed.toml")
     assert cli.main(["sweep", changed, "--out", tiny["ref"], "--resume"]) == 2
-    assert "the spec changed" in capsys.readouterr().err
+    assert "the spec changed since the sweep began (sweep.max_time: 4.5 in SPEC, 4.0 in the manifest)" in \
+        capsys.readouterr().err
     assert cli.main(["sweep", tiny["spec"], "--out", tiny["ref"], "--resume", "--chunk-size", "8"]) == 2
+
+
+def test_resume_refuses_a_product_group_with_its_keys_swapped(tiny, tmp_path, capsys):
+    """Issue 37 item 2: a sweep stopped after 2 chunks, the two keys of a product group swapped in its spec, then
+    --resume: accepted (the hash sorted the keys) and the rows mixed two walk orders. The hash now covers the
+    spec as written, the refusal names the group and both orders; a manifest of format 1 (sorted hash) is
+    continued only with the spec it stores, in the same order."""
+    import shutil
+
+    out = tmp_path / "swapped"
+    shutil.copytree(tiny["ref"], out)
+    manifest = sweep_store.read_manifest(str(out))
+    sweep_store.write_manifest(str(out), dict(manifest, completed=[0, 1], complete=False))
+    lines = ['"terrain.stiffness" = [3e4, 48e4]\n', '"terrain.damping" = [200.0, 51200.0]\n']
+    swapped = _write(tmp_path, TINY.replace(lines[0] + lines[1], lines[1] + lines[0]), "swapped.toml")
+    assert sweep_spec.load(swapped).hash != sweep_spec.load(tiny["spec"]).hash
+    assert cli.main(["sweep", swapped, "--out", str(out), "--resume"]) == 2
+    assert ("the spec changed since the sweep began (axes[1]: keys in another order ('mode', 'terrain.damping', "
+            "'terrain.stiffness', 'gait.final_com_x' in SPEC, 'mode', 'terrain.stiffness', 'terrain.damping', "
+            "'gait.final_com_x' in the manifest;") in capsys.readouterr().err
+    legacy = dict(manifest, format=1, spec_hash=sweep_spec.spec_hash(manifest["spec"], ordered=False))
+    sweep_store.write_manifest(str(out), legacy)  # complete, as an earlier afcjax wrote it
+    assert cli.main(["sweep", swapped, "--out", str(out), "--resume"]) == 2
+    assert "keys in another order" in capsys.readouterr().err
+    assert cli.main(["sweep", tiny["spec"], "--out", str(out), "--resume"]) == 0
+    assert "already complete" in capsys.readouterr().out
+    assert sweep_store.read_manifest(str(out))["spec_hash"] == legacy["spec_hash"]
 
 
 def test_fresh_run_refuses_unlisted_chunks_and_resume_needs_a_sweep(tiny, tmp_path, capsys):

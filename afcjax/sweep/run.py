@@ -17,6 +17,7 @@ chunks finish.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import importlib.metadata
 import json
 import os
@@ -39,7 +40,7 @@ from afcjax.sweep import store
 from afcjax.sweep.folder import folder
 from afcjax.sweep.outcomes import GROUND_COLUMNS, OUTCOMES, arrow_array, ground_summary, outcomes, param_column
 from afcjax.sweep.plan import Chunk, Plan, compiled_size, default_chunk_size, make_plan
-from afcjax.sweep.spec import Spec, SpecError
+from afcjax.sweep.spec import Spec, SpecError, spec_difference
 
 
 def run_chunk(plan: Plan, chunk: Chunk, cfg: SimConfig, metadata: dict,
@@ -118,7 +119,8 @@ def precision(spec: Spec):
 
 
 def _settings(spec: Spec, out_dir: str, chunk_size, max_walks, resume: bool):
-    """(manifest or None, chunk_size, max_walks) after the resume checks."""
+    """(spec, manifest or None, chunk_size, max_walks) after the resume checks (``spec`` with the manifest's hash
+    when it continues a sweep of format 1, ``_same_spec``)."""
     existing = store.read_manifest(out_dir)
     results = folder(out_dir).where(store.RESULTS)
     if existing is None:
@@ -127,14 +129,10 @@ def _settings(spec: Spec, out_dir: str, chunk_size, max_walks, resume: bool):
             raise SpecError(f"{out_dir!r} holds {len(stale)} file(s) under results/ ({store.describe_files(stale)}) "
                             f"but no manifest.json (a foreign or damaged sweep); remove {results!r} or use a new --out")
         n = spec.n_walks if max_walks is None else min(spec.n_walks, max_walks)
-        return None, chunk_size or default_chunk_size(n), max_walks
+        return spec, None, chunk_size or default_chunk_size(n), max_walks
     if not resume:
         raise SpecError(f"{out_dir!r} already holds a sweep (manifest.json); pass --resume to continue it")
-    if existing["spec_hash"] != spec.hash:
-        raise SpecError(
-            f"cannot resume {out_dir!r}: the spec changed (hash {spec.hash[:12]} vs {existing['spec_hash'][:12]} "
-            "in the manifest); use a new --out"
-        )
+    spec = _same_spec(spec, existing, out_dir)
     strays = store.stray_files(out_dir, existing)
     if strays:
         raise SpecError(f"cannot resume {out_dir!r}: {results!r} holds {len(strays)} file(s) that are no chunk of this "
@@ -144,7 +142,25 @@ def _settings(spec: Spec, out_dir: str, chunk_size, max_walks, resume: bool):
     for name, given in (("chunk_size", chunk_size), ("max_walks", max_walks)):
         if given is not None and given != meta[name]:
             raise SpecError(f"cannot resume {out_dir!r} with --{name.replace('_', '-')} {given}: it was {meta[name]}")
-    return existing, meta["chunk_size"], meta["max_walks"]
+    return spec, existing, meta["chunk_size"], meta["max_walks"]
+
+
+def _same_spec(spec: Spec, manifest: dict, out_dir: str) -> Spec:
+    """``spec`` if it is the manifest's, key order included; ``SpecError`` saying what differs otherwise. A
+    manifest of format 1 (a hash of sorted keys) is continued when the spec it stores in its own order
+    (those with ``spec_folder``) is ``spec``, under its recorded hash."""
+    if manifest["spec_hash"] == spec.hash and manifest.get("format", 1) >= 2:
+        return spec
+    stored = manifest.get("spec")
+    if not store.stored_spec_intact(manifest):
+        raise SpecError(f"cannot resume {out_dir!r}: the spec stored in its manifest does not match the manifest's "
+                        "spec_hash (the manifest was edited?); rerun the spec into a new --out")
+    difference = spec_difference(stored, spec.raw)
+    if difference is None and "spec_folder" in manifest:  # format 1 and the same spec, in the same order
+        return dataclasses.replace(spec, hash=manifest["spec_hash"])
+    raise SpecError(f"cannot resume {out_dir!r}: the spec changed since the sweep began "
+                    f"({difference or 'its manifest stores the spec with sorted keys, so the walk order cannot be checked'}); "
+                    "use a new --out, or the spec as it was")
 
 
 class Engine(Protocol):
@@ -235,7 +251,7 @@ def run_sweep(
 
 def _run_locked(spec, out_dir, chunk_size, max_walks, resume, jobs, progress, engine: Engine) -> dict[str, Any]:
     with precision(spec):
-        manifest, chunk_size, max_walks = _settings(spec, out_dir, chunk_size, max_walks, resume)
+        spec, manifest, chunk_size, max_walks = _settings(spec, out_dir, chunk_size, max_walks, resume)
         with engine:
             return _run_engine(spec, out_dir, manifest, chunk_size, max_walks, jobs, progress, engine)
 

@@ -154,10 +154,41 @@ def load(path: str) -> Spec:
     return parse(data, folder=os.path.dirname(os.path.abspath(path)))
 
 
-def spec_hash(data: dict) -> str:
-    """SHA-256 of the spec's content (canonical JSON: independent of formatting and comments)."""
-    text = json.dumps(data, sort_keys=True, separators=(",", ":"), default=str)
+def spec_hash(data: dict, ordered: bool = True) -> str:
+    """SHA-256 of the spec's content as written: compact JSON in the spec's own key order (independent of
+    formatting and comments). Key order is meaning (a product group's first key varies slowest: its walk
+    order), so it counts. ``ordered=False``: the sorted-key hash of manifests of format 1, which missed that."""
+    text = json.dumps(data, sort_keys=not ordered, separators=(",", ":"), default=str)
     return hashlib.sha256(text.encode()).hexdigest()
+
+
+def spec_difference(old: Any, new: Any, where: str = "") -> str | None:
+    """The first difference between two parsed specs (``old``: a manifest's, ``new``: the spec file's), as a
+    phrase naming the key; None when they are the same, key order included. Values differ when their types
+    do (TOML tells ``1`` from ``1.0`` and ``true``)."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        if set(old) != set(new):
+            key = next(k for k in [*new, *old] if (k in old) != (k in new))
+            return f"{_key_path(where, key)}: only in {'SPEC' if key in new else 'the manifest'}"
+        if list(old) != list(new):
+            return (f"{where or 'the sections'}: keys in another order ({', '.join(map(repr, new))} in SPEC, "
+                    f"{', '.join(map(repr, old))} in the manifest; in a product group the first key varies slowest, "
+                    "so the order is the walk order)")
+        found = (spec_difference(old[k], new[k], _key_path(where, k)) for k in new)
+    elif isinstance(old, list) and isinstance(new, list):
+        if len(old) != len(new):
+            return f"{where}: {len(new)} value(s) in SPEC, {len(old)} in the manifest"
+        found = (spec_difference(a, b, f"{where}[{i}]") for i, (a, b) in enumerate(zip(old, new)))
+    else:
+        return None if type(old) is type(new) and old == new else f"{where}: {new!r} in SPEC, {old!r} in the manifest"
+    return next((f for f in found if f is not None), None)
+
+
+def _key_path(where: str, key: str) -> str:
+    """``where`` and a key below it, as a spec message names it: ``sweep.max_time``, ``axes[1]['terrain.stiffness']``."""
+    if "." in key or not key.isidentifier():
+        return f"{where}[{key!r}]" if where else repr(key)
+    return f"{where}.{key}" if where else key
 
 
 def parse(data: dict, folder: str | None = None) -> Spec:

@@ -33,11 +33,12 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from afcjax.sweep.folder import folder
+from afcjax.sweep.spec import spec_hash
 from afcjax.validation import ParameterError
 
 MANIFEST = "manifest.json"
 RESULTS = "results"
-FORMAT = 1
+FORMAT = 2  # 2: spec_hash over the spec in its own key order; 1 (earlier): over its sorted keys
 METADATA_KEY = b"afcjax.sweep"
 
 
@@ -73,6 +74,12 @@ def read_manifest(out_dir: str) -> dict | None:
         raise DamagedSweep(f"{path!r} is damaged ({exc}); its chunks cannot be trusted without it: remove "
                            f"{out_dir!r} (or move it away) and run the sweep again") from None
     return manifest
+
+
+def stored_spec_intact(manifest: dict) -> bool:
+    """Whether the spec the manifest stores is the one its ``spec_hash`` was computed from (sorted keys for
+    format 1)."""
+    return spec_hash(manifest.get("spec"), ordered=manifest.get("format", 1) >= 2) == manifest.get("spec_hash")
 
 
 def chunk_digest(out_dir: str, chunk: int) -> str:
