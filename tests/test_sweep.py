@@ -4,6 +4,7 @@ JIT budget: every run uses one tiny spec (3 cycles); the in-process runs compile
 1 device), the subprocess runs one more (16 walks on 2 forced host devices), shared through a
 persistent compilation cache.
 """
+import io
 import json
 import re
 import os
@@ -370,14 +371,22 @@ def test_reference_rows_and_manifest(tiny):
     assert meta["chunk_size"] == 4 and meta["precision"] == "float32" and "jax" in meta["versions"]
 
 
-def test_results_do_not_depend_on_chunk_size_or_device_count(tiny, tmp_path):
+@pytest.fixture(scope="module")
+def local(tiny):
+    """An uninterrupted run of the tiny spec in this process (chunk 4, this process's devices): the reference of
+    the tests that break and resume runs in this process."""
+    ref = str(tiny["root"] / "local-ref")
+    sweep_run.run_sweep(sweep_spec.load(tiny["spec"]), ref, chunk_size=4, progress=io.StringIO())
+    return {"ref": ref, "rows": _rows(ref)}
+
+
+def test_results_do_not_depend_on_chunk_size_or_device_count(tiny, local, tmp_path):
     spec = sweep_spec.load(tiny["spec"])
-    rows = {}
-    for chunk in (4, 8):
-        out = str(tmp_path / f"chunk{chunk}")
-        manifest = sweep_run.run_sweep(spec, out, chunk_size=chunk)
-        assert len(manifest["completed"]) == N_TINY // chunk
-        rows[chunk] = _rows(out)
+    rows = {4: local["rows"]}
+    out = str(tmp_path / "chunk8")
+    manifest = sweep_run.run_sweep(spec, out, chunk_size=8)
+    assert len(manifest["completed"]) == N_TINY // 8 and len(sweep_store.read_manifest(local["ref"])["completed"]) == 4
+    rows[8] = _rows(out)
     pd.testing.assert_frame_equal(rows[4], rows[8])  # bit for bit on one device
     # 1 device here, 2 in the reference: same statuses and cycles; floats differ by float32 rounding (the
     # 2-device program fuses differently), which the unstable gait amplifies over the cycles
@@ -500,6 +509,68 @@ def test_resume_refuses_a_product_group_with_its_keys_swapped(tiny, tmp_path, ca
     assert cli.main(["sweep", tiny["spec"], "--out", str(out), "--resume"]) == 0
     assert "already complete" in capsys.readouterr().out
     assert sweep_store.read_manifest(str(out))["spec_hash"] == legacy["spec_hash"]
+
+
+def _ground_file(path):
+    """A test builder: ``afcjax.physics.terrain.ground`` of the arguments in the JSON file ``path``."""
+    with open(path) as f:
+        return registry.ground(**json.load(f))
+
+
+def test_an_edited_terrain_file_is_refused_and_its_resume_equals_the_uninterrupted_run(local, tmp_path, monkeypatch,
+                                                                                     capsys):
+    """Issue 37 item 3: a terrain file edited between two sessions of one sweep was read by --resume and nothing
+    noticed. The manifest records the SHA-256 of every file the spec names; --resume, --verify and --repair
+    refuse an edited one; restored, the resume gives the uninterrupted run's rows, and a spec moved with its
+    files (same content) is accepted. The builder ``ground_file`` (registered here, its ``path`` a file
+    argument) builds the tiny spec's grounds, so this reuses its compiled walk."""
+    import shutil
+
+    monkeypatch.setitem(registry.TERRAIN_BUILDERS, "ground_file", _ground_file)
+    monkeypatch.setitem(registry.PATH_ARGS, "ground_file", ("path",))
+    base = {"unit_start": [-1e9], "stiffness": [48e4], "damping": [100.0], "n_potholes": 1}
+    files = {"flat.json": dict(base, potholes=[]), "pothole.json": dict(base, potholes=[[0.45, 0.25]])}
+    spec_text = TINY.split("[terrain]")[0] + '[terrain]\nbuilder = "ground_file"\nargs = { path = "flat.json" }\n' \
+        + '[[axes]]\n"terrain.args.path" = ["flat.json", "pothole.json"]\n' + "[[axes]]" + TINY.split("[[axes]]")[2]
+    spec_dir = tmp_path / "spec"
+    spec_dir.mkdir()
+    for name, args in files.items():
+        (spec_dir / name).write_text(json.dumps(args))
+    spec = _write(spec_dir, spec_text)
+    assert sweep_spec.named_files(sweep_spec.load(spec)) == {n: str(spec_dir / n) for n in files}
+    ref, out = str(tmp_path / "ref"), tmp_path / "out"
+    manifest = sweep_run.run_sweep(sweep_spec.load(spec), ref, chunk_size=4, progress=io.StringIO())
+    assert manifest["files"]["pothole.json"]["sha256"] == sweep_spec.file_sha256(str(spec_dir / "pothole.json"))
+    same = ["terrain.args.path", "terrain.builder"], ["terrain.args.potholes", "terrain.builder"]  # the rest: equal
+    pd.testing.assert_frame_equal(_rows(ref).drop(columns=same[0]), local["rows"].drop(columns=same[1]))
+    shutil.copytree(ref, out)  # as if stopped after 2 of its 4 chunks
+    sweep_store.write_manifest(str(out), dict(manifest, completed=[0, 1], complete=False))
+    for chunk in (2, 3):
+        os.unlink(sweep_store.chunk_path(str(out), chunk))
+    (spec_dir / "pothole.json").write_text(json.dumps(dict(base, potholes=[[0.45, 0.20]])))
+    edited = _files(out)
+    assert cli.main(["sweep", spec, "--out", str(out), "--resume"]) == 2
+    assert (f"the file '{spec_dir / 'pothole.json'}' that the spec names as 'pothole.json' changed (SHA-256 "
+            in capsys.readouterr().err)
+    assert cli.main(["sweep", "--verify", str(out)]) == 1
+    assert "files the spec names that changed since the sweep began (--resume and --repair refuse): '" in \
+        capsys.readouterr().out
+    assert cli.main(["sweep", "--verify", str(out), "--repair"]) == 2
+    assert "changed since the sweep began, so recomputed chunks would run on other ground" in capsys.readouterr().err
+    assert _files(out) == edited  # refused before any change
+    (spec_dir / "pothole.json").write_text(json.dumps(files["pothole.json"]))
+    assert cli.main(["sweep", spec, "--out", str(out), "--resume"]) == 0
+    pd.testing.assert_frame_equal(_rows(str(out)), _rows(ref))
+    assert cli.main(["sweep", "--verify", str(out)]) == 0
+    assert "files the spec names: 2, unchanged" in capsys.readouterr().out
+    moved = shutil.copytree(spec_dir, tmp_path / "moved")  # the spec with its files, elsewhere: same content
+    assert cli.main(["sweep", str(moved / "spec.toml"), "--out", str(out), "--resume"]) == 0
+    assert "already complete" in capsys.readouterr().out
+    os.unlink(spec_dir / "flat.json")
+    assert cli.main(["sweep", "--verify", str(out)]) == 0
+    assert f"files the spec names, not found here (not checked): '{spec_dir / 'flat.json'}'" in capsys.readouterr().out
+    assert cli.main(["sweep", spec, "--out", str(out), "--resume"]) == 2
+    assert "that the spec names as 'flat.json' is missing since the sweep began" in capsys.readouterr().err
 
 
 def test_fresh_run_refuses_unlisted_chunks_and_resume_needs_a_sweep(tiny, tmp_path, capsys):

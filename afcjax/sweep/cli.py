@@ -185,6 +185,10 @@ def _verify(out_dir: str, repair: bool, jobs: int, engine) -> int:
     if "spec_folder" not in manifest:  # written with sorted keys, which can reorder a group's axes (walk order)
         raise ParameterError(f"{out_dir!r} was written before --repair existed and its stored spec may list axes "
                              "out of order; repair it with `afcjax sweep SPEC --out DIR --resume`")
+    if health.files_changed:
+        raise ParameterError(f"cannot repair {out_dir!r}: the file {health.files_changed[0]!r} that its spec names "
+                             "changed since the sweep began, so recomputed chunks would run on other ground: restore "
+                             "it, or rerun the spec into a new --out")
     others = [name for name in health.strays if not store.is_chunk_name(name)]
     if others:
         raise ParameterError(f"cannot repair {out_dir!r}: results/ holds {len(others)} file(s) that no sweep wrote "

@@ -40,7 +40,7 @@ from afcjax.sweep import store
 from afcjax.sweep.folder import folder
 from afcjax.sweep.outcomes import GROUND_COLUMNS, OUTCOMES, arrow_array, ground_summary, outcomes, param_column
 from afcjax.sweep.plan import Chunk, Plan, compiled_size, default_chunk_size, make_plan
-from afcjax.sweep.spec import Spec, SpecError, spec_difference
+from afcjax.sweep.spec import Spec, SpecError, file_digests, spec_difference
 
 
 def run_chunk(plan: Plan, chunk: Chunk, cfg: SimConfig, metadata: dict,
@@ -133,6 +133,7 @@ def _settings(spec: Spec, out_dir: str, chunk_size, max_walks, resume: bool):
     if not resume:
         raise SpecError(f"{out_dir!r} already holds a sweep (manifest.json); pass --resume to continue it")
     spec = _same_spec(spec, existing, out_dir)
+    _same_files(spec, existing, out_dir)
     strays = store.stray_files(out_dir, existing)
     if strays:
         raise SpecError(f"cannot resume {out_dir!r}: {results!r} holds {len(strays)} file(s) that are no chunk of this "
@@ -158,9 +159,23 @@ def _same_spec(spec: Spec, manifest: dict, out_dir: str) -> Spec:
     difference = spec_difference(stored, spec.raw)
     if difference is None and "spec_folder" in manifest:  # format 1 and the same spec, in the same order
         return dataclasses.replace(spec, hash=manifest["spec_hash"])
-    raise SpecError(f"cannot resume {out_dir!r}: the spec changed since the sweep began "
-                    f"({difference or 'its manifest stores the spec with sorted keys, so the walk order cannot be checked'}); "
+    difference = difference or "its manifest stores the spec with sorted keys, so the walk order cannot be checked"
+    raise SpecError(f"cannot resume {out_dir!r}: the spec changed since the sweep began ({difference}); "
                     "use a new --out, or the spec as it was")
+
+
+def _same_files(spec: Spec, manifest: dict, out_dir: str) -> None:
+    """``SpecError`` unless every file the spec names has the bytes it had when the sweep began (the manifest's
+    ``files``; manifests written before have none). A spec moved with its files passes: the check is by content."""
+    now = file_digests(spec)
+    for given, then in manifest.get("files", {}).items():
+        current = now.get(given, {"path": then["path"], "sha256": None})
+        if current["sha256"] != then["sha256"]:
+            state = "is missing" if current["sha256"] is None else \
+                f"changed (SHA-256 {current['sha256'][:12]}, {then['sha256'][:12]} in the manifest)"
+            raise SpecError(f"cannot resume {out_dir!r}: the file {current['path']!r} that the spec names as "
+                            f"{given!r} {state} since the sweep began; its chunks so far ran on the earlier content: "
+                            "restore it, or rerun the spec into a new --out")
 
 
 class Engine(Protocol):
@@ -257,6 +272,7 @@ def _run_locked(spec, out_dir, chunk_size, max_walks, resume, jobs, progress, en
 
 
 def _run_engine(spec, out_dir, manifest, chunk_size, max_walks, jobs, progress, engine: Engine) -> dict[str, Any]:
+    files = file_digests(spec)  # before planning reads them
     t0 = time.perf_counter()
     plan = make_plan(spec, chunk_size, max_walks, jobs)
     plan_s = time.perf_counter() - t0
@@ -266,7 +282,7 @@ def _run_engine(spec, out_dir, manifest, chunk_size, max_walks, jobs, progress, 
     if manifest is None:
         manifest = {
             "format": store.FORMAT, "spec_hash": spec.hash, "spec": spec.raw, "spec_folder": spec.folder,
-            "metadata": metadata,
+            "files": files, "metadata": metadata,
             "axes": {a.path: {"kind": a.kind, "scale": a.scale} for a in spec.axes},
             "columns": {name: {"unit": unit, "meaning": meaning}
                         for name, (_, unit, meaning) in (GROUND_COLUMNS | OUTCOMES).items()},

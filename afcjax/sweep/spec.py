@@ -401,6 +401,36 @@ def _axis(path: str, value: Any, where: str, seed: int) -> Axis:
     return Axis(path, tuple(float(v) for v in values), kind, "log" if kind in LOG_KINDS else "linear")
 
 
+def named_files(spec: Spec) -> dict[str, str]:
+    """The files the spec's walks read: {the path as the spec gives it: the path it resolves to}. These are the
+    file arguments (``registry.PATH_ARGS``) of the builders in use, from the ``terrain.args.NAME`` axis when
+    there is one, else from ``[terrain] args``; relative ones resolve against ``spec.folder``."""
+    axes = {a.path: a.values for a in spec.axes}
+    builders = [spec.terrain["builder"], *axes.get("terrain.builder", ())]
+    found: dict[str, str] = {}
+    for builder in dict.fromkeys(b for b in builders if isinstance(b, str)):
+        for name in registry.PATH_ARGS.get(builder, ()):
+            values = axes.get(f"terrain.args.{name}", (spec.terrain["args"].get(name),))
+            for value in values:
+                if isinstance(value, str):
+                    found[value] = registry.resolve_paths(builder, {name: value}, spec.folder)[name]
+    return found
+
+
+def file_digests(spec: Spec) -> dict[str, dict[str, str | None]]:
+    """``named_files`` with each file's SHA-256 (hex; None when it cannot be read): {as given: {"path", "sha256"}}."""
+    return {given: {"path": path, "sha256": file_sha256(path)} for given, path in named_files(spec).items()}
+
+
+def file_sha256(path: str) -> str | None:
+    """SHA-256 (hex) of the file at ``path``; None when it cannot be read."""
+    try:
+        with open(path, "rb") as f:
+            return hashlib.file_digest(f, "sha256").hexdigest()
+    except OSError:
+        return None
+
+
 def is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 

@@ -33,7 +33,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from afcjax.sweep.folder import folder
-from afcjax.sweep.spec import spec_hash
+from afcjax.sweep.spec import file_sha256, spec_hash
 from afcjax.validation import ParameterError
 
 MANIFEST = "manifest.json"
@@ -80,6 +80,17 @@ def stored_spec_intact(manifest: dict) -> bool:
     """Whether the spec the manifest stores is the one its ``spec_hash`` was computed from (sorted keys for
     format 1)."""
     return spec_hash(manifest.get("spec"), ordered=manifest.get("format", 1) >= 2) == manifest.get("spec_hash")
+
+
+def file_changes(manifest: dict) -> tuple[list[str], list[str]]:
+    """(changed, missing): the files the spec names (the manifest's ``files``, each path's SHA-256 when the sweep
+    began) whose bytes differ now, and those not found at their recorded path."""
+    changed, missing = [], []
+    for then in manifest.get("files", {}).values():
+        now = file_sha256(then["path"])
+        if now != then["sha256"]:
+            (missing if now is None else changed).append(then["path"])
+    return changed, missing
 
 
 def chunk_digest(out_dir: str, chunk: int) -> str:
@@ -220,7 +231,9 @@ class Health:
     manifest); completed: chunks the manifest lists; damaged: listed chunks whose file is missing or whose
     bytes differ from the manifest's SHA-256; unlisted: chunk files the manifest does not list (a kill between
     a chunk and its manifest entry, or a foreign file; never read, recomputed on resume); temporaries: leftover
-    ``.``-prefixed temporaries; lock: who holds ``DIR/.lock`` (``lock_holder``; None: free or stale);
+    ``.``-prefixed temporaries; files_changed, files_missing: files the spec names whose bytes differ from the
+    manifest's record, or that are not found here (``file_changes``; n_files: how many it records); lock: who
+    holds ``DIR/.lock`` (``lock_holder``; None: free or stale);
     rows, duplicates: rows of the listed chunks and repeated ``walk_index`` values among them (None when a
     chunk is damaged); complete: the manifest's flag.
     """
@@ -232,6 +245,9 @@ class Health:
     unlisted: tuple[str, ...] = ()
     strays: tuple[str, ...] = ()
     temporaries: tuple[str, ...] = ()
+    n_files: int = 0
+    files_changed: tuple[str, ...] = ()
+    files_missing: tuple[str, ...] = ()
     lock: str | None = None
     rows: int | None = None
     duplicates: int | None = None
@@ -240,8 +256,9 @@ class Health:
     @property
     def intact(self) -> bool:
         """Every listed chunk is present, matches its checksum and its rows are unique, and ``results/`` holds
-        nothing else a reader would take for rows."""
-        return self.manifest == "ok" and not self.damaged and self.duplicates == 0 and not self.strays
+        nothing else a reader would take for rows; the files the spec names are unchanged (where found)."""
+        return (self.manifest == "ok" and not self.damaged and self.duplicates == 0 and not self.strays
+                and not self.files_changed)
 
     def lines(self) -> list[str]:
         """A human-readable report, one finding per line."""
@@ -259,6 +276,13 @@ class Health:
             out.append(f"files under results/ that are no chunk of this sweep (pyarrow.parquet.read_table would read "
                        f"them; --repair deletes chunk-NNNNNN.parquet copies, move the others away): {len(self.strays)}: "
                        + describe_files(list(self.strays)))
+        if self.files_changed:
+            out.append(f"files the spec names that changed since the sweep began (--resume and --repair refuse): "
+                       + describe_files(list(self.files_changed)))
+        if self.files_missing:
+            out.append("files the spec names, not found here (not checked): " + describe_files(list(self.files_missing)))
+        elif self.n_files and not self.files_changed:
+            out.append(f"files the spec names: {self.n_files}, unchanged")
         if self.temporaries:
             out.append(f"leftover temporaries: {len(self.temporaries)}")
         if self.lock is not None:
@@ -280,9 +304,12 @@ def verify(out_dir: str) -> Health:
         index = [i for c in manifest["completed"]
                  for i in _read_chunk(out_dir, c, ["walk_index"])["walk_index"].to_pylist()]
         rows, duplicates = len(index), len(index) - len(set(index))
+    changed, missing = file_changes(manifest)
     return Health(manifest="ok", n_chunks=manifest["metadata"]["n_chunks"], completed=tuple(manifest["completed"]),
                   damaged=damaged, unlisted=tuple(unlisted_chunks(out_dir, manifest)),
-                  strays=tuple(stray_files(out_dir, manifest)), temporaries=tuple(temporaries(out_dir)), lock=lock_holder(out_dir),
+                  strays=tuple(stray_files(out_dir, manifest)), temporaries=tuple(temporaries(out_dir)),
+                  n_files=len(manifest.get("files", {})), files_changed=tuple(changed),
+                  files_missing=tuple(missing), lock=lock_holder(out_dir),
                   rows=rows, duplicates=duplicates, complete=bool(manifest.get("complete")))
 
 
