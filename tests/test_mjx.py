@@ -37,6 +37,45 @@ def test_quick_checks_pass(rows):
     assert not failed, report.format_table(failed)
 
 
+# The rows of the full `afcjax mjx-check` (29); the quick size must give every one of them (issue 37 item 5:
+# the full check failed on a row the quick one never ran).
+WALK_ROWS = [("walk", "CoM error, max over the first cycle, m"), ("walk", "foot error, max over the first cycle, m"),
+             ("walk", "time before CoM error > 1 cm, s (must be >= first cycle)")]
+FULL_ROWS = [
+    ("multibody", "mass matrix vs mj_fullM, max|dM|/max|M|"),
+    ("multibody", "mass matrix, float64-array robot leaves, max|dM|/max|M|"),
+    ("multibody", "bias forces vs qfrc_bias, max|dh|/max|h|"),
+    ("multibody", "feet (sites) and CoM (subtree_com), m"),
+    ("multibody", "actuation B tau vs qfrc_actuator, N*m"),
+    ("multibody-mjx", "mass matrix vs mjx.full_m, max|dM|/max|M|"),
+    ("multibody-mjx", "bias forces vs qfrc_bias, max|dh|/max|h|"),
+    ("contact-law", "normal force, MuJoCo vs our step (relative)"),
+    ("contact-law", "MuJoCo force vs k d + c d_dot(end of step) (relative)"),
+    ("contact-law", "MuJoCo force vs k d + c d_dot(start of step) (relative)"),
+    ("contact-law", "elliptic stick: MuJoCo f_t vs -c_t v_t(end of step) (relative)"),
+    ("drop", "peak normal force (relative)"),
+    ("drop", "peak penetration (relative)"),
+    ("drop", "rebound: max CoM up-velocity after contact (rel. to impact speed)"),
+    ("drop", "penetration at the end (relative)"),
+    ("drop", "settle time (5 % band), s"),
+    ("drop", "force series, MuJoCo C vs MJX, max|dF|/peak"),
+] + WALK_ROWS * len(checks.WALK_GROUNDS_FULL)
+
+
+def test_the_quick_size_gives_every_row_of_the_full_check(rows):
+    assert [(r["check"], r["quantity"]) for r in rows] == FULL_ROWS
+
+
+def test_random_torques_stay_within_the_mjcf_ctrlrange():
+    """Issue 37 item 5: torques ~ N(0, 10) reached 37.7 N*m, which MuJoCo clips to the +-30 ctrlrange and
+    ours does not: the full check's actuation row failed. Every torque the checks send is within it."""
+    rng = np.random.default_rng(0)
+    for robot in checks._robots(seed=0) + [afcjax.uabot(hip_torque_max=12.0, knee_torque_max=8.0)]:
+        lo, hi = mjcf.build(robot).model.actuator_ctrlrange.T
+        _, _, tau = checks.random_states(rng, 2000, robot)
+        assert np.all((tau >= lo) & (tau <= hi)) and np.abs(tau).max() == pytest.approx(hi.max())
+
+
 def test_rows_have_the_stated_shape_and_tolerances(rows):
     assert {r["check"] for r in rows} == set(STATED)
     constants = {checks.TOL_MULTIBODY, checks.TOL_KINEMATICS, checks.TOL_CONTACT, checks.TOL_EXPLICIT,
@@ -44,6 +83,10 @@ def test_rows_have_the_stated_shape_and_tolerances(rows):
     for r in rows:
         assert set(r) == KEYS
         assert isinstance(r["error"], float) and isinstance(r["passed"], bool)
+        if "must be >=" in r["quantity"]:  # a time before divergence is held to its ground's first cycle
+            ground = r["detail"].split(";")[0]
+            assert any(x["detail"].startswith(f"{ground}; first cycle {r['tolerance']:.4g} s") for x in rows), r
+            continue
         assert r["tolerance"] in constants, r
         if r["quantity"].startswith(("mass matrix", "bias forces")):
             assert r["tolerance"] == STATED[r["check"]] == 1e-9

@@ -15,6 +15,9 @@ Tolerances and their reasons are in docs/mjx-crosscheck.md:
 """
 from __future__ import annotations
 
+import math
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 import mujoco
@@ -60,25 +63,32 @@ def random_robot(rng: np.random.Generator, with_cage: bool = False) -> RobotPara
     return uabot(with_cage=with_cage, **kw)
 
 
-def random_states(rng: np.random.Generator, n: int):
-    """(q (n, 6), qd (n, 6), tau (n, 3)): joints over their ranges, speeds ~ N(0, 2), torques ~ N(0, 10)."""
+def within_torque_limits(robot: RobotParams, tau: np.ndarray) -> np.ndarray:
+    """Torques (..., 3) [hip, knee A, knee B] clipped to the robot's limits, the MJCF's ``ctrlrange``: MuJoCo clips
+    ``ctrl`` to it, so a torque beyond it would be compared with one MuJoCo never applied."""
+    limit = np.array([float(robot.hip_torque_max), float(robot.knee_torque_max), float(robot.knee_torque_max)])
+    return np.clip(tau, -limit, limit)
+
+
+def random_states(rng: np.random.Generator, n: int, robot: RobotParams):
+    """(q (n, 6), qd (n, 6), tau (n, 3)): joints over their ranges, speeds ~ N(0, 2), torques ~ N(0, 10) N*m
+    clipped to ``robot``'s torque limits (``within_torque_limits``)."""
     lo = np.array([-1.0, 0.2, -1.2, -2.2, -1.2, -2.2])
     hi = np.array([1.0, 0.8, 1.2, 0.0, 1.2, 0.0])
-    return rng.uniform(lo, hi, (n, 6)), rng.normal(0.0, 2.0, (n, 6)), rng.normal(0.0, 10.0, (n, 3))
+    q, qd, tau = rng.uniform(lo, hi, (n, 6)), rng.normal(0.0, 2.0, (n, 6)), rng.normal(0.0, 10.0, (n, 3))
+    return q, qd, within_torque_limits(robot, tau)
 
 
-def _robots(quick: bool, seed: int):
+def _robots(seed: int):
+    """UABOT, UABOT with its cage and 3 random robots (``random_robot``), the second with a cage."""
     rng = np.random.default_rng(seed)
-    robots = [uabot(), uabot(with_cage=True)]
-    if not quick:
-        robots += [random_robot(rng), random_robot(rng, with_cage=True), random_robot(rng)]
-    return robots
+    return [uabot(), uabot(with_cage=True), random_robot(rng), random_robot(rng, with_cage=True), random_robot(rng)]
 
 
-def multibody_rows(n_states: int, quick: bool = False, seed: int = 0):
+def multibody_rows(n_states: int, seed: int = 0):
     """Mass matrix (mj_fullM), bias forces (qfrc_bias), feet / CoM, actuation at random states (C engine)."""
     rng = np.random.default_rng(seed)
-    robots = _robots(quick, seed)
+    robots = _robots(seed)
     per = -(-n_states // len(robots))
     err = {"M": 0.0, "M_entry": 0.0, "M64": 0.0, "h": 0.0, "kin": 0.0, "act": 0.0}
     for robot in robots:
@@ -90,7 +100,7 @@ def multibody_rows(n_states: int, quick: bool = False, seed: int = 0):
                                            kin.foot_positions(robot, q), kin.com_position(robot, q),
                                            dyn.generalized_actuation(tau)))
         mass64 = jax.jit(lambda q: dyn.mass_matrix(as_float64(robot), q))
-        for q, qd, tau in zip(*random_states(rng, per)):
+        for q, qd, tau in zip(*random_states(rng, per, robot)):
             d.qpos[:], d.qvel[:] = mjcf.to_mujoco(q, qd)
             d.ctrl[:] = tau
             mujoco.mj_forward(m, d)
@@ -105,7 +115,7 @@ def multibody_rows(n_states: int, quick: bool = False, seed: int = 0):
             kin_mj = np.concatenate([d.site_xpos[feet_site][:, [0, 2]].ravel(), d.subtree_com[hip][[0, 2]]])
             err["kin"] = max(err["kin"], np.abs(kin_mj - np.concatenate([fo.ravel(), co])).max())
             err["act"] = max(err["act"], np.abs(d.qfrc_actuator - ao).max())
-    where = f"{per * len(robots)} random states, {len(robots)} robots (UABOT, UABOT+cage" + (", 3 random)" if not quick else ")")
+    where = f"{per * len(robots)} random states, {len(robots)} robots (UABOT, UABOT+cage, 3 random)"
     return [
         row("multibody", "mass matrix vs mj_fullM, max|dM|/max|M|", err["M"], TOL_MULTIBODY,
             f"{where}; worst entry-wise relative {err['M_entry']:.2g}"),
@@ -121,7 +131,7 @@ def mjx_multibody_rows(n_states: int, seed: int = 1):
     """Mass matrix and bias forces of MJX (vmapped mjx.forward) against ours, UABOT with cage."""
     robot = uabot(with_cage=True)
     model = mjx.put_model(mjcf.build(robot).model)
-    q, qd, _ = (jnp.asarray(x) for x in random_states(np.random.default_rng(seed), n_states))
+    q, qd, _ = (jnp.asarray(x) for x in random_states(np.random.default_rng(seed), n_states, robot))
 
     def one(q, qd):
         d = mjx.forward(model, mjx.make_data(model).replace(qpos=q, qvel=qd))
@@ -143,7 +153,7 @@ def _contact_state(rng, robot):
     q = np.array([0.0, 0.6, ta, pa, -ta + rng.normal(0, 0.05), pa + rng.normal(0, 0.05)])
     feet = np.asarray(kin.foot_positions(robot, jnp.asarray(q)))
     q[1] -= feet[:, 1].min() + rng.uniform(1e-4, 3e-3)
-    return q, rng.normal(0.0, 0.3, 6), rng.normal(0.0, 5.0, 3)
+    return q, rng.normal(0.0, 0.3, 6), within_torque_limits(robot, rng.normal(0.0, 5.0, 3))
 
 
 def contact_law_rows(grounds, n_states: int, seed: int = 2):
@@ -219,7 +229,7 @@ def friction_law_rows(grounds, n_states: int, seed: int = 3):
         for _ in range(n_states):
             q, _, _ = _contact_state(rng, robot)
             d.qpos[:], d.qvel[:] = mjcf.to_mujoco(q, rng.normal(0.0, 1e-4, 6))
-            d.ctrl[:] = rng.normal(0.0, 0.2, 3)
+            d.ctrl[:] = within_torque_limits(robot, rng.normal(0.0, 0.2, 3))
             mujoco.mj_step(m, d)
             J = d.efc_J.reshape(-1, m.nv)
             for i in range(d.ncon):
@@ -234,12 +244,14 @@ def friction_law_rows(grounds, n_states: int, seed: int = 3):
                 f"{len(grounds)} grounds, {n} sticking contacts; impratio = c_t / c")]
 
 
-def drop_rows(grounds, n_steps: int, dt: float = 1e-4):
-    """Drop tests on ``grounds`` ((k, c) pairs): ours vmapped vs MJX vmapped over geom_solref."""
+def drop_rows(grounds, n_steps: int, c_engine_ground: int, dt: float = 1e-4):
+    """Drop tests on ``grounds`` ((k, c) pairs): ours vmapped vs MJX vmapped over geom_solref, and on
+    ``grounds[c_engine_ground]`` MJX's force series against the MuJoCo C engine's."""
     robot = as_float64(uabot())
     k, c = (np.array(x, dtype=float) for x in zip(*grounds))
+    series = drop.mjx_drop(robot, k, c, n_steps, dt)
     a = drop.metrics(drop.ours(robot, k, c, n_steps, dt), dt)
-    b = drop.metrics(drop.mjx_drop(robot, k, c, n_steps, dt), dt)
+    b = drop.metrics(series, dt)
     v_impact = np.sqrt(2.0 * float(robot.gravity) * drop.DROP_HEIGHT)
     out = []
     spec = [
@@ -256,20 +268,17 @@ def drop_rows(grounds, n_steps: int, dt: float = 1e-4):
         detail = (f"{len(k)} grounds, {n_steps * dt:g} s; worst k={k[i]:g} c={c[i]:g}: ours {a[key][i]:.6g} "
                   f"MJX {b[key][i]:.6g} {unit}; range {b[key].min():.3g}..{b[key].max():.3g} {unit}")
         out.append(row("drop", quantity, float(e[i]), tol, detail))
+    g = c_engine_ground
+    f_c = drop.c_drop(robot, float(k[g]), float(c[g]), n_steps, dt).force[0]
+    e = np.abs(f_c - series.force[g]).max() / np.abs(f_c).max()
+    out.append(row("drop", "force series, MuJoCo C vs MJX, max|dF|/peak", e, TOL_CONTACT,
+                   f"k={k[g]:g} c={c[g]:g}, {n_steps * dt:g} s"))
     return out
 
 
-def drop_c_rows(k: float, c: float, n_steps: int, dt: float = 1e-4):
-    """MJX against the MuJoCo C engine on one drop (force series)."""
-    robot = as_float64(uabot())
-    a = drop.c_drop(robot, k, c, n_steps, dt)
-    b = drop.mjx_drop(robot, np.array([k]), np.array([c]), n_steps, dt)
-    e = np.abs(a.force - b.force).max() / np.abs(a.force).max()
-    return [row("drop", "force series, MuJoCo C vs MJX, max|dF|/peak", e, TOL_CONTACT, f"k={k:g} c={c:g}, {n_steps * dt:g} s")]
-
-
 def walk_rows(grounds, n_steps: int, dt: float = 1e-4):
-    """Open-loop replay of our walk's torques in MuJoCo (C, condim 3 elliptic) on each ground."""
+    """Open-loop replay of our walk's torques in MuJoCo (C, condim 3 elliptic) on each ground: three rows per
+    ground, over the first cycle (failing rows when the replay ends before the first touchdown)."""
     robot = as_float64(uabot())
     out = []
     for k, c in grounds:
@@ -279,33 +288,52 @@ def walk_rows(grounds, n_steps: int, dt: float = 1e-4):
         r = replay.compare(robot, rec, q_mj, dt)
         tds = np.nonzero(np.diff(rec.cycle))[0]
         end = int(tds[0]) + 1 if tds.size else n_steps
-        span = f"first cycle ({end * dt:.4g} s)" if tds.size else f"{n_steps * dt:g} s"
+        cycle = f"first cycle {end * dt:.4g} s" if tds.size else f"no touchdown within the {n_steps * dt:g} s replay"
         t_div = r["divergence_time"]
         at = {t: r["com_error"][min(int(round(t / dt)), n_steps)] for t in (0.1, 0.25, 0.5, 1.0) if t <= n_steps * dt}
-        detail = f"k={k:g} c={c:g}; CoM error " + ", ".join(f"{v:.2g} m @ {t:g} s" for t, v in at.items())
+        detail = f"k={k:g} c={c:g}; {cycle}; CoM error " + ", ".join(f"{v:.2g} m @ {t:g} s" for t, v in at.items())
         detail += f"; diverges (> {replay.DIVERGENCE:g} m) at {t_div:.4g} s" if np.isfinite(t_div) else f"; no divergence within {n_steps * dt:g} s"
-        out.append(row("walk", f"CoM error, max over {span}, m", r["com_error"][: end + 1].max(), TOL_WALK_COM, detail))
-        out.append(row("walk", f"foot error, max over {span}, m", r["foot_error"][: end + 1].max(), TOL_WALK_FOOT, f"k={k:g} c={c:g}"))
-        if tds.size:
-            out.append(row("walk", "time before CoM error > 1 cm, s (must be >= first cycle)", min(t_div, n_steps * dt),
-                           end * dt, f"k={k:g} c={c:g}; replay {n_steps * dt:g} s, {int(rec.cycle[-1])} touchdowns", at_least=True))
+        first = 1.0 if tds.size else float("nan")  # NaN fails: a replay shorter than the first cycle checks nothing
+        out.append(row("walk", "CoM error, max over the first cycle, m", first * r["com_error"][: end + 1].max(),
+                       TOL_WALK_COM, detail))
+        out.append(row("walk", "foot error, max over the first cycle, m", first * r["foot_error"][: end + 1].max(),
+                       TOL_WALK_FOOT, f"k={k:g} c={c:g}; {cycle}"))
+        out.append(row("walk", "time before CoM error > 1 cm, s (must be >= first cycle)", min(t_div, n_steps * dt),
+                       end * dt if tds.size else math.inf, f"k={k:g} c={c:g}; replay {n_steps * dt:g} s, "
+                       f"{int(rec.cycle[-1])} touchdowns", at_least=True))
     return out
 
 
-def run_checks(quick: bool = False) -> list:
-    """All checks in float64; ``quick``: the CI size (about a minute on 2 CPU cores).
+class Size(NamedTuple):
+    """How many samples each family of checks takes. Every size runs the same checks and gives the same rows
+    (quantities), so the CI size exercises every row of the full run."""
 
-    quick: 20 random states (2 robots), 3 grounds (corners and centre of
-    Tables 3 x 4) for the contact law and 0.15 s drops, 0.15 s walking
-    replay on the Fig. 5 ground. full: 120 states (5 robots), all 25 grounds,
-    0.5 s drops, C-vs-MJX drop, 1 s replays on 4 grounds.
-    """
+    states: int  # multibody: random states over the 5 robots (C engine)
+    mjx_states: int  # multibody-mjx: states of the vmapped mjx.forward
+    grounds: tuple[int, ...]  # indices into drop.table_grounds() for the contact law, friction and drops
+    contact_states: int  # contact-law: pressed-in states per ground
+    friction_states: int  # contact-law (friction): near-rest states per ground
+    drop_steps: int  # drop: steps of dt = 1e-4 s
+    walk_steps: int  # walk: replay steps of dt = 1e-4 s on each of WALK_GROUNDS_FULL (>= its first cycle)
+
+
+C_ENGINE_GROUND = 12  # (12e4, 3200) of Tables 3 x 4: the drop also run in the MuJoCo C engine
+FULL = Size(states=120, mjx_states=16, grounds=tuple(range(25)), contact_states=8, friction_states=4,
+            drop_steps=5000, walk_steps=10000)
+QUICK = Size(states=30, mjx_states=4, grounds=(0, C_ENGINE_GROUND, 24), contact_states=4, friction_states=4,
+             drop_steps=1500, walk_steps=4000)
+
+
+def run_checks(quick: bool = False) -> list:
+    """All checks in float64 at the ``FULL`` size, or with ``quick`` the ``QUICK`` (CI) size: the same rows
+    from fewer states, 3 grounds (corners and centre of Tables 3 x 4) instead of 25, 0.15 s drops instead of
+    0.5 s, 0.4 s walking replays (the first cycle) instead of 1 s; about a minute on 2 CPU cores."""
+    size = QUICK if quick else FULL
     k, c = drop.table_grounds()
     table = list(zip(k.tolist(), c.tolist()))
-    few = [table[0], table[12], table[24]]
+    grounds = [table[i] for i in size.grounds]
     with float64():
-        if quick:
-            return (multibody_rows(20, quick=True) + mjx_multibody_rows(4) + contact_law_rows(few, 4)
-                    + friction_law_rows(few, 4) + drop_rows(few, 1500) + walk_rows(WALK_GROUNDS_FULL[:1], 1500))
-        return (multibody_rows(120) + mjx_multibody_rows(16) + contact_law_rows(table, 8)
-                + friction_law_rows(table, 4) + drop_rows(table, 5000) + drop_c_rows(12e4, 0.32e4, 5000) + walk_rows(WALK_GROUNDS_FULL, 10000))
+        return (multibody_rows(size.states) + mjx_multibody_rows(size.mjx_states)
+                + contact_law_rows(grounds, size.contact_states) + friction_law_rows(grounds, size.friction_states)
+                + drop_rows(grounds, size.drop_steps, size.grounds.index(C_ENGINE_GROUND))
+                + walk_rows(WALK_GROUNDS_FULL, size.walk_steps))

@@ -8,6 +8,7 @@ CoM and foot trajectory errors over time and the divergence time.
 """
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -58,11 +59,22 @@ def record_walk(params: WalkParams, n_steps: int, cfg: SimConfig | None = None) 
     phase 0.5) the legs swap from the end-of-step state. Unlike ``walk`` it
     does not interpolate the event inside the step: any torque sequence will
     do for an open-loop replay, as long as both engines get the same one.
+    One compiled loop serves every ``params`` of one structure (grounds of one size).
     """
     cfg = mjcf.matching_config() if cfg is None else cfg
-    robot, gait, terrain = params.robot, params.gait, params.terrain
     command = FixedGait().init(params)[0]
     q0, qd0 = initial_state(params, command)
+    q, qd, tau, cycle = _record(params, command, q0, qd0, n_steps, cfg)
+    if np.min(np.asarray(q)[:, 1]) < float(params.gait.min_hip_height):
+        raise RuntimeError("the recorded walk fell (hip below gait.min_hip_height); pick another gait or ground")
+    cat = lambda x0, xs: np.concatenate([np.asarray(x0)[None], np.asarray(xs)])
+    return Recording(cat(q0, q), cat(qd0, qd), np.asarray(tau), cat(0, cycle))
+
+
+@functools.partial(jax.jit, static_argnames=("n_steps", "cfg"))
+def _record(params: WalkParams, command, q0, qd0, n_steps: int, cfg: SimConfig):
+    """``record_walk``'s loop: (q, qd, tau, completed cycles) after each of ``n_steps`` steps."""
+    robot, gait, terrain = params.robot, params.gait, params.terrain
 
     def body(carry, _):
         q, qd, phase, cycle = carry
@@ -79,12 +91,7 @@ def record_walk(params: WalkParams, n_steps: int, cfg: SimConfig | None = None) 
         return (q1, qd1, phase, cycle), (q1, qd1, tau, cycle)
 
     init = (q0, qd0, _phase_at(robot, command, q0, jnp.int32(kin.LEG_A)), jnp.int32(0))
-    run = jax.jit(lambda c: jax.lax.scan(body, c, None, length=n_steps)[1])
-    q, qd, tau, cycle = run(init)
-    if np.min(np.asarray(q)[:, 1]) < float(gait.min_hip_height):
-        raise RuntimeError("the recorded walk fell (hip below gait.min_hip_height); pick another gait or ground")
-    cat = lambda x0, xs: np.concatenate([np.asarray(x0)[None], np.asarray(xs)])
-    return Recording(cat(q0, q), cat(qd0, qd), np.asarray(tau), cat(0, cycle))
+    return jax.lax.scan(body, init, None, length=n_steps)[1]
 
 
 def mujoco_replay(params: WalkParams, rec: Recording, dt: float = 1e-4):
