@@ -48,6 +48,7 @@ import jax.numpy as jnp
 
 from afcjax._struct import pytree_dataclass
 from afcjax.control import rod
+from afcjax.control.rod import PAPER_ROD
 from afcjax.control.policy import Command
 from afcjax.validation import check_choice, check_range
 
@@ -68,7 +69,8 @@ class AFCParams:
     max_unreachable: cycles in a row without a real x_fc before POLICY_FAILURE (0 = never give up);
     step_speed, step_exponent, step_length_min/max: the policy's step length
     L_S = clip(gait.step_length (u_fd / step_speed)^step_exponent, min, max) (m/s, -, m, m;
-    exponent 0 = the paper's fixed L_S).
+    exponent 0 = the paper's fixed L_S); rod: the rod model's ``rod.RodConstants`` in eqs. (1)-(3)
+    (default the paper's rod; ``afcjax.control.calibrate.CALIBRATED_ROD`` is fitted to this robot).
     """
 
     desired_speed: Any = 0.6
@@ -84,8 +86,10 @@ class AFCParams:
     step_exponent: Any = 1.0
     step_length_min: Any = 0.06
     step_length_max: Any = 0.30
+    rod: Any = PAPER_ROD
 
     def validate(self) -> "AFCParams":
+        self.rod.validate()
         check_range("afc.desired_speed", self.desired_speed, 0.0, 3.0, unit="m/s", lo_open=True)
         check_range("afc.final_x_min", self.final_x_min, 0.0, 0.5, unit="m")
         check_range("afc.final_x_max", self.final_x_max, 0.0, 0.5, unit="m", lo_open=True)
@@ -181,16 +185,18 @@ class AFC:
         """
         lam_args = (record.u_f, record.v_i, record.u_i, record.x_i, record.x_f, record.y_i)
         if self.mode == "closed":
-            lam, lam_status = rod.identify_lambda_closed_form(*lam_args, g=g, lam_min=afc.lam_min, lam_max=afc.lam_max)
+            lam, lam_status = rod.identify_lambda_closed_form(*lam_args, g=g, lam_min=afc.lam_min, lam_max=afc.lam_max,
+                                                              constants=afc.rod)
         else:
-            lam, lam_status = rod.identify_lambda(*lam_args, mode=self.mode, g=g, lam_min=afc.lam_min, lam_max=afc.lam_max)
+            lam, lam_status = rod.identify_lambda(*lam_args, mode=self.mode, g=g, lam_min=afc.lam_min, lam_max=afc.lam_max,
+                                                  constants=afc.rod)
         if hold_lambda is not None:
             lam = jnp.where(hold_lambda, state.lam, lam)
             lam_status = jnp.where(hold_lambda, rod.STATUS_OK, lam_status)
         x_i_next = record.step_length - record.x_f
         # the AFC's own x_fc range; a caller's final_x_bounds replaces it (the rod solve keeps final_x_min)
         x_min = afc.final_x_min if final_x_bounds is not None else jnp.maximum(afc.final_x_min, afc.final_x_min_fraction * step_length)
-        bounds = dict(x_min=x_min, x_max=afc.final_x_max)
+        bounds = dict(x_min=x_min, x_max=afc.final_x_max, constants=afc.rod)
         if self.mode == "closed":
             x_star, x_status = rod.touchdown_position_closed_form(
                 lam, record.v_f, record.u_f, x_i_next, record.y_f, desired_speed, g=g, **bounds)
