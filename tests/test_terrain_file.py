@@ -130,6 +130,11 @@ def test_bad_toml_files_name_the_file_and_entry(text, match, tmp_path):
         ("[1, 2]", r"the top level must be a JSON object; got list"),
         ('{"units": [{"start_step": 1, "stiffness": null, "damping": 1}]}', r"units\[0\]\.stiffness must be a number"),
         ('{"units": [{"start_step": true, "stiffness": 3e4, "damping": 1}]}', r"units\[0\]\.start_step must be an integer"),
+        # issue 37 item 9: JSON keeps the last of two equal keys; the file is refused instead, naming the key
+        ('{"units": [{"start_step": 1, "stiffness": 3e4, "stiffness": 6e4, "damping": 1}]}',
+         r"key 'stiffness' appears twice in one object \(30000.0 and 60000.0\)"),
+        ('{"stop": 5,\n "units": [{"start_step": 1, "stiffness": 3e4, "damping": 1}],\n "stop": 9}',
+         r"key 'stop' appears twice in one object \(5 and 9\)"),
     ],
 )
 def test_bad_json_files_name_the_file_and_entry(text, match, tmp_path):

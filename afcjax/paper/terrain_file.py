@@ -94,7 +94,7 @@ def read(path: str | os.PathLike) -> dict:
     try:
         if ext == ".toml":
             return tomllib.loads(raw.decode("utf-8"))
-        data = json.loads(raw.decode("utf-8"))
+        data = json.loads(raw.decode("utf-8"), object_pairs_hook=lambda pairs: _unique_keys(path, pairs))
     except UnicodeDecodeError as exc:
         raise ParameterError(f"terrain file {path} is not UTF-8 text: {exc}") from None
     except tomllib.TOMLDecodeError as exc:  # its message ends "(at line L, column C)"
@@ -105,6 +105,18 @@ def read(path: str | os.PathLike) -> dict:
         ) from None
     if not isinstance(data, dict):
         raise ParameterError(f"terrain file {path}: the top level must be a JSON object; got {type(data).__name__}")
+    return data
+
+
+def _unique_keys(path: str, pairs: list[tuple[str, Any]]) -> dict:
+    """A JSON object from its (key, value) pairs; ``ParameterError`` naming a key given twice (``json`` would
+    keep the last value silently; TOML refuses it itself)."""
+    data: dict = {}
+    for key, value in pairs:
+        if key in data:
+            raise ParameterError(f"terrain file {path}: key {key!r} appears twice in one object ({data[key]!r} and "
+                                 f"{value!r}); give each key once")
+        data[key] = value
     return data
 
 
