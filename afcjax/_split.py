@@ -124,12 +124,14 @@ def _positions(operands: list, arrays: dict) -> tuple:
     return positions, start
 
 
-def move(prim, params, ins, data, out_shape) -> Split:
-    """Data movement on split values: ``prim`` applied to integer positions tells where each scalar goes."""
+def move(prim, params, ins, data, out_shapes) -> list:
+    """Data movement on split values: ``prim`` applied to integer positions tells where each scalar goes.
+    One ``Split`` per result (``out_shapes``: several for ``unstack``, which ``for x in array`` and
+    ``a, b = array`` emit from jax 0.11 on)."""
     arrays = {i: as_split(ins[i]).a for i in data}
-    where = np.asarray(bind(prim, params, _positions(ins, arrays)[0])[0])  # known positions: at trace time
+    wheres = bind(prim, params, _positions(ins, arrays)[0])  # known positions: at trace time
     pieces = np.concatenate([a.reshape(-1) for a in arrays.values()])
-    return Split(pieces[where.reshape(-1)].reshape(out_shape))
+    return [Split(pieces[np.asarray(w).reshape(-1)].reshape(shape)) for w, shape in zip(wheres, out_shapes)]
 
 
 MAX_CASES = 64  # a move indexed at run time is selected among at most this many index values per entry

@@ -23,8 +23,9 @@ values are either ordinary arrays ("plain") or NumPy object arrays of scalars ("
 - an element-wise operation on split values is bound once per entry (broadcasting size-1 dimensions as
   ``lax`` does);
 - data movement only rearranges the scalars: slice, squeeze, reshape, broadcast, transpose, concatenate,
-  stack, and gather, scatter, dynamic slices and pads whose indices are known at trace time. The map of
-  positions is found by applying the operation to an integer array of positions;
+  stack, unstack (what ``a, b = array`` traces to from jax 0.11 on), and gather, scatter, dynamic slices and
+  pads whose indices are known at trace time. The map of positions is found by applying the operation to an
+  integer array of positions;
 - ``dot_general`` and the ``reduce_*`` sums, products, maxima and minima are written out entry by entry,
   as left-to-right sums in index order;
 - calls (``jit``, ``custom_jvp_call``, ``custom_vjp_call``) are evaluated through their bodies. A
@@ -80,8 +81,9 @@ _REDUCTIONS = {"reduce_sum": jax.lax.add, "reduce_max": jax.lax.max, "reduce_min
 # data movement: the operands that carry data (None: all); the others are indices, which must be known
 _DATA_OPERANDS = {
     "slice": (0,), "squeeze": (0,), "reshape": (0,), "broadcast_in_dim": (0,), "expand_dims": (0,),
-    "transpose": (0,), "rev": (0,), "concatenate": None, "stack": None, "pad": (0, 1), "gather": (0,),
-    "dynamic_slice": (0,), "dynamic_update_slice": (0, 1), "scatter": (0, 2), "copy": (0,), "copy_p": (0,),
+    "transpose": (0,), "rev": (0,), "concatenate": None, "stack": None, "unstack": (0,), "pad": (0, 1),
+    "gather": (0,), "dynamic_slice": (0,), "dynamic_update_slice": (0, 1), "scatter": (0, 2), "copy": (0,),
+    "copy_p": (0,),
 }
 _CALLS = {"jit": "jaxpr", "pjit": "jaxpr", "closed_call": "call_jaxpr", "core_call": "call_jaxpr",
           "custom_jvp_call": "call_jaxpr", "custom_vjp_call": "call_jaxpr", "custom_vjp_call_jaxpr": "fun_jaxpr",
@@ -226,7 +228,7 @@ class _Interpreter:
         if name in _DATA_OPERANDS:
             data = _DATA_OPERANDS[name] or tuple(range(len(ins)))
             if all(concrete(x) for i, x in enumerate(ins) if i not in data):
-                return [move(prim, params, ins, data, eqn.outvars[0].aval.shape)]
+                return move(prim, params, ins, data, [v.aval.shape for v in eqn.outvars])
             moved = move_by_cases(prim, params, ins, data, eqn.outvars[0].aval.shape, MAX_ELEMENTS)
             if moved is not None:
                 return [moved]

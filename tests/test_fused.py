@@ -37,10 +37,13 @@ def test_the_physics_fused_is_the_physics_stepped_on_1000_random_states(x64):
 
 def test_tiles_integers_and_padding_come_back_in_place(x64):
     """A step with a per-instance table of 32 entries (a tile, not split), an integer counter and a state
-    of 1 and of 3 entries, on a batch of 5 (padded to one block of 8)."""
+    of 1 and of 3 entries, on a batch of 5 (padded to one block of 8). It unstacks the state, as iterating
+    over an array does from jax 0.11 on (the fused walk's failure on jax 0.11.2 before ``unstack`` had a
+    rule)."""
     def step(p, c):
         x, v, n = c
-        return x + p["gain"] * jnp.sum(p["table"] * v[0]), v[::-1] * 0.5 + x, n + 1
+        reversed_v = jnp.stack(jax.lax.unstack(v)[::-1])  # an operation of several results
+        return x + p["gain"] * jnp.sum(p["table"] * v[0]), reversed_v * 0.5 + x, n + 1
 
     key = jax.random.split(jax.random.PRNGKey(3), 3)
     params = {"gain": jax.random.normal(key[0], (5,)), "table": jax.random.normal(key[1], (5, 32))}
@@ -55,10 +58,17 @@ def test_tiles_integers_and_padding_come_back_in_place(x64):
 
 def test_the_physics_kernel_lowers_to_triton_for_a_gpu():
     """Cross-platform lowering on the CPU (no GPU needed): every operation of the step has a Triton lowering
-    rule, and the kernel is one Triton call. (Compiling its Triton IR to GPU code happens on a GPU only.)"""
+    rule, and the kernel is one Triton call. (Compiling its Triton IR to GPU code happens on a GPU only.) The
+    target is an abstract H100: from jax 0.11 on, the Triton lowering asks the device for its compute
+    capability, and there is none on the CPU."""
+    from jax.sharding import AbstractDevice, AbstractMesh, AxisType
+
     step, params, carry = _physics(256, smooth=False)
-    lowered = jax.jit(lambda p, c: fused_scan(step, p, c, 10, interpret=False)).trace(params, carry).lower(
-        lowering_platforms=("cuda",))
+    h100 = AbstractMesh((1,), ("batch",), axis_types=(AxisType.Auto,),
+                        abstract_device=AbstractDevice(device_kind="NVIDIA H100", num_cores=None, platform="gpu"))
+    with jax.sharding.use_abstract_mesh(h100):
+        lowered = jax.jit(lambda p, c: fused_scan(step, p, c, 10, interpret=False)).trace(params, carry).lower(
+            lowering_platforms=("cuda",))
     calls = re.findall(r"custom_call @([\w$.]+)", lowered.as_text())
     assert calls == ["__gpu$xla.gpu.triton"], calls
 

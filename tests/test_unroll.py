@@ -24,8 +24,8 @@ def _split_vmap(fn, *args):
 
 def _rules(x, m, k):
     """One of each kind of operation the interpreter handles: element-wise with size-1 broadcasting,
-    reductions, products (one of integers accumulated in floats), data movement with known indices and with
-    run-time ones, calls and a custom derivative."""
+    reductions, products (one of integers accumulated in floats), data movement with known indices (an
+    operation with several results among them) and with run-time ones, calls and a custom derivative."""
     col, row = x[:2, None], m[:1, :]
     return dict(
         broadcast=jnp.where(col > row, col * row, jnp.sin(col) - row),
@@ -37,7 +37,8 @@ def _rules(x, m, k):
                                       preferred_element_type=x.dtype)),  # float32 entries summed in float64
         moves=(jnp.stack([x[1], x[0]]), jnp.concatenate([x[2:], x[:2]]), m.T.reshape(-1)[::2],
                x[jnp.array([3, 0, 3])], x.at[1].set(2.0 * x[2]), jnp.pad(x[:3], (1, 2)),
-               jax.lax.dynamic_slice(x, (2,), (3,)), jnp.flip(m, 1), jnp.broadcast_to(x[:3], (2, 3))),
+               jax.lax.dynamic_slice(x, (2,), (3,)), jnp.flip(m, 1), jnp.broadcast_to(x[:3], (2, 3)),
+               jax.lax.unstack(m, axis=1), tuple(x[:2])),  # iterating: unstack from jax 0.11 on
         calls=(jax.jit(lambda a: jnp.clip(a, -0.5, 0.5) ** 2)(x), afcjax.physics.trig.cos(x)),
         traced_index=(x[k], x.at[k].set(3.0), jnp.take(x, jnp.stack([k, 5 - k]), mode="clip"), m[k % 2],
                       jax.lax.dynamic_slice(m, (k % 2, k), (1, 2))),  # known only at run time: by cases
@@ -153,6 +154,15 @@ def test_a_batch_walked_on_split_arrays_is_the_same_walks(x64):
         np.testing.assert_allclose(b, a, rtol=0, atol=1e-9 * scale, err_msg=jax.tree_util.keystr(path[0]))
 
 
+def _scan_operands(params) -> tuple:
+    """A ``scan`` equation's (number of constants, number of carry leaves): named in its parameters up to
+    jax 0.10, and the sizes of the first two groups of its ``ft_in`` (the operands' structure) from 0.11 on."""
+    if "num_consts" in params:
+        return params["num_consts"], params["num_carry"]
+    consts, carry, _ = params["ft_in"].unpack()
+    return len(consts.vals), len(carry.vals)
+
+
 def _chunk_loop_carries(closed_jaxpr) -> list:
     """The carry shapes of every ``scan`` in a jaxpr, nested ones included."""
     found = []
@@ -160,8 +170,8 @@ def _chunk_loop_carries(closed_jaxpr) -> list:
     def visit(jaxpr):
         for eqn in jaxpr.eqns:
             if eqn.primitive.name == "scan":
-                n = eqn.params["num_consts"]
-                found.append([tuple(v.aval.shape) for v in eqn.invars[n:n + eqn.params["num_carry"]]])
+                n, n_carry = _scan_operands(eqn.params)
+                found.append([tuple(v.aval.shape) for v in eqn.invars[n:n + n_carry]])
             for sub in jax.extend.core.jaxprs_in_params(eqn.params):
                 visit(sub)
 
