@@ -19,10 +19,11 @@ loses ~2.7x at batch 1 to that (3.3e3 vs 8.9e3 steps/s on the 2-core CPU).
   entries through ``afcjax.unroll.unrolled`` and the vectorising polynomials of ``afcjax.physics.trig``);
 - ``walk``: the full walking loop (gait controller, events, records, status): ``afcjax.simulate_batch``
   (``walk_batch`` over the local devices);
-- ``physics_fused`` and ``walk_fused`` (the two ``fused`` columns), if ``--fused`` on a GPU: the same steps
-  with the state in registers over many steps of one Pallas kernel (``afcjax.fused``): the physics as one
-  kernel of ``--steps`` steps, the walk with ``RunConfig.fused_kernels`` (the ordinary steps in kernels,
-  touchdowns in XLA);
+- ``physics_fused`` and ``walk_fused`` (the two ``fused`` columns), if ``--fused``: the same steps with the
+  state in registers over many steps of one Pallas kernel (``afcjax.fused``): the physics as one kernel of
+  ``--steps`` steps, the walk with ``RunConfig.fused_kernels`` (the ordinary steps in kernels, touchdowns in
+  XLA). Off a GPU the kernels are interpreted (``"fused": "interpreted"`` in the header and the JSON): a
+  check that the rows run, not a speed;
 - ``walk_vmap``: the same walks as ``jax.vmap(walk)`` on one device, if ``--vmap-walk`` (the loop before
   session 11: its touchdown bookkeeping runs in every step under ``vmap``);
 - ``mjx``: ``mujoco.mjx.step`` on the equivalent MJCF biped (``afcjax.mjx.bench``), if ``--mjx``;
@@ -125,20 +126,20 @@ def physics_rate(batch, n_steps: int, repeats: int, dt: float = 1e-4) -> float:
 
 def fused_physics_rate(batch, n_steps: int, repeats: int, dt: float = 1e-4) -> float | None:
     """The physics row's steps as one Pallas kernel per block of instances, all ``n_steps`` in the kernel
-    (``afcjax.fused.fused_scan``); a GPU only (elsewhere the kernel is interpreted: None)."""
-    if jax.default_backend() != "gpu" or batch == SINGLE:
+    (``afcjax.fused.fused_scan``; interpreted off a GPU); None for ``single`` (the kernel runs batches)."""
+    if batch == SINGLE:
         return None
     base, params = _params(_size(batch))
     hold, start = _posture_hold(base, dt)
     start = jax.tree.map(lambda x: jnp.broadcast_to(x, (_size(batch),) + x.shape), start)
-    fn = jax.jit(lambda p, s: fused_scan(hold, p, s, n_steps))
-    return _size(batch) * n_steps / best_seconds(fn, (params.robot, params.terrain), start, repeats=repeats)
+    fn = jax.jit(lambda p, s: fused_scan(hold, p, s, n_steps))  # the gait leaves, unused, stay out of the kernel
+    return _size(batch) * n_steps / best_seconds(fn, params, start, repeats=repeats)
 
 
 def walk_rate(batch, n_steps: int, repeats: int, dt: float = 1e-4, fused: bool = False) -> float | None:
-    """The walk row; with ``fused``, the ordinary steps in GPU kernels (``RunConfig.fused_kernels``; a GPU
-    only, else None)."""
-    if fused and (jax.default_backend() != "gpu" or batch == SINGLE):
+    """The walk row; with ``fused``, the ordinary steps in Pallas kernels (``RunConfig.fused_kernels``;
+    interpreted off a GPU), None for ``single``."""
+    if fused and batch == SINGLE:
         return None
     base, params = _params(_size(batch))
     options = dict(cfg=afcjax.SimConfig(dt=dt), max_cycles=1000, max_time=n_steps * dt, validate=False)
@@ -180,7 +181,8 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=os.cpu_count(), help="mujoco.rollout threads (default: cores)")
     ap.add_argument("--skip-walk", action="store_true")
     ap.add_argument("--fused", action="store_true",
-                    help="also time the physics and the walk with their steps in Pallas kernels (GPU only)")
+                    help="also time the physics and the walk with their steps in Pallas kernels (interpreted "
+                         "off a GPU: a check, not a speed)")
     ap.add_argument("--vmap-walk", action="store_true", help="also time jax.vmap(walk) on one device (the old loop)")
     ap.add_argument("--cpu-devices", type=int, default=None, help="XLA CPU devices (default: every core)")
     ap.add_argument("--json", help="append results to this JSON-lines file")
@@ -194,6 +196,8 @@ def main() -> None:
         "steps": args.steps,
         "devices": len(jax.local_devices()),
     }
+    if args.fused:
+        info["fused"] = "compiled" if jax.default_backend() == "gpu" else "interpreted"
     print(f"# {info}")
     print(f"{'batch':>7} {'physics steps/s':>16} {'fused':>10} {'walk steps/s':>14} {'fused':>10} {'walk_vmap':>10} "
           f"{'mjx steps/s':>13} "
