@@ -607,6 +607,55 @@ def test_one_sweep_per_folder_and_a_dead_holder_is_taken_over(tiny, tmp_path, ca
     assert _rows(str(out)).equals(_rows(tiny["ref"]))
 
 
+# A lock taker for the test below: afcjax/sweep/lock.py loaded by its path (standard library only, so no JAX),
+# then, for each trial, at its start time, take that trial's lock and, if taken, say so in `holders`; it exits
+# once every taker is done (a holder that exits leaves a stale lock, which a late taker rightly takes over).
+TAKER = """
+import importlib.util, os, sys, time
+spec = importlib.util.spec_from_file_location("sweep_lock", sys.argv[1])
+lock = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(lock)
+root, t0, step, trials, takers = sys.argv[2], float(sys.argv[3]), float(sys.argv[4]), int(sys.argv[5]), int(sys.argv[6])
+try:
+    for t in range(trials):
+        time.sleep(max(0.0, t0 + t * step - time.time()))
+        if lock.take(os.path.join(root, str(t), ".lock")) is None:
+            with open(os.path.join(root, "holders"), "a") as f:
+                f.write(f"{t} {os.getpid()}\\n")
+finally:
+    open(os.path.join(root, f"done-{os.getpid()}"), "w").close()
+    while sum(name.startswith("done-") for name in os.listdir(root)) < takers:
+        time.sleep(0.01)
+"""
+
+
+def test_the_lock_has_one_holder_among_16_concurrent_takers(tmp_path):
+    """Issue 37 item 4: the lock was created empty, then its pid written, and an empty lock counted as stale:
+    8 processes taking it at once gave 2 holders in 6 of 30 trials. 16 processes take the lock of each of
+    100 folders at the same moment and keep it; half the folders hold a stale lock (its process is gone), which
+    they all try to take over at once. Every folder has exactly one holder."""
+    import collections
+    import socket
+
+    from afcjax.sweep import lock
+
+    trials, takers, step = 100, 16, 0.03  # s between two trials' start
+    gone = int(subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                              text=True, check=True).stdout)  # an exited process
+    for t in range(trials):
+        (tmp_path / str(t)).mkdir()
+        if t % 2:
+            (tmp_path / str(t) / ".lock").write_text(json.dumps({"host": socket.gethostname(), "pid": gone,
+                                                                 "start": 1, "since": "?"}))
+    t0 = time.time() + 2.0  # every taker has started by then
+    procs = [subprocess.Popen([sys.executable, "-I", "-c", TAKER, lock.__file__, str(tmp_path), str(t0), str(step),
+                               str(trials), str(takers)]) for _ in range(takers)]
+    codes = [p.wait(timeout=300) for p in procs]
+    holders = collections.Counter(line.split()[0] for line in (tmp_path / "holders").read_text().splitlines())
+    assert holders == {str(t): 1 for t in range(trials)}
+    assert codes == [0] * takers
+
+
 def _damage(path, how):
     data = path.read_bytes()
     if how == "truncate":

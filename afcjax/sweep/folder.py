@@ -16,10 +16,10 @@ moment, sees the old complete file or the new one:
   which the store publishes as one object when the stream closes (a single PUT,
   or a multipart upload completed in one call): there is no rename to rely on.
 
-``create`` makes a file only where none exists (the sweep's lock): ``O_EXCL``
-locally; elsewhere there is no atomic create, so it writes, waits ``SETTLE_S``
-and reads back, and only the last of several simultaneous writers finds its own
-bytes.
+``RemoteFolder.create`` makes a file only where none exists (the sweep's lock
+on a URI; a local folder's is ``afcjax.sweep.lock``): there is no atomic create
+on an object store, so it writes, waits ``SETTLE_S`` and reads back, and only
+the last of several simultaneous writers finds its own bytes.
 
 Every operation names files inside the folder: the folder's path is never a
 pattern (``list`` matches names read from the folder itself), so a folder named
@@ -71,15 +71,6 @@ class LocalFolder:
                 f.write(data)
 
         atomic_write(self.where(name), put)
-
-    def create(self, name: str, data: bytes) -> bool:
-        try:
-            fd = os.open(self.where(name), os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-        except FileExistsError:
-            return False
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        return True
 
     def delete(self, name: str) -> None:
         """Remove a file; a missing one is no error."""

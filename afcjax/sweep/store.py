@@ -32,6 +32,7 @@ import time
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from afcjax.sweep import lock
 from afcjax.sweep.folder import folder
 from afcjax.sweep.spec import file_sha256, spec_hash
 from afcjax.validation import ParameterError
@@ -130,16 +131,20 @@ def _read_chunk(out_dir: str, chunk: int, columns: list[str] | None = None) -> p
     return pq.read_table(pa.BufferReader(folder(out_dir).read(_chunk_name(chunk))), columns=columns)
 
 
-LOCK = ".lock"  # DIR/.lock names the process running the sweep: its pid (local), or host, pid and start (URI)
+LOCK = ".lock"  # DIR/.lock names the process running the sweep: host, pid and start (afcjax.sweep.lock)
 
 
 def acquire_lock(out_dir: str) -> str | None:
-    """Take ``DIR/.lock`` for this process: None when taken, else who holds it (``lock_holder``). A lock whose
-    process is gone (killed) is stale and taken over; on a URI only when that process ran on this host (another
-    host's cannot be checked: delete the lock once that sweep is gone)."""
+    """Take ``DIR/.lock`` for this process: None when taken, else who holds it (``lock_holder``). A local folder's
+    lock has one holder at most (``afcjax.sweep.lock``: written whole, then linked; a stale one, whose process
+    is gone, is taken over). On a URI it is an object written, left to settle and read back
+    (``RemoteFolder.create``), taken over only when its process ran on this host and is gone (another host's
+    cannot be checked: delete the lock once that sweep is gone)."""
     where = folder(out_dir)
-    mine = str(os.getpid()).encode() if where.local else json.dumps(
-        {"host": socket.gethostname(), "pid": os.getpid(), "since": time.strftime("%Y-%m-%d %H:%M:%S %Z")}).encode()
+    if where.local:
+        return lock.take(where.where(LOCK))
+    mine = json.dumps({"host": socket.gethostname(), "pid": os.getpid(),
+                       "since": time.strftime("%Y-%m-%d %H:%M:%S %Z")}).encode()
     for _ in range(2):
         if where.create(LOCK, mine):
             return None
@@ -151,32 +156,28 @@ def acquire_lock(out_dir: str) -> str | None:
 
 
 def lock_holder(out_dir: str) -> str | None:
-    """Who holds ``DIR/.lock``: "pid N" (a live process on this host; "pid N on host H since T" for a URI's
-    lock taken on another host, which cannot be checked), else None (no lock, a stale one, or this process)."""
+    """Who holds ``DIR/.lock``: "pid N" (a live process on this host; "pid N on host H since T" for a lock taken on
+    another host, which cannot be checked), else None (no lock, a stale one, or this process)."""
     where = folder(out_dir)
+    if where.local:
+        return lock.holder(where.where(LOCK))
     try:
-        text = where.read(LOCK).decode().strip()
-        holder = json.loads(text) if not where.local else {"host": socket.gethostname(), "pid": int(text or 0)}
+        holder = json.loads(where.read(LOCK).decode())
         host, pid = str(holder["host"]), int(holder["pid"])
     except (OSError, ValueError, KeyError, TypeError):
         return None
     if host != socket.gethostname():
         return f"pid {pid} on host {host} since {holder.get('since', '?')}"
-    return f"pid {pid}" if pid > 0 and pid != os.getpid() and _alive(pid) else None
+    return f"pid {pid}" if pid > 0 and pid != os.getpid() and lock.is_alive(pid) else None
 
 
 def release_lock(out_dir: str) -> None:
-    folder(out_dir).delete(LOCK)
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # exists, another user's
-        return True
-    return True
+    """Remove this process's ``DIR/.lock``."""
+    where = folder(out_dir)
+    if where.local:
+        lock.release(where.where(LOCK))
+    else:
+        where.delete(LOCK)
 
 
 def temporaries(out_dir: str) -> list[str]:
