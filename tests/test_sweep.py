@@ -227,6 +227,22 @@ def test_random_draws_are_seeded():
         ("[[axes]]\n'gait.step_length' = { linspace = [0.1, 0.2] }\n", "axes[0] key 'gait.step_length': linspace needs an integer num"),
         ("[[axes]]\n'terrain.damping' = { logspace = [0.0, 10.0], num = 3 }\n", "logspace bounds must be > 0"),
         ("[params]\n'gait.step_length' = 0.2\n[[axes]]\n'gait.step_length' = [0.17]\n", "already set in params"),
+        # issue 37 item 7: numpy tracebacks, or accepted
+        ("[[axes]]\n'terrain.damping' = { uniform = [200.0, 800.0], num = 3, seed = -5 }\n",
+         "axes[0] key 'terrain.damping': uniform seed must be an integer in [0, 9223372036854775807]; got -5"),
+        ("[[axes]]\n'terrain.damping' = { loguniform = [200.0, 800.0], num = 3, seed = 1.5 }\n",
+         "loguniform seed must be an integer in [0, 9223372036854775807]; got 1.5"),
+        ("[[axes]]\n'terrain.damping' = { uniform = [200.0, 800.0], num = 3, seed = true }\n", "got True"),
+        ("[[axes]]\n'terrain.args.seed' = { range = [0, 10, 0] }\n",
+         "axes[0] key 'terrain.args.seed': range step must be a non-zero integer; got [0, 10, 0]"),
+        ("[[axes]]\n'terrain.args.seed' = { range = [0, true] }\n", "range must be [start, stop] or"),
+        ("[[axes]]\n'gait.clearance' = { uniform = [5, 1], num = 3 }\n",
+         "axes[0] key 'gait.clearance': uniform draws from [low, high], low < high; got [5, 1]"),
+        ("[[axes]]\n'gait.clearance' = { linspace = [0.01, inf], num = 3 }\n", "linspace must be [low, high] finite"),
+        ("[[axes]]\n'terrain.stiffness' = [3e4, 6e4]\n'terrain.args.stiffness' = [[1e5], [2e5]]\n",
+         "axes[0] key 'terrain.args.stiffness': every ground unit's value is set by 'terrain.stiffness' in axes[0]"),
+        ("[params]\n'terrain.unit_damping' = 5.0\n[[axes]]\n'terrain.args.damping' = [[1.0], [2.0]]\n",
+         "set by 'terrain.unit_damping' in params after the builder"),
     ],
 )
 def test_spec_errors_name_the_key(text, message):

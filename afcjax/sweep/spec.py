@@ -45,6 +45,7 @@ from afcjax.sweep import registry
 from afcjax.validation import ParameterError
 
 MAX_AXIS_VALUES = 1_000_000  # values of one axis (a generator's num, a range's length)
+MAX_SEED = 2**63 - 1  # seeds of random draws (sweep.seed, a generator's seed): numpy's SeedSequence takes any int >= 0
 
 
 class SpecError(ParameterError):
@@ -208,7 +209,7 @@ def parse(data: dict, folder: str | None = None) -> Spec:
     contact_model = _choice(sweep, "sweep.contact_model", "sharp", CONTACT_MODELS)
     contact_onset = _choice(sweep, "sweep.contact_onset", "crossing", CONTACT_ONSETS)
     precision = _choice(sweep, "sweep.precision", "float32", PRECISIONS)
-    seed = _int(sweep, "sweep.seed", 0, 0, 2**63 - 1)
+    seed = _int(sweep, "sweep.seed", 0, 0, MAX_SEED)
     controller = _controller_entry("controller", _table(data, "controller") or {"name": "fixed"})
     terrain = _table(data, "terrain") or DEFAULT_TERRAIN
     builder = terrain.get("builder", "flat")
@@ -226,6 +227,7 @@ def parse(data: dict, folder: str | None = None) -> Spec:
     for i, group in enumerate(groups):
         for axis in group.axes:
             _claim(seen, axis.path, f"axes[{i}]")
+    _check_overridden_args(seen, groups)
     if "strategy" in seen:
         _check_strategy(seen, terrain, controller, groups, params)
     return Spec(
@@ -235,6 +237,25 @@ def parse(data: dict, folder: str | None = None) -> Spec:
         seed=seed, controller=controller, terrain=terrain, params=params, groups=groups, raw=data,
         hash=spec_hash(data), folder=folder,
     )
+
+
+# Fields of WalkParams that overwrite, for every ground unit, what a builder argument of the same meaning built.
+OVERRIDDEN_ARGS = {"terrain.unit_stiffness": "terrain.args.stiffness", "terrain.unit_damping": "terrain.args.damping"}
+
+
+def _check_overridden_args(seen: dict, groups: tuple) -> None:
+    """An axis of a builder's ``stiffness`` / ``damping`` beside ``terrain.stiffness`` / ``terrain.damping`` (any
+    group, or ``[params]``): the latter sets every unit after the builder, so the axis's column would report
+    values never simulated."""
+    for field, arg in OVERRIDDEN_ARGS.items():
+        if field not in seen:
+            continue
+        for i, group in enumerate(groups):
+            if any(a.path == arg for a in group.axes):
+                where, name = seen[field]
+                raise SpecError(f"axes[{i}] key {arg!r}: every ground unit's value is set by {name!r} in {where} "
+                                "after the builder, so this axis would be reported but never simulated; sweep one "
+                                "of the two")
 
 
 def _check_strategy(seen: dict, terrain: dict, controller: dict, groups: tuple, params: dict) -> None:
@@ -374,16 +395,20 @@ def _axis(path: str, value: Any, where: str, seed: int) -> Axis:
         raise SpecError(f"{where}: unknown key(s) {sorted(extra)} for {kind}; allowed: {sorted(allowed)}")
     bounds = value[kind]
     if kind == "range":
-        if not (isinstance(bounds, list) and len(bounds) in (2, 3) and all(isinstance(b, int) for b in bounds)):
+        if not (isinstance(bounds, list) and len(bounds) in (2, 3) and all(_is_int(b) for b in bounds)):
             raise SpecError(f"{where}: range must be [start, stop] or [start, stop, step] integers; got {bounds!r}")
+        if len(bounds) == 3 and bounds[2] == 0:
+            raise SpecError(f"{where}: range step must be a non-zero integer; got {bounds!r}")
         if len(range(*bounds)) > MAX_AXIS_VALUES:
             raise SpecError(f"{where}: range {bounds} has {len(range(*bounds))} values, more than {MAX_AXIS_VALUES}")
         values = tuple(range(*bounds))
         if not values:
             raise SpecError(f"{where}: range {bounds} is empty")
         return Axis(path, values, kind, "linear")
-    if not (isinstance(bounds, list) and len(bounds) == 2 and all(is_number(b) for b in bounds)):
-        raise SpecError(f"{where}: {kind} must be [low, high] numbers; got {bounds!r}")
+    if not (isinstance(bounds, list) and len(bounds) == 2 and all(is_number(b) and math.isfinite(b) for b in bounds)):
+        raise SpecError(f"{where}: {kind} must be [low, high] finite numbers; got {bounds!r}")
+    if kind in RANDOM_KINDS and not bounds[0] < bounds[1]:
+        raise SpecError(f"{where}: {kind} draws from [low, high], low < high; got {bounds!r}")
     num = value.get("num")
     if isinstance(num, bool) or not isinstance(num, int) or not 1 <= num <= MAX_AXIS_VALUES:
         raise SpecError(f"{where}: {kind} needs an integer num in [1, {MAX_AXIS_VALUES}]; got {num!r}")
@@ -396,6 +421,8 @@ def _axis(path: str, value: Any, where: str, seed: int) -> Axis:
         values = np.geomspace(lo, hi, num)
     else:
         draw_seed = value.get("seed", [seed, zlib.crc32(path.encode())])
+        if "seed" in value and not (_is_int(draw_seed) and 0 <= draw_seed <= MAX_SEED):
+            raise SpecError(f"{where}: {kind} seed must be an integer in [0, {MAX_SEED}]; got {draw_seed!r}")
         rng = np.random.default_rng(draw_seed)
         values = rng.uniform(lo, hi, num) if kind == "uniform" else np.exp(rng.uniform(np.log(lo), np.log(hi), num))
     return Axis(path, tuple(float(v) for v in values), kind, "log" if kind in LOG_KINDS else "linear")
@@ -429,6 +456,10 @@ def file_sha256(path: str) -> str | None:
             return hashlib.file_digest(f, "sha256").hexdigest()
     except OSError:
         return None
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
 
 
 def is_number(v: Any) -> bool:
