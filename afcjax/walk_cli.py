@@ -198,11 +198,50 @@ def _walk_terrain_and_policy(args):
     return terrain, FixedGait(), ()
 
 
+MAX_TIME_S = 3600.0  # s, the longest simulated time of one command-line walk
+
+
 def _max_time(args) -> float:
-    max_time = args.max_time if args.max_time is not None else 0.5 * args.cycles + 2.0
-    if not 0 < max_time <= 3600:
-        raise ParameterError(f"--max-time must be in (0, 3600] s; got {max_time}")
-    return max_time
+    """--max-time, or 0.5 s per cycle + 2 s; ParameterError naming what to change when over ``MAX_TIME_S``."""
+    if args.max_time is not None:
+        if not 0 < args.max_time <= MAX_TIME_S:
+            raise ParameterError(f"--max-time must be in (0, {MAX_TIME_S:g}] s; got {args.max_time}")
+        return args.max_time
+    implied = 0.5 * args.cycles + 2.0
+    if implied > MAX_TIME_S:
+        raise ParameterError(
+            f"--cycles {args.cycles} implies a simulated time limit of 0.5 s per cycle + 2 s = {implied:g} s, above "
+            f"the {MAX_TIME_S:g} s a walk may take: --cycles must be in [1, {int((MAX_TIME_S - 2.0) / 0.5)}]")
+    return implied
+
+
+def _check_potholes_reached(args, robot, gait) -> None:
+    """Every --pothole must be one the walk steps over: W@P with P <= --cycles (step P is cycle P's); START:WIDTH
+    ahead of the initial stance foot (x = 0) and before the walk's last nominal foothold (--cycles steps of the
+    nominal step length), no wider than the longest step the legs reach."""
+    from afcjax.control.afc import step_length
+    from afcjax.paper.scenario import max_step_length
+
+    for kind, a, b in args.pothole:
+        if kind == "step" and b > args.cycles:
+            raise ParameterError(f"--pothole {a:g}@{b:g}: span step {b:g} is never walked: --cycles {args.cycles} "
+                                 f"walks steps 1-{args.cycles}; the span step must be in [2, {args.cycles}]")
+    by_x = [(a, b) for kind, a, b in args.pothole if kind == "x"]
+    if not by_x:
+        return
+    nominal = float(step_length(gait, AFCParams(desired_speed=args.u_fd)) if args.controller == "afc"
+                    else gait.step_length)
+    end, widest = args.cycles * nominal, max_step_length(robot, gait)
+    for start, width in by_x:
+        if not 0 < start < end:
+            raise ParameterError(
+                f"--pothole {start:g}:{width:g}: the walk starts with its feet at x = -{nominal:g} and 0 m and "
+                f"--cycles {args.cycles} nominal steps of {nominal:g} m end at x = {end:g} m; the start must be in "
+                f"(0, {end:g}) m")
+        if width >= widest:
+            raise ParameterError(
+                f"--pothole {start:g}:{width:g}: no step can cross a pothole {width:g} m wide: the legs reach at "
+                f"most {widest:.3f} m; the width must be in (0, {widest:.3f}) m")
 
 
 def simulate_walk(args, trajectory: bool):
@@ -227,6 +266,7 @@ def simulate_walk(args, trajectory: bool):
             clearance=args.clearance, initial_speed=args.initial_speed,
         )
         params = WalkParams(RobotParams(), terrain, gait, policy_params).validate()
+        _check_potholes_reached(args, params.robot, gait)
         every = max(1, int(round(TRAJECTORY_SAMPLE_S / args.dt))) if trajectory else 0
         result = simulate(params, policy, cfg=cfg, max_cycles=args.cycles, max_time=max_time, trajectory_every=every,
                           progress=ChunkProgress("chunks of the walk"))

@@ -94,6 +94,26 @@ def test_cli_bad_input_exits_2_and_writes_nothing(argv, tmp_path, capsys):
     assert "error" in out.err
 
 
+@pytest.mark.parametrize("argv, message", [
+    # issue 37 item 9: the message was about a --max-time never given
+    (["--cycles", "7197"], "--cycles 7197 implies a simulated time limit of 0.5 s per cycle + 2 s = 3600.5 s, above "
+                           "the 3600 s a walk may take: --cycles must be in [1, 7196]"),
+    (["--cycles", "100", "--max-time", "4000"], "--max-time must be in (0, 3600] s; got 4000"),
+    # issue 37 item 6: potholes the walk cannot cross or never reaches were walked
+    (["--pothole", "1.0:5"], "--pothole 1:5: no step can cross a pothole 5 m wide: the legs reach at most 0.362 m; "
+                             "the width must be in (0, 0.362) m"),
+    (["--pothole", "50:0.2"], "--cycles 30 nominal steps of 0.18 m end at x = 5.4 m; the start must be in (0, 5.4) m"),
+    (["--pothole=-0.3:0.2"], "the walk starts with its feet at x = -0.18 and 0 m"),
+    (["--controller", "afc", "--u-fd", "0.3", "--cycles", "20", "--pothole", "2.0:0.2"],
+     "--cycles 20 nominal steps of 0.09 m end at x = 1.8 m"),
+    (["--pothole", "0.2@6", "--cycles", "5"], "--pothole 0.2@6: span step 6 is never walked: --cycles 5 walks steps "
+                                              "1-5; the span step must be in [2, 5]"),
+])
+def test_cli_walk_refuses_what_it_cannot_walk_and_says_what_to_change(argv, message, capsys):
+    assert main(["walk"] + argv) == 2
+    assert message in capsys.readouterr().err
+
+
 def test_cli_walk_json_plot_and_animation(tmp_path):
     from PIL import Image
 
