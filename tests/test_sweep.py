@@ -4,6 +4,7 @@ JIT budget: every run uses one tiny spec (3 cycles); the in-process runs compile
 1 device), the subprocess runs one more (16 walks on 2 forced host devices), shared through a
 persistent compilation cache.
 """
+import errno
 import io
 import json
 import re
@@ -391,9 +392,11 @@ def test_reference_rows_and_manifest(tiny):
 def local(tiny):
     """An uninterrupted run of the tiny spec in this process (chunk 4, this process's devices): the reference of
     the tests that break and resume runs in this process."""
-    ref = str(tiny["root"] / "local-ref")
-    sweep_run.run_sweep(sweep_spec.load(tiny["spec"]), ref, chunk_size=4, progress=io.StringIO())
-    return {"ref": ref, "rows": _rows(ref)}
+    ref, fsyncs, fsync = str(tiny["root"] / "local-ref"), [], os.fsync
+    with pytest.MonkeyPatch.context() as patch:  # count its fsyncs (every file written: the moments a disk can fill)
+        patch.setattr(os, "fsync", lambda fd: fsyncs.append(fd) or fsync(fd))
+        sweep_run.run_sweep(sweep_spec.load(tiny["spec"]), ref, chunk_size=4, progress=io.StringIO())
+    return {"ref": ref, "rows": _rows(ref), "fsyncs": len(fsyncs)}
 
 
 def test_results_do_not_depend_on_chunk_size_or_device_count(tiny, local, tmp_path):
@@ -438,6 +441,124 @@ def test_resume_after_sigkill_mid_run_matches_uninterrupted(tiny):
     assert rows["walk_index"].is_unique
     pd.testing.assert_frame_equal(rows, _rows(tiny["ref"]))
     assert not [f for f in os.listdir(os.path.join(run, "results")) if f.startswith(".")]
+
+
+def _one_line_error(err: str, what: str) -> str:
+    """The error line that ends a stopped sweep's stderr (after its progress lines), checked to be one line
+    starting with ``afcjax sweep: error: WHAT`` and no traceback above it."""
+    assert "Traceback" not in err, err
+    line = err.rstrip("\n").splitlines()[-1]
+    assert line.startswith(f"afcjax sweep: error: {what}"), err
+    return line
+
+
+def _leftovers(out) -> list[str]:
+    """Temporaries and a lock left in a sweep folder (names relative to it)."""
+    return sorted(str(p.relative_to(out)) for p in out.rglob(".*") if ".tmp-" in p.name or p.name == sweep_store.LOCK)
+
+
+def test_a_full_disk_at_random_moments_ends_in_one_line_and_resumes_to_the_same_rows(tiny, local, tmp_path,
+                                                                                     monkeypatch, capsys):
+    """Issue 37 item 8: a full disk during a sweep was an `OSError 28` traceback. The disk fills (ENOSPC) at the
+    k-th file flush of the run for 4 random k among all of them (the lock, chunks and manifests): each run
+    ends in one line naming the error, what is kept and how to continue, leaves no temporary, no lock and a
+    consistent folder (none at all when nothing was recorded) and nothing outside it; run again, it gives
+    the uninterrupted rows."""
+    fsync = os.fsync
+    rng = np.random.default_rng(37)
+    for k in sorted(rng.choice(np.arange(1, local["fsyncs"] + 1), size=4, replace=False)):
+        out = tmp_path / f"full-{k}"
+        outside, calls = _files(tmp_path, leave_out=out), []
+
+        def full(fd, k=k):
+            calls.append(fd)
+            if len(calls) == k:
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+            fsync(fd)
+
+        monkeypatch.setattr(os, "fsync", full)
+        argv = ["sweep", tiny["spec"], "--out", str(out), "--chunk-size", "4"]
+        assert cli.main(argv) == 1, k
+        monkeypatch.setattr(os, "fsync", fsync)
+        line = _one_line_error(capsys.readouterr().err, "No space left on device (ENOSPC)")
+        assert ": free some space; " in line
+        if out.exists():
+            assert "chunk(s) are recorded in" in line and f"--out {out} --resume` continues" in line, line
+            assert _leftovers(out) == [] and sweep_store.verify(str(out)).intact
+        else:
+            assert "no chunk was recorded and nothing is kept: run the same command again" in line
+        assert _files(tmp_path, leave_out=out) == outside
+        assert cli.main(argv + (["--resume"] if out.exists() else [])) == 0, capsys.readouterr().err
+        pd.testing.assert_frame_equal(_rows(str(out)), local["rows"])
+
+
+def test_ctrl_c_and_a_killed_planning_process_end_in_one_line(tiny, local, tmp_path, monkeypatch, capsys):
+    """Issue 37 item 8: Ctrl-C was a KeyboardInterrupt traceback, a killed planning worker (--jobs) a
+    BrokenProcessPool one. Ctrl-C in the third chunk: exit 130, one line, two chunks kept, the resume gives
+    the uninterrupted rows; a planning worker killed (SIGKILL) mid-plan: one line, exit 1, no folder left."""
+    out = tmp_path / "ctrl-c"
+    run_chunk, chunks = sweep_run.run_chunk, []
+
+    def interrupted(*args, **kwargs):
+        chunks.append(args[1])
+        if len(chunks) == 3:
+            raise KeyboardInterrupt
+        return run_chunk(*args, **kwargs)
+
+    monkeypatch.setattr(sweep_run, "run_chunk", interrupted)
+    assert cli.main(["sweep", tiny["spec"], "--out", str(out), "--chunk-size", "4"]) == 130
+    line = _one_line_error(capsys.readouterr().err, "interrupted (Ctrl-C); 2 of 4 chunk(s) are recorded in")
+    assert line.endswith(f"`afcjax sweep {tiny['spec']} --out {out} --resume` continues")
+    assert _leftovers(out) == [] and sweep_store.verify(str(out)).intact
+    monkeypatch.setattr(sweep_run, "run_chunk", run_chunk)
+    assert cli.main(["sweep", tiny["spec"], "--out", str(out), "--resume"]) == 0
+    pd.testing.assert_frame_equal(_rows(str(out)), local["rows"])
+
+    spec = _write(tmp_path, '[sweep]\nmax_cycles = 2\n[terrain]\nbuilder = "random"\nargs = { seed = 0 }\n'
+                            '[[axes]]\n"terrain.args.seed" = { range = [0, 8000] }\n', "planning.toml")
+    planned = tmp_path / "planning"
+    proc = subprocess.Popen([sys.executable, "-m", "afcjax.cli", "sweep", spec, "--out", str(planned), "--jobs", "2"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    workers, deadline = [], time.time() + 120
+    while not workers and time.time() < deadline and proc.poll() is None:
+        workers = _proc_children(proc.pid, "spawn_main")
+        time.sleep(0.1)
+    assert workers, "no planning worker was seen"
+    os.kill(workers[0], signal.SIGKILL)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 1, err
+    _one_line_error(err, "a planning process (--jobs) died (killed, or out of memory?); no chunk was recorded")
+    assert not planned.exists()
+
+
+def test_sigint_mid_run_ends_in_one_line(tiny):
+    """A real SIGINT (Ctrl-C) to a sweep process once its first chunk is recorded: exit 130 and one line, no
+    traceback, an intact folder to resume (the in-process Ctrl-C test resumes one to the uninterrupted rows)."""
+    run = str(tiny["root"] / "sigint")
+    proc = _sweep_process(tiny["spec"], run, tiny["cache"])
+    deadline = time.monotonic() + 240
+    while time.monotonic() < deadline and proc.poll() is None and _stage(run) in ("none", "0/4"):
+        time.sleep(0.02)
+    os.kill(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    line = _one_line_error(err, "interrupted (Ctrl-C); ")
+    assert "chunk(s) are recorded in" in line and line.endswith("--resume` continues")
+    assert _leftovers(tiny["root"] / "sigint") == [] and sweep_store.verify(run).intact
+
+
+@pytest.mark.parametrize("out, message", [
+    (os.path.join("a", "b", "x" * 300, "out"), "cannot create the folder"),  # a name longer than NAME_MAX
+    ("", "--out must name a folder; got an empty name"),
+])
+def test_an_out_that_cannot_be_made_is_a_sentence_and_leaves_no_folder(tiny, tmp_path, monkeypatch, capsys, out,
+                                                                       message):
+    """Issue 37 item 8: an over-long --out was an OSError traceback and left its first folders behind; --out ""
+    was a FileNotFoundError."""
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["sweep", tiny["spec"], "--out", out]) == 2
+    assert message in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
 
 
 def _stage(run):

@@ -1,16 +1,26 @@
 """``afcjax sweep`` and ``afcjax map``: argument definitions and handlers (registered by ``afcjax.cli``).
 
 Spec and input errors raise ``ParameterError`` before any work; ``afcjax.cli``
-turns them into exit code 2.
+turns them into exit code 2. A sweep stopped while it runs (a full disk or
+another OSError, Ctrl-C, a planning process that died, a Ray task that failed)
+ends in one line on stderr that names what happened, what the folder keeps and
+the command that continues it (``_run_reported``): exit code 1, or 130 for Ctrl-C.
 """
 from __future__ import annotations
 
 import argparse
+import errno
 import os
+import shlex
 import sys
+from concurrent.futures.process import BrokenProcessPool
+from typing import Any, Callable
 
 from afcjax.sim import status
 from afcjax.validation import ParameterError, check_writable
+
+EXIT_STOPPED = 1  # the sweep stopped on a failure of the system (its records so far kept)
+EXIT_INTERRUPTED = 130  # Ctrl-C, as shells report a process ended by SIGINT (128 + 2)
 
 
 def add_parsers(sub) -> None:
@@ -127,6 +137,8 @@ def _cmd_sweep(args) -> int:
         raise ParameterError("--repair goes with --verify DIR")
     if args.spec is None or args.out is None:
         raise ParameterError("a sweep needs SPEC.toml and --out DIR (or --verify DIR to check one)")
+    if not args.out.strip():
+        raise ParameterError("--out must name a folder; got an empty name")
     if args.chunk_size is not None and args.chunk_size < 1:
         raise ParameterError(f"--chunk-size must be >= 1; got {args.chunk_size}")
     if args.max_walks is not None and args.max_walks < 1:
@@ -138,10 +150,12 @@ def _cmd_sweep(args) -> int:
     if out.local:
         check_writable("--out", out.root, folder=True)
     spec = sweep_spec.load(args.spec)
-    manifest = sweep_run.run_sweep(
-        spec, args.out, chunk_size=args.chunk_size, max_walks=args.max_walks, resume=args.resume, jobs=args.jobs,
-        engine=engine,
-    )
+    manifest = _run_reported(args.out, f"afcjax sweep {shlex.quote(args.spec)} --out {shlex.quote(args.out)} --resume",
+                             lambda: sweep_run.run_sweep(spec, args.out, chunk_size=args.chunk_size,
+                                                         max_walks=args.max_walks, resume=args.resume,
+                                                         jobs=args.jobs, engine=engine))
+    if isinstance(manifest, int):
+        return manifest
     meta, session = manifest["metadata"], manifest["sessions"][-1]
     if session["chunks_todo"] == 0:
         print(f"{spec.name}: already complete, {meta['n_walks']} walks in {meta['n_chunks']} chunks; results in "
@@ -154,6 +168,49 @@ def _cmd_sweep(args) -> int:
         f"results in {out.where('results')}"
     )
     return 0
+
+
+def _run_reported(out_dir: str, again: str, run: Callable[[], dict[str, Any]]) -> dict[str, Any] | int:
+    """``run()`` (a sweep into ``out_dir``): its manifest, or, if it stops on a failure of the system or Ctrl-C,
+    the exit code after one line on stderr that names what happened, what ``out_dir`` keeps and ``again``,
+    the command that continues it. The sweep leaves no temporary, and its manifest lists only whole chunks."""
+    from afcjax.sweep.run import TaskFailed
+
+    try:
+        return run()
+    except KeyboardInterrupt:
+        what, code = "interrupted (Ctrl-C)", EXIT_INTERRUPTED
+    except BrokenProcessPool:
+        what, code = "a planning process (--jobs) died (killed, or out of memory?)", EXIT_STOPPED
+    except TaskFailed as exc:
+        what, code = str(exc), EXIT_STOPPED
+    except OSError as exc:
+        what, code = _os_error(exc), EXIT_STOPPED
+    print(f"afcjax sweep: error: {what}; {_kept(out_dir, again)}", file=sys.stderr)
+    return code
+
+
+def _os_error(exc: OSError) -> str:
+    """An OSError as a phrase: its reason, errno name and file (``free some space`` for a full disk)."""
+    name = errno.errorcode.get(exc.errno, "") if exc.errno is not None else ""
+    text = (exc.strerror or str(exc) or type(exc).__name__) + (f" ({name})" if name else "")
+    text += f" at {exc.filename!r}" if exc.filename else ""
+    return text + (": free some space" if exc.errno in (errno.ENOSPC, errno.EDQUOT) else "")
+
+
+def _kept(out_dir: str, again: str) -> str:
+    """What a stopped sweep left in ``out_dir`` and how to continue it."""
+    from afcjax.sweep import store
+    from afcjax.sweep.folder import folder
+
+    try:
+        manifest = store.read_manifest(out_dir) if folder(out_dir).exists() else None
+    except (OSError, ParameterError):
+        manifest = None
+    if manifest is None:
+        return "no chunk was recorded and nothing is kept: run the same command again"
+    return (f"{len(manifest['completed'])} of {manifest['metadata']['n_chunks']} chunk(s) are recorded in "
+            f"{folder(out_dir).where(store.MANIFEST)!r} and kept: `{again}` continues")
 
 
 def _where(session: dict) -> str:
@@ -199,7 +256,10 @@ def _verify(out_dir: str, repair: bool, jobs: int, engine) -> int:
     if removed:
         print(f"deleted {len(removed)} chunk file(s) the manifest does not list")
     if health.damaged or not health.complete:
-        sweep_run.run_sweep(spec, out_dir, resume=True, jobs=jobs, engine=engine)
+        stopped = _run_reported(out_dir, f"afcjax sweep --verify {shlex.quote(out_dir)} --repair",
+                                lambda: sweep_run.run_sweep(spec, out_dir, resume=True, jobs=jobs, engine=engine))
+        if isinstance(stopped, int):
+            return stopped
     health = store.verify(out_dir)
     print("after the repair:\n" + "\n".join(health.lines()))
     return 0 if health.intact else 1

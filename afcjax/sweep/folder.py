@@ -58,19 +58,45 @@ class LocalFolder:
     def exists(self, name: str = "") -> bool:
         return os.path.isdir(self.root) if not name else os.path.exists(self.where(name))
 
-    def makedirs(self) -> None:
-        os.makedirs(self.root, exist_ok=True)
+    def makedirs(self) -> str | None:
+        """Create the folder and its missing ancestors; returns the outermost folder this call created (None: none,
+        it existed). ``ParameterError`` naming ``--out`` when one cannot be made (a name or a path too long, no
+        permission), after removing those this call made."""
+        missing, path = [], os.path.abspath(self.root)
+        while not os.path.isdir(path):
+            missing.append(path)
+            path = os.path.dirname(path)
+        top = None
+        for path in reversed(missing):
+            try:
+                os.mkdir(path)
+            except FileExistsError:
+                continue  # made meanwhile by another process: not this call's to remove
+            except OSError as exc:
+                if top is not None:
+                    shutil.rmtree(top, ignore_errors=True)
+                raise ParameterError(f"--out {self.root!r}: cannot create the folder {path!r} "
+                                     f"({exc.strerror})") from None
+            top = top or path
+        return top
 
     def read(self, name: str) -> bytes:
         with open(self.where(name), "rb") as f:
             return f.read()
 
     def write(self, name: str, data: bytes) -> None:
+        """Replace ``name`` with ``data`` whole (``atomic_write``); an OSError names the file (a full disk's
+        ENOSPC comes from a write that names none)."""
         def put(tmp: str) -> None:
             with open(tmp, "wb") as f:
                 f.write(data)
 
-        atomic_write(self.where(name), put)
+        try:
+            atomic_write(self.where(name), put)
+        except OSError as exc:
+            if exc.filename is not None or exc.errno is None:
+                raise
+            raise OSError(exc.errno, exc.strerror, self.where(name)) from exc
 
     def delete(self, name: str) -> None:
         """Remove a file; a missing one is no error."""
@@ -94,8 +120,9 @@ class LocalFolder:
             found += [name if rel == "." else f"{rel}/{name}" for name in names]
         return sorted(found)
 
-    def remove_all(self) -> None:
-        shutil.rmtree(self.root, ignore_errors=True)
+    def remove_all(self, top: str | None = None) -> None:
+        """Remove the folder, or ``top``: what ``makedirs`` created (the folder and the ancestors it made)."""
+        shutil.rmtree(top or self.root, ignore_errors=True)
 
 
 class RemoteFolder:
@@ -117,8 +144,11 @@ class RemoteFolder:
         kind = self.fs.get_file_info(self._path(name)).type
         return kind == pafs.FileType.Directory if not name else kind != pafs.FileType.NotFound
 
-    def makedirs(self) -> None:
+    def makedirs(self) -> str | None:
+        """Create the folder; returns its path if it did not exist."""
+        existed = self.exists()
         self.fs.create_dir(self.path, recursive=True)
+        return None if existed else self.path
 
     def read(self, name: str) -> bytes:
         with self.fs.open_input_stream(self._path(name)) as f:
@@ -158,9 +188,9 @@ class RemoteFolder:
         infos = self.fs.get_file_info(pafs.FileSelector(self._path(sub), allow_not_found=True, recursive=True))
         return sorted(i.path[len(self.path) + 1:] for i in infos if i.type == pafs.FileType.File)
 
-    def remove_all(self) -> None:
+    def remove_all(self, top: str | None = None) -> None:
         with contextlib.suppress(FileNotFoundError, OSError):
-            self.fs.delete_dir(self.path)
+            self.fs.delete_dir(top or self.path)
 
 
 def is_uri(out: str) -> bool:

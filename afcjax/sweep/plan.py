@@ -9,6 +9,7 @@ import contextlib
 import dataclasses
 import multiprocessing
 import os
+import signal
 import sys
 from typing import Any
 
@@ -94,16 +95,17 @@ def _build_span(spec: Spec, lo: int, hi: int) -> dict[Any, tuple[list[int], Any]
 
 
 def _worker_init(precision: str, parent: int) -> None:
-    """Planning worker: build at the sweep's precision (JAX_PLATFORMS=cpu keeps it off the accelerator), and
-    die with the sweep process ``parent`` (Linux: the kernel sends SIGKILL when it dies, even by kill -9)."""
+    """Planning worker: build at the sweep's precision (JAX_PLATFORMS=cpu keeps it off the accelerator), die
+    with the sweep process ``parent`` (Linux: the kernel sends SIGKILL when it dies, even by kill -9), and end
+    quietly on Ctrl-C (the terminal signals the whole process group; the sweep process reports it)."""
     _die_with_parent(parent)
+    signal.signal(signal.SIGINT, lambda *_: os._exit(1))
     jax.config.update("jax_enable_x64", precision == "float64")
 
 
 def _die_with_parent(parent: int) -> None:
     if sys.platform.startswith("linux"):
         import ctypes
-        import signal
 
         PR_SET_PDEATHSIG = 1
         ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
@@ -126,7 +128,9 @@ def _cpu_children():
 
 
 def _spans(spec: Spec, n: int, jobs: int):
-    """The built spans of PLAN_SPAN walks in order, in this process (jobs = 1) or ``jobs`` spawned ones."""
+    """The built spans of PLAN_SPAN walks in order, in this process (jobs = 1) or ``jobs`` spawned ones. A worker
+    that dies (killed, out of memory) raises ``BrokenProcessPool``; on any error or Ctrl-C the spans not
+    started are dropped, not built."""
     bounds = [(lo, min(lo + PLAN_SPAN, n)) for lo in range(0, n, PLAN_SPAN)]
     if jobs == 1 or len(bounds) == 1:
         return (_build_span(spec, lo, hi) for lo, hi in bounds)
@@ -134,8 +138,15 @@ def _spans(spec: Spec, n: int, jobs: int):
         min(jobs, len(bounds)), mp_context=multiprocessing.get_context("spawn"),
         initializer=_worker_init, initargs=(spec.precision, os.getpid()),
     )
-    with _cpu_children(), pool:  # workers spawn on submission, inside the context
-        return list(pool.map(_build_span, *zip(*[(spec, lo, hi) for lo, hi in bounds])))
+    done = False
+    try:
+        with _cpu_children():  # workers spawn on submission, inside the context
+            futures = [pool.submit(_build_span, spec, lo, hi) for lo, hi in bounds]
+        spans = [f.result() for f in futures]
+        done = True
+        return spans
+    finally:
+        pool.shutdown(wait=done, cancel_futures=True)
 
 
 MAX_WALKS = 1_000_000  # walks a spec may plan without --max-walks (checked before planning)

@@ -46,15 +46,11 @@ import ray
 from afcjax.physics.config import SimConfig
 from afcjax.sweep import run
 from afcjax.sweep.plan import Chunk, Plan
+from afcjax.sweep.run import TaskFailed
 from afcjax.validation import ParameterError
 
 MAX_RETRIES = 3  # Ray retries of a task whose worker process or node died
 WINDOW = 2  # tasks in flight per slot (a slot: the CPUs or GPUs of one task in the cluster), at least 2 in all
-
-
-class TaskFailed(RuntimeError):
-    """A chunk's task failed for good (it raised, ran out of retries, or ran on a worker that does not match the
-    driver); the message names the chunk. The chunks recorded before it stay recorded (``--resume``)."""
 
 
 def _worker() -> dict[str, Any]:

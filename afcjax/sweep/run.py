@@ -43,6 +43,12 @@ from afcjax.sweep.plan import Chunk, Plan, compiled_size, default_chunk_size, ma
 from afcjax.sweep.spec import Spec, SpecError, file_digests, spec_difference
 
 
+class TaskFailed(RuntimeError):
+    """A chunk's task failed for good on its engine (with Ray: it raised, ran out of retries, or ran on a worker
+    that does not match the driver); the message names the chunk. The chunks recorded before it stay
+    recorded (``--resume``)."""
+
+
 def run_chunk(plan: Plan, chunk: Chunk, cfg: SimConfig, metadata: dict,
               progress: Callable[[int, int], None] | None = None) -> pa.Table:
     """Simulate one chunk (padded to ``compiled_size``; ``simulate_batch`` splits it over the local devices)
@@ -244,11 +250,15 @@ def run_sweep(
     progress = sys.stderr if progress is None else progress
     engine = LocalEngine() if engine is None else engine
     where = folder(out_dir)
-    created = not where.exists()
-    if created and resume:
+    if resume and not where.exists():
         raise SpecError(f"nothing to resume: {out_dir!r} does not exist (drop --resume to start the sweep)")
-    where.makedirs()
-    holder = store.acquire_lock(out_dir)  # one sweep per folder: a second start or --resume waits for none
+    made = where.makedirs()  # the outermost folder made here (None: it existed), removed if nothing is kept
+    try:
+        holder = store.acquire_lock(out_dir)  # one sweep per folder: a second start or --resume waits for none
+    except BaseException:  # e.g. a full disk
+        if made is not None:
+            where.remove_all(made)
+        raise
     if holder is not None:
         gone = "" if where.local else f"; if that sweep is gone, delete {where.where(store.LOCK)!r}"
         raise SpecError(f"{out_dir!r} is in use by a running sweep ({holder}, {store.LOCK}); wait for it or "
@@ -256,9 +266,9 @@ def run_sweep(
     try:
         return _run_locked(spec, out_dir, chunk_size, max_walks, resume, jobs, progress, engine)
     except BaseException:
-        if created and store.read_manifest(out_dir) is None:  # refused before any result: leave nothing behind
+        if made is not None and store.read_manifest(out_dir) is None:  # stopped before any record: leave nothing
             store.release_lock(out_dir)
-            where.remove_all()
+            where.remove_all(made)
         raise
     finally:
         store.release_lock(out_dir)
