@@ -69,7 +69,10 @@ class AFCParams:
     max_unreachable: cycles in a row without a real x_fc before POLICY_FAILURE (0 = never give up);
     step_speed, step_exponent, step_length_min/max: the policy's step length
     L_S = clip(gait.step_length (u_fd / step_speed)^step_exponent, min, max) (m/s, -, m, m;
-    exponent 0 = the paper's fixed L_S); rod: the rod model's ``rod.RodConstants`` in eqs. (1)-(3)
+    exponent 0 = the paper's fixed L_S); pass_speed: the over-the-foot step rule (m/s; 0 = off, the
+    paper): the cycle's step is shortened, never the target speed changed, so that the next cycle starts at
+    most sqrt(y (U^2 - pass_speed^2) / g) behind its foot, U the rod model's end speed at the command
+    (``pass_step``); rod: the rod model's ``rod.RodConstants`` in eqs. (1)-(3)
     (default the paper's rod; ``afcjax.control.calibrate.CALIBRATED_ROD`` is fitted to this robot).
     """
 
@@ -86,6 +89,7 @@ class AFCParams:
     step_exponent: Any = 1.0
     step_length_min: Any = 0.06
     step_length_max: Any = 0.30
+    pass_speed: Any = 0.0
     rod: Any = PAPER_ROD
 
     def validate(self) -> "AFCParams":
@@ -103,6 +107,7 @@ class AFCParams:
         check_range("afc.step_exponent", self.step_exponent, 0.0, 2.0)
         check_range("afc.step_length_min", self.step_length_min, 0.0, 1.0, unit="m", lo_open=True)
         check_range("afc.step_length_max", self.step_length_max, 0.0, 1.0, unit="m", lo_open=True)
+        check_range("afc.pass_speed", self.pass_speed, 0.0, 1.0, unit="m/s")
         return self
 
 
@@ -116,6 +121,19 @@ def step_length(gait, afc: AFCParams):
     ratio = jnp.asarray(afc.desired_speed) / jnp.asarray(afc.step_speed)
     scaled = jnp.asarray(gait.step_length) * ratio ** jnp.asarray(afc.step_exponent)
     return jnp.clip(scaled, afc.step_length_min, afc.step_length_max)
+
+
+def pass_step(step_length, final_x, end_speed, height, afc: AFCParams, g):
+    """The cycle's step (m) under the over-the-foot rule: L_S = min(step_length, x_f + sqrt(y (U^2 - v^2) / g)),
+    at least ``afc.step_length_min``; unchanged where ``afc.pass_speed`` v is 0 (off).
+
+    A linear inverted pendulum at height y = ``height`` (m) that starts x_i = L_S - x_f behind its foot with
+    speed U = ``end_speed`` (m/s) passes over it at speed v iff U^2 - (g / y) x_i^2 >= v^2; ``final_x`` (m) is
+    where the CoM is expected at the touchdown that ends the cycle. The rule changes the step, not u_fd.
+    """
+    reach = jnp.sqrt(height / g * jnp.maximum(end_speed**2 - afc.pass_speed**2, 0.0))
+    capped = jnp.clip(final_x + reach, afc.step_length_min, step_length)
+    return jnp.where(afc.pass_speed > 0, capped, step_length)
 
 
 class AFCState(NamedTuple):
@@ -170,7 +188,7 @@ class AFC:
         return command, AFCState(zero, jnp.asarray(gait.final_com_x) + zero, jnp.int32(0), zero)
 
     def control(self, afc: AFCParams, state: AFCState, record, step_length, desired_speed, *, g, final_x_floor=None,
-                hold_lambda=None, final_x_bounds=None, give_up=True):
+                hold_lambda=None, final_x_bounds=None, give_up=True, keep_step=None):
         """One AFC update at a touchdown: (Command for the next cycle, new AFCState).
 
         record: the finished cycle's ``CycleRecord``; step_length: the next cycle's L_S (m);
@@ -181,7 +199,9 @@ class AFC:
         adjustment and span cycles); g: gravity (m/s^2) of the rod model (the robot's, ``robot.gravity``);
         final_x_bounds: optional (lower, upper) bounds of the command for this cycle instead of (final_x_min, final_x_max) (m; the
         pothole strategies limit braking and let a span cycle send the CoM further); give_up: False =
-        never end the walk with POLICY_FAILURE, whatever ``max_unreachable`` says. All () arrays.
+        never end the walk with POLICY_FAILURE, whatever ``max_unreachable`` says; keep_step: optional bool,
+        this cycle's step is not shortened by ``pass_step`` (the strategies' span cycle must reach past the
+        pothole). All () arrays.
         """
         lam_args = (record.u_f, record.v_i, record.u_i, record.x_i, record.x_f, record.y_i)
         if self.mode == "closed":
@@ -209,9 +229,14 @@ class AFC:
         offset = record.x_fc - record.x_f if self.track_offset else state.offset
         no_solution = (lam_status == rod.STATUS_NO_REAL_SOLUTION) | (x_status == rod.STATUS_NO_REAL_SOLUTION)
         unreachable = jnp.where(no_solution, state.unreachable + 1, 0)
+        final_com_x = jnp.clip(commanded + offset, *(final_x_bounds or (x_min, afc.final_x_max)))
+        # where the CoM is expected at the touchdown (the gait lands last cycle's x_fc - x_f short of the command)
+        expected_x_f = final_com_x - jnp.maximum(record.x_fc - record.x_f, 0.0)
+        end_speed = rod.rod_velocity(lam, record.v_f, record.u_f, x_i_next, expected_x_f, record.y_f, g=g, constants=afc.rod)
+        step = pass_step(step_length, expected_x_f, end_speed, record.y_f, afc, g)
         command = Command(
-            step_length=step_length,
-            final_com_x=jnp.clip(commanded + offset, *(final_x_bounds or (x_min, afc.final_x_max))),
+            step_length=step if keep_step is None else jnp.where(keep_step, step_length, step),
+            final_com_x=final_com_x,
             desired_speed=desired_speed,
             dissipation_ratio=lam,
             status=jnp.where(give_up & (afc.max_unreachable > 0) & (unreachable >= afc.max_unreachable),

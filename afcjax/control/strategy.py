@@ -331,7 +331,7 @@ class PotholeStrategy:
         if self.base == "afc":
             command, afc_state = self.afc.control(p.afc, state.afc, record, step_length, desired, final_x_floor=floor,
                                                   hold_lambda=(finished_was_special | recovering) & (p.hold_lambda > 0.5),
-                                                  g=g, give_up=p.give_up > 0.5,
+                                                  g=g, give_up=p.give_up > 0.5, keep_step=is_span,
                                                   final_x_bounds=(jnp.minimum(p.brake_x_min, upper), upper))
         else:
             command = Command(
