@@ -936,6 +936,45 @@ def test_stray_files_under_results_are_reported_and_refused(tiny, tmp_path, caps
         capsys.readouterr().err
 
 
+def test_verify_notices_an_edited_spec_or_chunk_list_and_repair_takes_no_chunk_size(tiny, tmp_path, capsys):
+    """Issue 37 item 9: --verify called a manifest whose stored spec had been edited "ok" (and --repair would
+    have run that spec); a manifest listing 6 completed chunks of 4 was reported as "6 of 4 chunk(s) done";
+    `--verify --repair --chunk-size 3` ignored the option."""
+    import shutil
+
+    out = tmp_path / "edited"
+    shutil.copytree(tiny["ref"], out)
+    manifest = sweep_store.read_manifest(str(out))
+    assert cli.main(["sweep", "--verify", str(out), "--repair", "--chunk-size", "3"]) == 2
+    assert "--chunk-size goes with a run (SPEC --out DIR): --verify --repair keeps the sweep's own" in \
+        capsys.readouterr().err
+    assert cli.main(["sweep", "--verify", str(out), "--max-walks", "3"]) == 2
+    assert "--max-walks goes with a run" in capsys.readouterr().err
+    edited = json.loads(json.dumps(manifest))
+    edited["spec"]["sweep"]["max_time"] = 5.0  # the hash left as it was
+    sweep_store.write_manifest(str(out), edited)
+    assert cli.main(["sweep", "--verify", str(out)]) == 1
+    assert "stored spec: not the one its spec_hash was computed from (edited since the sweep ran?)" in \
+        capsys.readouterr().out
+    assert cli.main(["sweep", "--verify", str(out), "--repair"]) == 2
+    assert "the spec its manifest stores is not the one its spec_hash was computed from" in capsys.readouterr().err
+    for completed, message in (([0, 1, 2, 3, 4, 5], "lists completed chunk(s) [4, 5] outside its plan's chunks 0..3"),
+                               ([0, 0, 1], "lists completed chunk(s) [0] more than once")):
+        sweep_store.write_manifest(str(out), dict(manifest, completed=completed))
+        assert cli.main(["sweep", "--verify", str(out)]) == 1
+        report = capsys.readouterr().out
+        assert message in report and "6 of 4" not in report
+
+
+def test_control_characters_in_a_spec_name_are_escaped(tiny, local, tmp_path, capsys):
+    """Issue 37 item 9: a spec name's control characters (an escape sequence, a newline) reached the terminal."""
+    spec = _write(tmp_path, TINY.replace('name = "tiny"', 'name = "evil\\u001b[2J\\nname"'), "evil.toml")
+    assert sweep_spec.load(spec).name == "evil\x1b[2J\nname"
+    assert cli.main(["sweep", spec, "--out", str(tmp_path / "evil"), "--chunk-size", "4", "--max-walks", "4"]) == 0
+    out = capsys.readouterr().out
+    assert "\x1b" not in out and out.startswith("evil\\x1b[2J\\nname: 4 walks in 1 chunks of 4")
+
+
 def test_resume_of_a_complete_sweep_says_so(tiny, tmp_path, capsys):
     """Issue 17: `--resume` on a finished sweep printed "0.00 walks/s ETA ?"; it now says it is complete and
     runs nothing."""

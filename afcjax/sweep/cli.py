@@ -132,6 +132,10 @@ def _cmd_sweep(args) -> int:
     if args.verify is not None:
         if args.spec is not None or args.out is not None or args.resume:
             raise ParameterError("--verify DIR checks an existing sweep: give no SPEC, --out or --resume")
+        for option, value in (("--chunk-size", args.chunk_size), ("--max-walks", args.max_walks)):
+            if value is not None:
+                raise ParameterError(f"{option} goes with a run (SPEC --out DIR): --verify --repair keeps the "
+                                     f"sweep's own (its manifest's metadata)")
         return _verify(args.verify, args.repair, args.jobs, _engine(args))
     if args.repair:
         raise ParameterError("--repair goes with --verify DIR")
@@ -158,16 +162,24 @@ def _cmd_sweep(args) -> int:
         return manifest
     meta, session = manifest["metadata"], manifest["sessions"][-1]
     if session["chunks_todo"] == 0:
-        print(f"{spec.name}: already complete, {meta['n_walks']} walks in {meta['n_chunks']} chunks; results in "
+        _say(f"{spec.name}: already complete, {meta['n_walks']} walks in {meta['n_chunks']} chunks; results in "
               f"{out.where('results')}")
         return 0
-    print(
+    _say(
         f"{spec.name}: {meta['n_walks']} walks in {meta['n_chunks']} chunks of {meta['chunk_size']} "
         f"({meta['n_programs']} program(s)) {_where(session)}; "
         f"this session {session['wall_s']:.1f} s, {session['walks_per_s']:.2f} walks/s; "
         f"results in {out.where('results')}"
     )
     return 0
+
+
+def _say(*lines: str, stream=None) -> None:
+    """Print ``lines`` (to ``stream``, default stdout), one a line, each with its control characters escaped
+    (``\\x1b``, ``\\n``): a spec name, a label or a path given by the user cannot move the cursor, recolour the
+    terminal or forge a line."""
+    print("\n".join("".join(c if c.isprintable() else c.encode("unicode_escape").decode() for c in line)
+                    for line in lines), file=stream or sys.stdout)
 
 
 def _run_reported(out_dir: str, again: str, run: Callable[[], dict[str, Any]]) -> dict[str, Any] | int:
@@ -186,7 +198,7 @@ def _run_reported(out_dir: str, again: str, run: Callable[[], dict[str, Any]]) -
         what, code = str(exc), EXIT_STOPPED
     except OSError as exc:
         what, code = _os_error(exc), EXIT_STOPPED
-    print(f"afcjax sweep: error: {what}; {_kept(out_dir, again)}", file=sys.stderr)
+    _say(f"afcjax sweep: error: {what}; {_kept(out_dir, again)}", stream=sys.stderr)
     return code
 
 
@@ -232,7 +244,7 @@ def _verify(out_dir: str, repair: bool, jobs: int, engine) -> int:
     if not folder(out_dir).exists():
         raise ParameterError(f"--verify: {out_dir!r} is not a folder")
     health = store.verify(out_dir)
-    print("\n".join(health.lines()))
+    _say(*health.lines())
     if not repair:
         return 0 if health.intact else 1
     if health.manifest != "ok":
@@ -242,6 +254,9 @@ def _verify(out_dir: str, repair: bool, jobs: int, engine) -> int:
     if "spec_folder" not in manifest:  # written with sorted keys, which can reorder a group's axes (walk order)
         raise ParameterError(f"{out_dir!r} was written before --repair existed and its stored spec may list axes "
                              "out of order; repair it with `afcjax sweep SPEC --out DIR --resume`")
+    if not health.spec_intact:
+        raise ParameterError(f"cannot repair {out_dir!r}: the spec its manifest stores is not the one its spec_hash "
+                             "was computed from (edited since the sweep ran?); rerun the spec into a new --out")
     if health.files_changed:
         raise ParameterError(f"cannot repair {out_dir!r}: the file {health.files_changed[0]!r} that its spec names "
                              "changed since the sweep began, so recomputed chunks would run on other ground: restore "
@@ -254,14 +269,14 @@ def _verify(out_dir: str, repair: bool, jobs: int, engine) -> int:
     spec = sweep_spec.parse(manifest["spec"], folder=manifest["spec_folder"])
     removed = store.remove_chunk_copies(out_dir)
     if removed:
-        print(f"deleted {len(removed)} chunk file(s) the manifest does not list")
+        _say(f"deleted {len(removed)} chunk file(s) the manifest does not list")
     if health.damaged or not health.complete:
         stopped = _run_reported(out_dir, f"afcjax sweep --verify {shlex.quote(out_dir)} --repair",
                                 lambda: sweep_run.run_sweep(spec, out_dir, resume=True, jobs=jobs, engine=engine))
         if isinstance(stopped, int):
             return stopped
     health = store.verify(out_dir)
-    print("after the repair:\n" + "\n".join(health.lines()))
+    _say("after the repair:", *health.lines())
     return 0 if health.intact else 1
 
 
@@ -282,6 +297,6 @@ def _cmd_map(args) -> int:
         out=args.out, annotate_ci=args.ci,
     )
     maps.write_table(summary, table_path)
-    sys.stdout.write(maps.markdown(summary) + "\n")
-    print(f"map: {args.out}; table: {table_path}")
+    _say(*maps.markdown(summary).split("\n"))
+    _say(f"map: {args.out}; table: {table_path}")
     return 0

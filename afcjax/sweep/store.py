@@ -28,6 +28,7 @@ import os
 import re
 import socket
 import time
+from typing import Any
 
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -69,12 +70,27 @@ def read_manifest(out_dir: str) -> dict | None:
         return None
     try:
         manifest = json.loads(where.read(MANIFEST))
-        if not isinstance(manifest, dict) or not isinstance(manifest.get("completed"), list):
-            raise ValueError("not a sweep manifest")
+        _check_manifest(manifest)
     except (OSError, ValueError) as exc:
         raise DamagedSweep(f"{path!r} is damaged ({exc}); its chunks cannot be trusted without it: remove "
                            f"{out_dir!r} (or move it away) and run the sweep again") from None
     return manifest
+
+
+def _check_manifest(manifest: Any) -> None:
+    """ValueError unless ``manifest`` is a sweep manifest whose completed chunks are chunks of its plan, once each."""
+    if not isinstance(manifest, dict) or not isinstance(manifest.get("completed"), list) or not isinstance(
+            manifest.get("metadata"), dict):
+        raise ValueError("not a sweep manifest")
+    n, completed = manifest["metadata"].get("n_chunks"), manifest["completed"]
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"metadata.n_chunks is {n!r}, not a count of chunks")
+    outside = [c for c in completed if isinstance(c, bool) or not isinstance(c, int) or not 0 <= c < n]
+    if outside:
+        raise ValueError(f"it lists completed chunk(s) {outside[:5]} outside its plan's chunks 0..{n - 1}")
+    if len(set(completed)) != len(completed):
+        raise ValueError(f"it lists completed chunk(s) {sorted({c for c in completed if completed.count(c) > 1})} "
+                         "more than once")
 
 
 def stored_spec_intact(manifest: dict) -> bool:
@@ -232,7 +248,8 @@ class Health:
     manifest); completed: chunks the manifest lists; damaged: listed chunks whose file is missing or whose
     bytes differ from the manifest's SHA-256; unlisted: chunk files the manifest does not list (a kill between
     a chunk and its manifest entry, or a foreign file; never read, recomputed on resume); temporaries: leftover
-    ``.``-prefixed temporaries; files_changed, files_missing: files the spec names whose bytes differ from the
+    ``.``-prefixed temporaries; spec_intact: the stored spec is the one its ``spec_hash`` was computed from
+    (``stored_spec_intact``; False: edited since); files_changed, files_missing: files the spec names whose bytes differ from the
     manifest's record, or that are not found here (``file_changes``; n_files: how many it records); lock: who
     holds ``DIR/.lock`` (``lock_holder``; None: free or stale);
     rows, duplicates: rows of the listed chunks and repeated ``walk_index`` values among them (None when a
@@ -246,6 +263,7 @@ class Health:
     unlisted: tuple[str, ...] = ()
     strays: tuple[str, ...] = ()
     temporaries: tuple[str, ...] = ()
+    spec_intact: bool = True
     n_files: int = 0
     files_changed: tuple[str, ...] = ()
     files_missing: tuple[str, ...] = ()
@@ -257,9 +275,10 @@ class Health:
     @property
     def intact(self) -> bool:
         """Every listed chunk is present, matches its checksum and its rows are unique, and ``results/`` holds
-        nothing else a reader would take for rows; the files the spec names are unchanged (where found)."""
+        nothing else a reader would take for rows; the stored spec is intact and the files it names unchanged
+        (where found)."""
         return (self.manifest == "ok" and not self.damaged and self.duplicates == 0 and not self.strays
-                and not self.files_changed)
+                and self.spec_intact and not self.files_changed)
 
     def lines(self) -> list[str]:
         """A human-readable report, one finding per line."""
@@ -277,6 +296,9 @@ class Health:
             out.append(f"files under results/ that are no chunk of this sweep (pyarrow.parquet.read_table would read "
                        f"them; --repair deletes chunk-NNNNNN.parquet copies, move the others away): {len(self.strays)}: "
                        + describe_files(list(self.strays)))
+        if not self.spec_intact:
+            out.append("stored spec: not the one its spec_hash was computed from (edited since the sweep ran?): "
+                       "--resume and --repair refuse it")
         if self.files_changed:
             out.append(f"files the spec names that changed since the sweep began (--resume and --repair refuse): "
                        + describe_files(list(self.files_changed)))
@@ -309,7 +331,7 @@ def verify(out_dir: str) -> Health:
     return Health(manifest="ok", n_chunks=manifest["metadata"]["n_chunks"], completed=tuple(manifest["completed"]),
                   damaged=damaged, unlisted=tuple(unlisted_chunks(out_dir, manifest)),
                   strays=tuple(stray_files(out_dir, manifest)), temporaries=tuple(temporaries(out_dir)),
-                  n_files=len(manifest.get("files", {})), files_changed=tuple(changed),
+                  spec_intact=stored_spec_intact(manifest), n_files=len(manifest.get("files", {})), files_changed=tuple(changed),
                   files_missing=tuple(missing), lock=lock_holder(out_dir),
                   rows=rows, duplicates=duplicates, complete=bool(manifest.get("complete")))
 
