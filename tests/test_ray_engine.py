@@ -187,7 +187,9 @@ def test_sweep_through_the_cluster_equals_one_process(cluster):
     assert sum(w["chunks"] for w in session["engine"]["workers"].values()) == N_CHUNKS
     assert {w["device"]["count"] for w in session["engine"]["workers"].values()} == {1}
     assert all(0 < w["busy_s"] < session["wall_s"] for w in session["engine"]["workers"].values())
-    assert {w["niceness"] for w in session["engine"]["workers"].values()} == {0}  # ray start's RAY_worker_niceness
+    # RAY_worker_niceness=0 adds nothing to the niceness that `ray start` inherited from this process (which CI
+    # may run under `nice`)
+    assert {w["niceness"] for w in session["engine"]["workers"].values()} == {os.nice(0)}
 
 
 def test_a_local_instance_runs_workers_at_niceness_0_unless_told(monkeypatch):
@@ -298,16 +300,30 @@ def test_a_float64_sweep_is_float64_on_the_workers(cluster):
     pd.testing.assert_frame_equal(rows, sweep_store.read_results(ref).to_pandas())
 
 
-def test_a_worker_with_other_versions_is_refused():
+def test_a_worker_with_other_versions_or_other_code_is_refused(tmp_path):
+    """Issue 37: the check compared afcjax's version number, which never changes between commits, so a node
+    running other code passed; the versions now hold a digest of the installed package's files."""
+    import afcjax
     from afcjax.sweep import ray_engine
+    from afcjax.sweep import run as sweep_run
     from afcjax.sweep.plan import Chunk
 
-    driver = {"afcjax": "0.1.0", "jax": "0.10.2"}
+    driver = {"afcjax": "0.1.0", "afcjax_files": "5a8e0c3d91b2f4a7", "jax": "0.10.2"}
     worker = {"host": "node-7", "pid": 99, "node": "n", "device": {}, "run_s": 1.0,
-              "versions": {"afcjax": "0.1.0", "jax": "0.9.0"}}
+              "versions": {"afcjax": "0.1.0", "afcjax_files": "5a8e0c3d91b2f4a7", "jax": "0.9.0"}}
     with pytest.raises(ray_engine.TaskFailed, match=r"chunk 3 ran on worker node-7 pid 99 whose versions differ "
                                                     r"from this process's \(here, there\): jax 0.10.2 vs 0.9.0"):
         ray_engine.RayEngine()._check(Chunk(3, 0, (24, 25)), worker, driver)
+    worker["versions"].update(jax="0.10.2", afcjax_files="77c01f9e2d4b5a60")  # same version number, other code
+    with pytest.raises(ray_engine.TaskFailed, match="afcjax_files 5a8e0c3d91b2f4a7 vs 77c01f9e2d4b5a60"):
+        ray_engine.RayEngine()._check(Chunk(3, 0, (24, 25)), worker, driver)
+    package = os.path.dirname(afcjax.__file__)
+    assert sweep_run.versions()["afcjax_files"] == sweep_run.files_digest(package)
+    copy = shutil.copytree(package, tmp_path / "afcjax", ignore=shutil.ignore_patterns("__pycache__"))
+    assert sweep_run.files_digest(str(copy)) == sweep_run.files_digest(package)
+    with open(copy / "sweep" / "run.py", "a") as f:
+        f.write("# one more line\n")
+    assert sweep_run.files_digest(str(copy)) != sweep_run.files_digest(package)
 
 
 @pytest.mark.parametrize("argv, message", [

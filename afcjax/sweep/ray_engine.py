@@ -20,7 +20,9 @@ device count and chunk size (``afcjax --cpu-devices N sweep ... --chunk-size C``
 across device counts they agree to rounding, see
 ``afcjax.sweep.plan.compiled_size``), whichever worker ran which chunk. Each chunk's Parquet metadata names the worker that computed
 it (``worker``: host, pid, Ray node) and its ``device``; a worker whose package
-versions differ from the driver's stops the sweep before its chunk is written.
+versions differ from the driver's (``run.versions``: the packages, and a digest of the installed afcjax's
+files, so a node running other code of the same version number is caught too) stops the sweep before its
+chunk is written.
 
 Faults. A worker process or node that dies mid-task is retried by Ray up to
 ``MAX_RETRIES`` times (that chunk only); an exception inside a task is not
@@ -105,9 +107,10 @@ class RayEngine:
 
     def _local_config(self) -> dict[str, Any]:
         """Settings of the Ray instance started for the run (none when joining a cluster: its ``ray start``
-        set them). Workers at niceness 0: Ray's default of 15 (``worker_niceness``) hands the CPU to the
-        driver and Ray's own processes whenever they run, which on a few cores slows every chunk
-        (benchmarks/RESULTS.md, session 20). ``RAY_worker_niceness`` in the environment is left to decide."""
+        set them). Workers at the driver's niceness (``worker_niceness`` 0: Ray adds it to the niceness its
+        raylet inherited): Ray's default of 15 hands the CPU to the driver and Ray's own processes whenever
+        they run, which on a few cores slows every chunk (benchmarks/RESULTS.md, session 20).
+        ``RAY_worker_niceness`` in the environment is left to decide."""
         if self.address or "RAY_worker_niceness" in os.environ:
             return {}
         return {"_system_config": {"worker_niceness": 0}}

@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
+import hashlib
 import importlib.metadata
 import json
 import os
@@ -31,6 +33,7 @@ import jax
 import numpy as np
 import pyarrow as pa
 
+import afcjax
 from afcjax.io.progress import Progress
 from afcjax.physics.config import SimConfig, float64
 from afcjax.sim.batch import simulate_batch
@@ -87,13 +90,37 @@ def _git_revision() -> str:
 
 
 def versions() -> dict[str, str]:
-    """Versions of the packages that decide the rows (recorded in the metadata; a Ray worker's must match)."""
+    """Versions of the packages that decide the rows (recorded in the metadata; a Ray worker's must match).
+    ``afcjax_files``: ``files_digest`` of the installed afcjax, whose version number does not change between
+    commits."""
     import jaxlib
 
     return {
-        "afcjax": importlib.metadata.version("afcjax"), "jax": jax.__version__, "jaxlib": jaxlib.__version__,
-        "numpy": np.__version__, "pyarrow": pa.__version__, "python": platform.python_version(),
+        "afcjax": importlib.metadata.version("afcjax"), "afcjax_files": _installed_digest(),
+        "jax": jax.__version__, "jaxlib": jaxlib.__version__, "numpy": np.__version__, "pyarrow": pa.__version__,
+        "python": platform.python_version(),
     }
+
+
+@functools.lru_cache(maxsize=1)
+def _installed_digest() -> str:
+    """``files_digest`` of the afcjax this process imported (once per process: the code it runs)."""
+    return files_digest(os.path.dirname(afcjax.__file__))
+
+
+def files_digest(root: str) -> str:
+    """The first 16 hex digits of a SHA-256 over every file under ``root`` (a package's folder): each path relative
+    to it and its bytes, in sorted order, ``__pycache__`` folders and ``.pyc`` files aside. Two nodes with the
+    same digest run the same code."""
+    digest = hashlib.sha256()
+    for top, dirs, names in os.walk(root):
+        dirs[:] = sorted(d for d in dirs if d != "__pycache__")
+        for name in sorted(n for n in names if not n.endswith(".pyc")):
+            path = os.path.join(top, name)
+            digest.update(os.path.relpath(path, root).replace(os.sep, "/").encode() + b"\0")
+            with open(path, "rb") as f:
+                digest.update(hashlib.sha256(f.read()).digest())
+    return digest.hexdigest()[:16]
 
 
 def device() -> dict[str, Any]:
