@@ -1,6 +1,7 @@
 """The fused kernels (``afcjax.fused``) compiled for the device, against the reference step and walks.
 
-    python benchmarks/prototypes/fused_on_gpu.py [--n 1000] [--steps 1 10 100] [--skip-physics] [--bits 32 64]
+    python benchmarks/prototypes/fused_on_gpu.py [--n 1000] [--steps 1 10 100] [--skip-physics] [--skip-walks]
+                                                 [--bits 32 64] [--walks 72] [--cycles 14] [--json OUT.json]
 
 tests/test_fused.py checks the kernels interpreted on the CPU and their lowering to Triton; this compiles
 and runs them (Triton on a GPU):
@@ -9,12 +10,16 @@ and runs them (Triton on a GPU):
   quantity's scale, after each number of steps;
 - Fig. 5's batch (paper and improved presets, every variant and width, 14 cycles) walked with
   ``RunConfig.fused_kernels`` and without, float32 and float64: statuses and cycles that differ, and the
-  largest difference of the final state (benchmarks/RESULTS.md, session 19).
-Off the GPU the kernels are interpreted (slow, but the same check).
+  largest difference of the final state (benchmarks/RESULTS.md, session 19); ``--walks`` and ``--cycles``
+  take the first walks of the batch and fewer cycles (a quick check).
+Off the GPU the kernels are interpreted (slow, but the same check). Exits with status 1 if a walk's status
+or cycle count differs; ``--json`` appends one line per check (benchmarks/device_gpu.sh).
 """
 import argparse
+import json
 import os
 import sys
+import time
 import types
 
 import jax
@@ -36,9 +41,20 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=1000)
     ap.add_argument("--steps", type=int, nargs="+", default=[1, 10, 100])
     ap.add_argument("--skip-physics", action="store_true", help="only the walks")
+    ap.add_argument("--skip-walks", action="store_true", help="only the physics")
     ap.add_argument("--bits", type=int, nargs="+", choices=(32, 64), default=[32, 64], help="float precisions")
+    ap.add_argument("--walks", type=int, default=None, help="the first N of Fig. 5's walks (default: all 72)")
+    ap.add_argument("--cycles", type=int, default=14, help="gait cycles per walk")
+    ap.add_argument("--json", help="append each check's result to this JSON-lines file")
     args = ap.parse_args()
-    print(f"# {jax.devices()[0]} jax {jax.__version__}", flush=True)
+    device = jax.devices()[0]
+    print(f"# {device} jax {jax.__version__}", flush=True)
+
+    def record(row: dict) -> None:
+        if args.json:
+            with open(args.json, "a") as fh:
+                fh.write(json.dumps({"device": str(device), "jax": jax.__version__, **row}) + "\n")
+
     for x64 in ([] if args.skip_physics else [b == 64 for b in args.bits]):
         jax.config.update("jax_enable_x64", x64)
         for smooth in (False, True):
@@ -50,27 +66,43 @@ def main() -> None:
                         for a, b in zip(ref, got)]
                 print(f"float{64 if x64 else 32} {'smooth' if smooth else 'sharp'} steps={n_steps}: "
                       f"max |fused - ref| / scale: q {errs[0]:.2e}, qd {errs[1]:.2e}", flush=True)
-    fig5_walks(args.bits)
+                record({"check": "physics", "bits": 64 if x64 else 32, "smooth": smooth, "steps": n_steps,
+                        "q": errs[0], "qd": errs[1]})
+    if not args.skip_walks:
+        sys.exit(1 if fig5_walks(args.bits, args.walks, args.cycles, record) else 0)
 
 
-def fig5_walks(bits) -> None:
+def fig5_walks(bits, n_walks: int | None, cycles: int, record) -> int:
+    """Fig. 5's walks with and without ``fused_kernels`` at each precision; the number of walks whose status
+    or cycle count differs, over all precisions."""
     import afcjax
     from afcjax.control.strategy import PotholeStrategy
     from afcjax.paper import reproduce
 
+    total = 0
     for x64 in (b == 64 for b in bits):
         jax.config.update("jax_enable_x64", x64)
-        params = afcjax.stack([p for preset in ("paper", "improved") for _, p in reproduce.fig5_cases(preset=preset)])
-        runs = {}
+        cases = [p for preset in ("paper", "improved") for _, p in reproduce.fig5_cases(preset=preset)]
+        params = afcjax.stack(cases[:n_walks])
+        runs, seconds = {}, {}
         for fused in (False, True):
-            runs[fused] = afcjax.simulate_batch(params, PotholeStrategy(), max_cycles=14, max_time=10.0,
-                                                fused_kernels=fused)
+            t0 = time.perf_counter()
+            runs[fused] = jax.block_until_ready(afcjax.simulate_batch(
+                params, PotholeStrategy(), max_cycles=cycles, max_time=10.0, fused_kernels=fused))
+            seconds[fused] = time.perf_counter() - t0
         ref, got = runs[False], runs[True]
-        status, cycles = np.asarray(ref.status), np.asarray(ref.cycles)
-        differ = np.flatnonzero((status != np.asarray(got.status)) | (cycles != np.asarray(got.cycles)))
-        dq = np.nanmax(np.abs(np.asarray(got.q) - np.asarray(ref.q)))
-        print(f"float{64 if x64 else 32} Fig. 5, {status.size} walks: statuses {np.bincount(status).tolist()}, "
-              f"walks whose status or cycles differ: {differ.tolist()}, max |q fused - q| {dq:.2e}", flush=True)
+        status, cycles_done = np.asarray(ref.status), np.asarray(ref.cycles)
+        differ = np.flatnonzero((status != np.asarray(got.status)) | (cycles_done != np.asarray(got.cycles)))
+        dq = float(np.nanmax(np.abs(np.asarray(got.q) - np.asarray(ref.q))))
+        print(f"float{64 if x64 else 32} Fig. 5, {status.size} walks, {cycles} cycles: statuses "
+              f"{np.bincount(status).tolist()}, walks whose status or cycles differ: {differ.tolist()}, "
+              f"max |q fused - q| {dq:.2e} (XLA {seconds[False]:.0f} s, fused {seconds[True]:.0f} s, "
+              f"compile included)", flush=True)
+        record({"check": "fig5", "bits": 64 if x64 else 32, "walks": int(status.size), "cycles": cycles,
+                "statuses": np.bincount(status).tolist(), "differ": differ.tolist(), "max_dq": dq,
+                "seconds_xla": seconds[False], "seconds_fused": seconds[True]})
+        total += differ.size
+    return total
 
 
 if __name__ == "__main__":
