@@ -8,10 +8,11 @@ the walk's MuJoCo model with its states as keyframes (``afcjax.mjx.export``). In
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 
-from afcjax.control.afc import AFCParams
+from afcjax.control.presets import AFC_PRESETS, afc_preset
 from afcjax.control.strategy import VARIANTS
 from afcjax.io.cycle_table import CYCLE_UNITS, cycle_rows, cycle_table
 from afcjax.physics.config import CONTACT_MODELS, CONTACT_ONSETS
@@ -96,11 +97,16 @@ def _walk_arguments(p) -> None:
     c.add_argument("--controller", choices=("fixed", "afc"), default="fixed",
                    help="fixed: the nominal gait every cycle; afc: the adaptive feedforward controller (eqs. 2-3)")
     c.add_argument("--u-fd", type=float, default=0.6, help="AFC desired end-of-cycle CoM velocity u_fd (m/s), default 0.6")
-    c.add_argument("--afc-mode", choices=("closed", "exact", "paper"), default="closed",
-                   help="AFC eqs. 2-3: exact roots from closed forms (default), the same by Newton iterations, or "
-                   "the paper's first-order steps")
-    c.add_argument("--relaxation", type=float, default=float(AFCParams().relaxation),
-                   help=f"AFC x_fc update relaxation alpha in (0, 1], default {float(AFCParams().relaxation):g}")
+    c.add_argument("--afc-preset", choices=AFC_PRESETS, default="robust",
+                   help="the AFC: robust (default; paper rod, exact roots, lambda in [-2, 1], relaxation 0.75, "
+                   "tracking offset, x_fc floor), calibrated (the printed eqs. 2-3 on the rod model fitted to this "
+                   "robot, |lambda| <= 1, relaxation alpha(u_fd), over-the-foot step rule) or literal (the printed "
+                   "eqs. 2-3 on the paper's rod, |lambda| <= 1, deadbeat, fixed L_S); docs/calibration.md")
+    c.add_argument("--afc-mode", choices=("closed", "exact", "paper"), default=None,
+                   help="override the preset's eqs. 2-3: exact roots from closed forms (robust), the same by Newton "
+                   "iterations, or the paper's first-order steps (calibrated, literal)")
+    c.add_argument("--relaxation", type=float, default=None,
+                   help="override the preset's x_fc update relaxation alpha in (0, 1] (robust 0.75)")
     c.add_argument("--strategy", choices=tuple(STRATEGIES), default=None,
                    help="pothole strategy over the controller: eq. 5 step length, eq. 6 desired velocity (AFC "
                    "only), both, or none (span steps only); needs potholes given as W@P or a --terrain preset")
@@ -188,13 +194,16 @@ def _walk_terrain_and_policy(args):
                                               placement=placement, friction=friction).terrain
     else:
         terrain = ground([-PAD], [args.stiffness], [args.damping], potholes=by_x, friction=friction)
-    afc = AFCParams(desired_speed=args.u_fd, relaxation=args.relaxation)
+    afc_policy, afc = afc_preset(args.afc_preset, args.u_fd,
+                                 **({} if args.relaxation is None else dict(relaxation=args.relaxation)))
+    if args.afc_mode is not None:
+        afc_policy = dataclasses.replace(afc_policy, mode=args.afc_mode)
     if args.strategy is not None:
         base = "afc" if args.controller == "afc" else "fixed"
-        return terrain, PotholeStrategy(base, AFC(mode=args.afc_mode)), preset_params(
+        return terrain, PotholeStrategy(base, afc_policy), preset_params(
             args.preset, afc, step_length_control=step_on, velocity_control=velocity_on)
     if args.controller == "afc":
-        return terrain, AFC(mode=args.afc_mode), afc
+        return terrain, afc_policy, afc
     return terrain, FixedGait(), ()
 
 
@@ -229,7 +238,7 @@ def _check_potholes_reached(args, robot, gait) -> None:
     by_x = [(a, b) for kind, a, b in args.pothole if kind == "x"]
     if not by_x:
         return
-    nominal = float(step_length(gait, AFCParams(desired_speed=args.u_fd)) if args.controller == "afc"
+    nominal = float(step_length(gait, afc_preset(args.afc_preset, args.u_fd)[1]) if args.controller == "afc"
                     else gait.step_length)
     end, widest = args.cycles * nominal, max_step_length(robot, gait)
     for start, width in by_x:

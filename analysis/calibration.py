@@ -381,3 +381,7 @@ additions, each chosen on continuous ground only and ablated above:
 - The step length of the desired speed (0.3 s a step, `AFCParams.step_exponent` = 1), as in the robust preset:
   slow walks need shorter steps (the row "fixed L_S = 0.18 m").
 """
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from jax.test_util import check_grads
 
-from afcjax.control import rod
+from afcjax.control import rod, rod_loop
 from afcjax.paper import rod_claims
 
 GRAD_RTOL = 1e-6  # autodiff vs hand-derived partials, float64
@@ -329,8 +329,8 @@ def test_no_recompile_on_new_values():
 
 def test_exact_afc_is_deadbeat_on_the_rod_plant(x64):
     lam_true, u_fd = 0.3, 0.5
-    state0 = rod.RodAFCState(*(jnp.asarray(x) for x in (0.08, 0.45, -0.08, 0.0)))
-    _, rec = jax.jit(lambda s: rod.rod_afc_walk(s, jnp.full(20, 0.18), u_fd, lam_true, Y, mode="exact"))(state0)
+    state0 = rod_loop.RodAFCState(*(jnp.asarray(x) for x in (0.08, 0.45, -0.08, 0.0)))
+    _, rec = jax.jit(lambda s: rod_loop.rod_afc_walk(s, jnp.full(20, 0.18), u_fd, lam_true, Y, mode="exact"))(state0)
     np.testing.assert_allclose(rec["u_f"][1:], u_fd, atol=EXACT_TOL)  # the first cycle uses lam_hat0 = 0
     np.testing.assert_allclose(rec["lam_hat"], lam_true, atol=EXACT_TOL)
     assert np.all(rec["status_touchdown"] == rod.STATUS_OK)
@@ -338,9 +338,9 @@ def test_exact_afc_is_deadbeat_on_the_rod_plant(x64):
 
 @pytest.mark.parametrize("mode", rod.MODES)
 def test_periodic_state_is_a_fixed_point(x64, mode):
-    star, residual, multiplier = jax.jit(lambda: rod.rod_afc_periodic_state(0.18, 0.5, 0.3, Y, mode=mode))()
+    star, residual, multiplier = jax.jit(lambda: rod_loop.rod_afc_periodic_state(0.18, 0.5, 0.3, Y, mode=mode))()
     assert residual < 1e-12 and multiplier < 1
-    final, _ = jax.jit(lambda s: rod.rod_afc_walk(s, jnp.full(10, 0.18), 0.5, 0.3, Y, mode=mode))(star)
+    final, _ = jax.jit(lambda s: rod_loop.rod_afc_walk(s, jnp.full(10, 0.18), 0.5, 0.3, Y, mode=mode))(star)
     np.testing.assert_allclose(jnp.stack(final), jnp.stack(star), atol=1e-10)
 
 

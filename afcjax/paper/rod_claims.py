@@ -10,8 +10,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from afcjax.control.rod import (MODES, STATUS_OK, identify_lambda, rod_afc_cycle, rod_afc_periodic_state, rod_beta_sigma,
-                                rod_radicand, rod_velocity, safe_sqrt)
+from afcjax.control.rod import (MODES, STATUS_OK, identify_lambda, rod_beta_sigma, rod_radicand, rod_velocity,
+                                safe_sqrt)
+from afcjax.control.rod_loop import rod_afc_cycle, rod_afc_periodic_state
 
 _BOX = dict(lam=(-0.5, 0.9), v=(-0.1, 0.1), u=(0.3, 0.8), x_i=(0.06, 0.10), x_f=(0.06, 0.12), L_S=(0.12, 0.27))
 """Plausible UABOT ranges (m, m/s) of the checks; the CoM height is ``_Y``."""
