@@ -205,6 +205,60 @@ def test_a_local_instance_runs_workers_at_niceness_0_unless_told(monkeypatch):
     assert ray_engine.RayEngine()._local_config() == {}
 
 
+def _start_times(pids) -> dict[int, int]:
+    """pid -> start time (clock ticks since boot) of those of ``pids`` that run (zombies aside)."""
+    found = {}
+    for pid in pids:
+        try:
+            fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if fields[0] != "Z":
+            found[pid] = int(fields[19])
+    return found
+
+
+def test_a_killed_driver_takes_its_own_ray_instance_with_it(tmp_path):
+    """Issue 37: after `kill -9` of a sweep that had started a Ray instance of its own (no --address), two Ray
+    agents outlived it. The driver is killed as soon as its instance runs (agents up); every process of the
+    instance is gone shortly after (afcjax.sweep.reaper)."""
+    token = tmp_path / "token"
+    token.write_text(secrets.token_hex(32))  # not ~/.ray's
+    env = dict(os.environ, RAY_AUTH_TOKEN_PATH=str(token))
+    env.pop("XLA_FLAGS", None)
+    spec = tmp_path / "spec.toml"
+    spec.write_text(SPEC)
+    with open(tmp_path / "driver.log", "w") as log:
+        proc = subprocess.Popen([sys.executable, "-m", "afcjax.cli", "sweep", str(spec), "--out", str(tmp_path / "out"),
+                                 "--chunk-size", str(CHUNK), "--engine", "ray"], env=env, stdout=log,
+                                stderr=subprocess.STDOUT, start_new_session=True)
+    instance = {}
+    try:
+        def started():
+            found = _cluster_processes([], known=[proc.pid]) - {proc.pid}
+            titles = {pid: _title(pid) for pid in found}
+            up = any("afcjax/sweep/reaper.py" in t for t in titles.values()) and any(
+                t.startswith("ray::") and "Agent" in t for t in titles.values())
+            return {pid for pid, t in titles.items() if "reaper.py" not in t} if up else None
+
+        ray_processes = _wait_for(started, proc, "the driver's Ray instance", timeout=TIMEOUT)
+        time.sleep(1.0)  # the reaper looks for new processes every 0.5 s
+        instance = _start_times(_cluster_processes([], known=[proc.pid]) - {proc.pid} | ray_processes)
+        proc.kill()
+        proc.wait()
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and _start_times(instance).items() & instance.items():
+            time.sleep(0.2)
+        left = {pid: _title(pid) for pid, start in _start_times(instance).items() if instance[pid] == start}
+        assert not left, (left, (tmp_path / "driver.log").read_text())
+    finally:
+        proc.kill()
+        proc.wait()
+        for pid, start in _start_times(instance).items():  # a failure above: what the test started, by id
+            if instance[pid] == start:
+                os.kill(pid, signal.SIGKILL)
+
+
 def _title(pid: int) -> str:
     try:
         return open(f"/proc/{pid}/cmdline").read()

@@ -29,7 +29,9 @@ Faults. A worker process or node that dies mid-task is retried by Ray up to
 retried (``retry_exceptions=False``) and, like a task out of retries, raises
 ``TaskFailed`` naming the chunk. Chunks written before stay recorded, so
 ``--resume`` continues; a killed driver takes its tasks with it and
-``--resume`` finishes from the manifest.
+``--resume`` finishes from the manifest. A Ray instance the driver started for
+itself (no ``--address``) dies with it, agents included, even under ``kill -9``
+(``afcjax.sweep.reaper``, Linux).
 """
 from __future__ import annotations
 
@@ -46,7 +48,7 @@ import pyarrow as pa
 import ray
 
 from afcjax.physics.config import SimConfig
-from afcjax.sweep import run
+from afcjax.sweep import reaper, run
 from afcjax.sweep.plan import Chunk, Plan
 from afcjax.sweep.run import TaskFailed
 from afcjax.validation import ParameterError
@@ -92,10 +94,12 @@ class RayEngine:
         self.address, self.cpus_per_task, self.gpus_per_task = address, cpus_per_task, gpus_per_task
         self._workers: dict[str, dict[str, Any]] = {}
         self._platforms = None
+        self._reaper = None  # afcjax.sweep.reaper's process, for a Ray instance started here
 
     def __enter__(self) -> "RayEngine":
         self._platforms = jax.config.jax_platforms
         jax.config.update("jax_platforms", "cpu")  # the driver only plans: it never takes a GPU the tasks need
+        before = None if self.address else reaper.children()
         try:
             ray.init(address=self.address or "local", include_dashboard=False, logging_level=logging.WARNING,
                      **self._local_config())
@@ -103,6 +107,7 @@ class RayEngine:
             jax.config.update("jax_platforms", self._platforms)
             where = f"--address {self.address!r}" if self.address else "a local Ray instance"
             raise ParameterError(f"--engine ray: cannot connect to {where}: {exc}") from None
+        self._reaper = None if self.address else reaper.watch(before)  # the instance dies with this process
         return self
 
     def _local_config(self) -> dict[str, Any]:
@@ -117,6 +122,8 @@ class RayEngine:
 
     def __exit__(self, *exc) -> None:
         ray.shutdown()
+        reaper.stop(self._reaper)
+        self._reaper = None
         jax.config.update("jax_platforms", self._platforms)
 
     def describe(self) -> dict[str, Any]:
