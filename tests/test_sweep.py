@@ -621,25 +621,33 @@ def test_resume_refuses_a_changed_spec(tiny, capsys):
     assert cli.main(["sweep", tiny["spec"], "--out", tiny["ref"], "--resume", "--chunk-size", "8"]) == 2
 
 
-def test_resume_refuses_a_product_group_with_its_keys_swapped(tiny, tmp_path, capsys):
+def test_resume_refuses_a_product_group_with_its_keys_swapped(tiny, local, tmp_path, capsys):
     """Issue 37 item 2: a sweep stopped after 2 chunks, the two keys of a product group swapped in its spec, then
     --resume: accepted (the hash sorted the keys) and the rows mixed two walk orders. The hash now covers the
-    spec as written, the refusal names the group and both orders; a manifest of format 1 (sorted hash) is
-    continued only with the spec it stores, in the same order."""
+    spec as written, the refusal names the group and both orders and changes nothing; the spec as it was
+    resumes to the uninterrupted rows. A manifest of format 1 (sorted hash) is continued only with the spec it
+    stores, in the same order."""
     import shutil
 
     out = tmp_path / "swapped"
-    shutil.copytree(tiny["ref"], out)
+    shutil.copytree(local["ref"], out)
     manifest = sweep_store.read_manifest(str(out))
     sweep_store.write_manifest(str(out), dict(manifest, completed=[0, 1], complete=False))
+    for chunk in (2, 3):
+        os.unlink(sweep_store.chunk_path(str(out), chunk))
     lines = ['"terrain.stiffness" = [3e4, 48e4]\n', '"terrain.damping" = [200.0, 51200.0]\n']
     swapped = _write(tmp_path, TINY.replace(lines[0] + lines[1], lines[1] + lines[0]), "swapped.toml")
     assert sweep_spec.load(swapped).hash != sweep_spec.load(tiny["spec"]).hash
+    before = _files(tmp_path)
     assert cli.main(["sweep", swapped, "--out", str(out), "--resume"]) == 2
     assert ("the spec changed since the sweep began (axes[1]: keys in another order ('mode', 'terrain.damping', "
             "'terrain.stiffness', 'gait.final_com_x' in SPEC, 'mode', 'terrain.stiffness', 'terrain.damping', "
             "'gait.final_com_x' in the manifest;") in capsys.readouterr().err
-    legacy = dict(manifest, format=1, spec_hash=sweep_spec.spec_hash(manifest["spec"], ordered=False))
+    assert _files(tmp_path) == before
+    assert cli.main(["sweep", tiny["spec"], "--out", str(out), "--resume"]) == 0
+    pd.testing.assert_frame_equal(_rows(str(out)), local["rows"])
+    legacy = dict(sweep_store.read_manifest(str(out)), format=1,
+                  spec_hash=sweep_spec.spec_hash(manifest["spec"], ordered=False))
     sweep_store.write_manifest(str(out), legacy)  # complete, as an earlier afcjax wrote it
     assert cli.main(["sweep", swapped, "--out", str(out), "--resume"]) == 2
     assert "keys in another order" in capsys.readouterr().err
