@@ -6,6 +6,7 @@ boundary, where user input is converted, never in the traced hot path.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 from typing import Any
@@ -66,6 +67,23 @@ def _bound(bound: np.ndarray, field: str | None) -> str:
         value = f"{float(bound.ravel()[0]):g}"
         return f"{field} = {value}" if field else value
     return field or "the per-element bound"
+
+
+def check_leaf_shapes(group: str, params: Any, shape: tuple[int, ...] | None = None, meaning: str = "",
+                      skip: tuple[str, ...] = ()) -> None:
+    """Raise ``ParameterError`` unless every leaf field of the dataclass ``params`` (but ``skip``) has one shape,
+    one number per walk: () for one walk, the batch's shape for a batch. ``shape``: the one required
+    (``meaning`` says where it comes from); None: the shape most of the fields have."""
+    shapes = {f.name: np.shape(getattr(params, f.name)) for f in dataclasses.fields(params)
+              if not f.metadata.get("static") and f.name not in skip}
+    if shape is None:
+        counts = [list(shapes.values()).count(s) for s in shapes.values()]
+        shape = list(shapes.values())[counts.index(max(counts))]
+        meaning = f"as the other {group} fields"
+    for name, got in shapes.items():
+        if got != shape:
+            raise ParameterError(f"{group}.{name} must be one number per walk, shape {shape} ({meaning}: () for one "
+                                 f"walk, the batch's shape for a batch); got shape {got}")
 
 
 def check_choice(name: str, value: Any, choices: tuple[str, ...]) -> None:

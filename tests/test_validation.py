@@ -78,6 +78,9 @@ def test_batched_validation_names_the_bad_element():
         ["walk", "--terrain", "table9"],
         ["walk", "--pothole", "nan:0.2"],  # issue 13 item 5: walked as if there were no pothole
         ["walk", "--pothole", "inf:0.2"],
+        ["walk", "--dt", "1e-2"],  # issue 37 item 6: walked, then `stall` in cycle 1-2 from the integrator
+        ["walk", "--dt", "1.5e-3"],  # beyond the ground spring's stable step on the default ground
+        ["walk", "-k", "1e-3"],  # issue 37 item 6: walked, then `foot_in_pothole` on ground with no pothole
         ["walk", "--stiffnes", "1e5"],  # issue 13 item 11: abbreviations are not accepted
         ["walk", "--animate", "walk.png"],  # an animation is a .gif or .mp4
         ["--cpu-devices", "0", "walk"],
@@ -226,3 +229,87 @@ def test_status_caption_explains_the_statuses_a_figure_shows():
     assert st.code_of("hip_collapse") == st.HIP_COLLAPSE
     with pytest.raises(ValueError, match="unknown status name 'fell'"):
         st.code_of("fell")
+
+
+# --- issue 37 items 6 and 7: integrator limits, a ground that cannot carry the robot, leaf shapes ----------------
+
+
+def _walk(k=48e4, c=100.0, **terrain):
+    return afcjax.WalkParams(afcjax.RobotParams(), afcjax.flat_ground(k, c, **terrain), afcjax.GaitParams())
+
+
+def test_time_steps_beyond_where_the_integrator_is_trusted_are_refused():
+    """--dt 1e-2 and 5e-3 walked and reported `stall` in cycle 1-2: the integrator's failure, not the robot's.
+    Refused: dt above config.DT_MAX, and dt beyond the explicit ground spring's stable step on the walk's ground
+    (afcjax.physics.limits; measured by analysis/integrator_limits.py)."""
+    for dt in (1e-2, 5e-3):
+        with pytest.raises(afcjax.ParameterError, match=r"config\.dt must be in \(0, 0\.002\] s, where the integrator "
+                                                        r"is trusted"):
+            afcjax.SimConfig(dt=dt)
+    _walk().validate(afcjax.SimConfig(dt=1e-3))  # within the bound, 1.35e-3 s on the default ground
+    with pytest.raises(afcjax.ParameterError, match=r"config\.dt = 0\.0015 s is beyond the integrator's stable step "
+                       r"on the ground k = 480000 N/m, c = 100 N\*s/m: .* = 0\.00135 s with m = 0\.15 kg.*Valid: config"
+                       r"\.dt in \(0, 0\.00135\] s on this ground, or terrain\.unit_stiffness <= 4\.01e\+05 N/m"):
+        afcjax.simulate(_walk(), cfg=afcjax.SimConfig(dt=1.5e-3))  # refused before any compile
+    stiff = afcjax.stack([_walk(), _walk(k=1e8)])  # the batch's walk 1 is beyond the bound at the default dt
+    with pytest.raises(afcjax.ParameterError, match=r"k = 1e\+08 N/m"):
+        stiff.validate(afcjax.SimConfig())
+    stiff.validate()  # without a time step only the per-walk checks run
+
+
+def test_the_time_step_bound_holds_for_every_posture():
+    """limits.foot_mass_bound is below the foot's effective mass 1 / lambda_max(J_n M^-1 J_n^T) at random postures."""
+    import jax
+    import jax.numpy as jnp
+
+    from afcjax.physics import contact, dynamics
+    from afcjax.physics.limits import foot_mass_bound
+
+    for robot in (afcjax.uabot(), afcjax.uabot(shank_mass=0.3, thigh_mass=5.0, shank_com=0.2)):
+        def mass(q):
+            j = contact.foot_jacobian(robot, q)[jnp.array([0, 2])]
+            return 1.0 / jnp.linalg.eigvalsh(j @ jnp.linalg.solve(dynamics.mass_matrix(robot, q), j.T))[-1]
+
+        q = np.random.default_rng(0).uniform([-1, 0.2, -3.1, -3.1, -3.1, -3.1], [1, 0.8, 3.1, 3.1, 3.1, 3.1], (2000, 6))
+        assert float(jnp.min(jax.vmap(mass)(jnp.asarray(q, jnp.float32)))) > 0.99 * float(foot_mass_bound(robot))
+
+
+def test_a_ground_too_soft_to_carry_the_robot_is_refused():
+    """-k 1e-3 reported foot_in_pothole on ground with no pothole: the robot's weight sank a foot
+    terrain.pothole_depth, the fall-into-a-pothole test. Refused below weight / pothole_depth (3188 N/m)."""
+    with pytest.raises(afcjax.ParameterError, match=r"terrain\.unit_stiffness = 0\.001 N/m cannot carry the robot: its "
+                       r"weight, 63\.8 N, alone sinks a foot 6\.38e\+04 m.*valid: terrain\.unit_stiffness > weight / "
+                       r"pothole_depth = 3188 N/m"):
+        _walk(k=1e-3).validate()
+    _walk(k=3300.0).validate()
+    _walk(k=3000.0, pothole_depth=0.05).validate()  # a deeper fall test carries it
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda p: p.replace(terrain=p.terrain.replace(friction=np.array([0.8, 0.8]))),
+     r"terrain\.friction must be one number per walk, shape \(\) .*got shape \(2,\)"),  # was accepted
+    (lambda p: p.replace(terrain=p.terrain.replace(friction=np.array([0.8, 0.8, 0.8]))), r"got shape \(3,\)"),
+    (lambda p: p.replace(robot=p.robot.replace(hip_mass=np.array([2.1, 2.1]))),
+     r"robot\.hip_mass must be one number per walk, shape \(\) \(as the other robot fields"),
+    (lambda p: p.replace(gait=p.gait.replace(clearance=np.array([[0.04]]))), r"gait\.clearance .* got shape \(1, 1\)"),
+    (lambda p: p.replace(terrain=p.terrain.replace(pothole_start=np.float32(1e9), pothole_end=np.float32(1e9),
+                                                   pothole_step=np.int32(10**9))),
+     r"terrain\.pothole_start must have shape \(P,\), one entry per pothole"),
+    (lambda p: p.replace(terrain=p.terrain.replace(unit_start=np.float32(0.0), unit_stiffness=np.float32(1e5),
+                                                   unit_damping=np.float32(1.0))),
+     r"terrain\.unit_start must have shape \(U,\)"),
+    (lambda p: p.replace(robot=afcjax.broadcast(p.robot, 2)), r"robot, terrain and gait must describe the same walks.*"
+                                                             r"got robot \(2,\), terrain \(\), gait \(\)"),
+])
+def test_leaf_shapes_are_checked_with_a_sentence(change, message):
+    """Issue 37 item 7: friction of shape (2,) was accepted, other shapes ended in raw TypeError / IndexError."""
+    with pytest.raises(afcjax.ParameterError, match=message):
+        afcjax.simulate(change(_walk()), max_cycles=1, max_time=0.01)
+
+
+@pytest.mark.parametrize("potholes", [[1.0, 0.2, 3], [(1.0,)], [["a", 1]], [(1.0, 0.2), (2.0,)], "1.0:0.2", {"x": 1}])
+def test_malformed_potholes_are_a_sentence(potholes):
+    """Issue 37 item 7: terrain.args.potholes of a sweep spec (the ground builder) and the API's ground(potholes=)."""
+    with pytest.raises(afcjax.ParameterError, match=r"terrain potholes must be a list of \[start, width\] pairs in m"):
+        afcjax.ground([-1e9], [48e4], [100.0], potholes=potholes)
+

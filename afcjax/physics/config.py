@@ -14,13 +14,18 @@ from afcjax.validation import ParameterError, check_choice
 
 CONTACT_MODELS = ("sharp", "smooth")
 CONTACT_ONSETS = ("crossing", "step_start")
+# s: the longest step measured to walk as dt = 1e-5 s does (status and cycles, every ground within the ground
+# spring's bound, afcjax.physics.limits); at 5e-3 s walks fell on soft and on damped grounds alike (docs/model.md
+# section 4, python -m analysis.integrator_limits)
+DT_MAX = 2e-3
 
 
 @dataclasses.dataclass(frozen=True)
 class SimConfig:
     """Integrator and contact-law settings.
 
-    dt: fixed time step (s). contact_model: ``sharp`` (Kelvin-Voigt with exact
+    dt: fixed time step (s), in (0, ``DT_MAX``]; a walk also checks it against its ground
+    (``afcjax.physics.limits.check_time_step``). contact_model: ``sharp`` (Kelvin-Voigt with exact
     switches; the physics) or ``smooth`` (softened switches for gradients).
     contact_passes: passes of the implicit contact solve (sharp model; see
     ``contact.contact_impulses``): 1 = stick only, 2 = frictionless pass to
@@ -43,8 +48,10 @@ class SimConfig:
     def __post_init__(self):
         check_choice("config.contact_model", self.contact_model, CONTACT_MODELS)
         check_choice("config.contact_onset", self.contact_onset, CONTACT_ONSETS)
-        if not (0.0 < self.dt <= 1e-2):
-            raise ParameterError(f"config.dt must be in (0, 0.01] s; got {self.dt!r}")
+        if not (0.0 < self.dt <= DT_MAX):
+            raise ParameterError(f"config.dt must be in (0, {DT_MAX:g}] s, where the integrator is trusted for this "
+                                 f"model (beyond it walks fail from the integrator, not the robot: docs/model.md "
+                                 f"section 4); got {self.dt!r}")
         if self.contact_passes not in (1, 2, 3):
             raise ParameterError(f"config.contact_passes must be 1, 2 or 3; got {self.contact_passes!r}")
         if not self.smooth_force > 0:

@@ -17,7 +17,7 @@ from typing import Any
 from afcjax._struct import pytree_dataclass, static_field
 import numpy as np
 
-from afcjax.validation import ParameterError, check_range, is_concrete
+from afcjax.validation import ParameterError, check_leaf_shapes, check_range, is_concrete
 
 
 @pytree_dataclass
@@ -61,7 +61,8 @@ class RobotParams:
         return self.thigh_length + self.shank_length
 
     def validate(self) -> "RobotParams":
-        """Check every field's range; returns ``self`` so it can be chained."""
+        """Check every field's shape (one number per walk) and range; returns ``self`` so it can be chained."""
+        check_leaf_shapes("robot", self)
         for name in ("hip_mass", "thigh_mass", "shank_mass"):
             check_range(f"robot.{name}", getattr(self, name), 0.0, 100.0, unit="kg", lo_open=True)
         for name in ("thigh_length", "shank_length"):
@@ -125,7 +126,8 @@ class GaitParams:
     ground_reference: Any = 1.0
 
     def validate(self, robot: RobotParams | None = None) -> "GaitParams":
-        """Check ranges; with ``robot``, also that the legs can reach the step."""
+        """Check shapes (one number per walk) and ranges; with ``robot``, also that the legs can reach the step."""
+        check_leaf_shapes("gait", self)
         check_range("gait.step_length", self.step_length, 0.0, 1.0, unit="m", lo_open=True)
         check_range("gait.final_com_x", self.final_com_x, 0.0, self.step_length, unit="m", lo_open=True, hi_open=True,
                     hi_name="gait.step_length")

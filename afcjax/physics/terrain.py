@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from afcjax._struct import pytree_dataclass, static_field
-from afcjax.validation import ParameterError, check_choice, check_range, is_concrete
+from afcjax.validation import ParameterError, check_choice, check_leaf_shapes, check_range, is_concrete
 
 BASES = ("x", "step")
 PAD = 1e9  # "never reached" coordinate of padding entries (m or steps); finite so gradients stay finite
@@ -35,6 +35,7 @@ def is_real(coordinate):
     """True for unit / pothole starts that are real entries, False for padding (at +-``PAD``)."""
     return np.asarray(coordinate) < PAD / 2
 NO_SPAN_STEP = 10**9  # pothole_step of padding entries and of potholes given without a span step
+_PER_ENTRY = ("unit_start", "unit_stiffness", "unit_damping", "pothole_start", "pothole_end", "pothole_step")
 
 
 @pytree_dataclass
@@ -72,12 +73,22 @@ class Terrain:
         return int(np.shape(self.pothole_start)[-1])
 
     def validate(self) -> "Terrain":
+        """Check shapes (``Terrain``'s docstring; a batch adds the same leading axes to every field) and ranges."""
         check_choice("terrain.basis", self.basis, BASES)
         for group in (("unit_start", "unit_stiffness", "unit_damping"), ("pothole_start", "pothole_end", "pothole_step")):
             shapes = {name: np.shape(getattr(self, name)) for name in group}
             if len(set(shapes.values())) > 1:
                 raise ParameterError(f"terrain.{', terrain.'.join(group)} must have one shape (one entry per "
                                      f"{group[0].split('_')[0]}); got " + ", ".join(f"{k} {v}" for k, v in shapes.items()))
+        units, holes = np.shape(self.unit_start), np.shape(self.pothole_start)
+        if len(units) < 1 or units[-1] < 1:
+            raise ParameterError(f"terrain.unit_start must have shape (U,), one entry per ground unit (U >= 1), for "
+                                 f"one walk, and a batch's axes before it; got shape {units}")
+        batch = units[:-1]
+        if len(holes) < 1 or holes[:-1] != batch:
+            raise ParameterError(f"terrain.pothole_start must have shape (P,), one entry per pothole (P >= 0), after "
+                                 f"the batch axes of terrain.unit_start, {batch}; got shape {holes}")
+        check_leaf_shapes("terrain", self, batch, "the batch axes of terrain.unit_start", skip=_PER_ENTRY)
         for name in ("unit_start", "pothole_start", "pothole_end"):  # padding is +-PAD, finite
             check_range(f"terrain.{name}", getattr(self, name), -10 * PAD, 10 * PAD, unit="m or steps")
         check_range("terrain.unit_stiffness", self.unit_stiffness, *STIFFNESS_RANGE, unit="N/m", lo_open=True)
@@ -130,9 +141,9 @@ def ground(
     ``n_units`` / ``n_potholes`` pad to a fixed size so that terrains of
     different lengths share one compiled simulation.
     """
-    starts = np.asarray(unit_start, dtype=float)
-    k = np.asarray(stiffness, dtype=float)
-    c = np.asarray(damping, dtype=float)
+    starts = _numbers("terrain unit_start", unit_start, "a list of numbers (m or steps), one per ground unit")
+    k = _numbers("terrain stiffness", stiffness, "a list of numbers (N/m), one per ground unit")
+    c = _numbers("terrain damping", damping, "a list of numbers (N*s/m), one per ground unit")
     if not (starts.shape == k.shape == c.shape) or starts.ndim != 1 or starts.size == 0:
         raise ParameterError(
             f"terrain unit_start, stiffness and damping must be 1-D of one length >= 1; got shapes "
@@ -145,14 +156,19 @@ def ground(
     starts = np.concatenate([starts, np.full(pad_u, PAD)])
     k = np.concatenate([k, np.full(pad_u, k[-1])])
     c = np.concatenate([c, np.full(pad_u, c[-1])])
-    holes = np.asarray(potholes, dtype=float).reshape(-1, 2)
+    holes = _numbers("terrain potholes", potholes, "a list of [start, width] pairs in m, e.g. [[1.0, 0.2]]")
+    if holes.size and (holes.ndim != 2 or holes.shape[1] != 2):
+        raise ParameterError(f"terrain potholes must be a list of [start, width] pairs in m, e.g. [[1.0, 0.2]]; got "
+                             f"{_shown(potholes)}")
+    holes = holes.reshape(-1, 2)
     if np.any(holes[:, 1] <= 0):
         raise ParameterError(f"pothole widths must be > 0 m; got {holes[:, 1].tolist()}")
     n_p = n_potholes if n_potholes is not None else holes.shape[0]
     if n_p < holes.shape[0]:
         raise ParameterError(f"terrain n_potholes = {n_p} is smaller than the {holes.shape[0]} potholes given")
     pad_p = n_p - holes.shape[0]
-    steps = np.full(holes.shape[0], NO_SPAN_STEP) if pothole_steps is None else np.asarray(pothole_steps, float).reshape(-1)
+    steps = (np.full(holes.shape[0], NO_SPAN_STEP) if pothole_steps is None
+             else _numbers("terrain pothole_steps", pothole_steps, "one integer per pothole").reshape(-1))
     if steps.shape[0] != holes.shape[0] or not np.all(np.isfinite(steps) & (steps == np.round(steps))):
         raise ParameterError(f"terrain pothole_steps must be one integer per pothole; got {list(np.ravel(pothole_steps))} "
                              f"for {holes.shape[0]} potholes")
@@ -170,6 +186,23 @@ def ground(
     )
     return t.validate()
 
+
+
+def _numbers(name: str, value: Any, form: str) -> np.ndarray:
+    """``value`` as a float array; ``ParameterError`` naming ``name`` and the expected ``form`` when it is not
+    numbers (strings, mappings, ragged lists)."""
+    if isinstance(value, (str, bytes, dict)):
+        raise ParameterError(f"{name} must be {form}; got {_shown(value)}")
+    try:
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be {form}; got {_shown(value)}") from None
+
+
+def _shown(value: Any) -> str:
+    """``value`` for a message, cut to 80 characters."""
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
 
 
 def unit_properties(terrain: Terrain, coord, smooth: bool):

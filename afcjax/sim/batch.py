@@ -159,7 +159,7 @@ def simulate_batch(
 def _run(jitted, params: WalkParams, run: RunConfig, validate: bool, throw: bool, progress) -> WalkResult:
     """Validate, run ``jitted`` (``_walk_one`` / ``_walk_many``) under the progress listener, raise on failure."""
     if validate:
-        params.validate()
+        params.validate(run.sim)
     if progress is None:
         result = jitted(params, run)
     else:

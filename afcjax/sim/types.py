@@ -10,6 +10,7 @@ import numpy as np
 from afcjax._struct import pytree_dataclass
 from afcjax.control.policy import FixedGait, Policy
 from afcjax.physics.config import SimConfig
+from afcjax.physics.limits import check_walk
 from afcjax.physics.params import GaitParams, RobotParams
 from afcjax.physics.terrain import Terrain
 from afcjax.validation import ParameterError, check_range
@@ -27,12 +28,15 @@ class WalkParams:
     gait: GaitParams
     policy: Any = ()
 
-    def validate(self) -> "WalkParams":
+    def validate(self, sim: SimConfig | None = None) -> "WalkParams":
+        """Check every group, then across them (``afcjax.physics.limits.check_walk``), with ``sim`` its time step
+        on this ground too."""
         self.robot.validate()
         self.terrain.validate()
         self.gait.validate(self.robot)
         if hasattr(self.policy, "validate"):
             self.policy.validate()
+        check_walk(self.robot, self.terrain, self.gait, None if sim is None else sim.dt)
         return self
 
 
