@@ -1,6 +1,7 @@
 """Bad input is rejected at the boundary with the field and its valid range; the CLI exits 2."""
 import json
 import os
+import re
 import subprocess
 import sys
 
@@ -312,4 +313,17 @@ def test_malformed_potholes_are_a_sentence(potholes):
     """Issue 37 item 7: terrain.args.potholes of a sweep spec (the ground builder) and the API's ground(potholes=)."""
     with pytest.raises(afcjax.ParameterError, match=r"terrain potholes must be a list of \[start, width\] pairs in m"):
         afcjax.ground([-1e9], [48e4], [100.0], potholes=potholes)
+
+
+def test_the_docs_name_the_verified_reader_of_sweep_results():
+    """Issue 37 item 7: the docs named pyarrow.parquet.read_table as a reader of sweep results; it checks no
+    checksum (96 of 1,551 single-bit flips read silently) and reads stray files. They name
+    afcjax.sweep.store.read_results, and every mention of read_table says what it does not check."""
+    root = os.path.join(os.path.dirname(__file__), "..")
+    for name in ("README.md", "docs/sweeps.md", "docs/scale-out.md"):
+        text = " ".join(open(os.path.join(root, name)).read().split())
+        for hit in re.finditer(r"read_table", text):
+            around = text[max(0, hit.start() - 300): hit.end() + 300]
+            assert "checks nothing" in around or "would read as rows" in around, (name, around)
+    assert "Read with `afcjax.sweep.store.read_results(DIR)`" in " ".join(open(os.path.join(root, "docs/sweeps.md")).read().split())
 
