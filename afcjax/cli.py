@@ -1,6 +1,9 @@
 """Command-line interface: ``afcjax <command> ...`` (``afcjax --help``).
 
-Exit codes: 0 success, 2 bad input (nothing is written), 1 other failure.
+Exit codes: 0 success, 2 bad input (nothing is written), 1 other failure, 130 interrupted (Ctrl-C). A failure
+of the system (a full disk or another OSError, a worker process that died) and Ctrl-C end every command in one
+line on stderr, not a traceback; files are written whole or not at all (``afcjax.io.files``), so none is left
+half-written.
 """
 from __future__ import annotations
 
@@ -8,15 +11,19 @@ import argparse
 import contextlib
 import os
 import sys
+from concurrent.futures.process import BrokenProcessPool
 from typing import Sequence
 
 from afcjax import walk_cli
 from afcjax.control.afc import AFCParams
 from afcjax.sim.batch import use_cpu_cores
 from afcjax.sweep import cli as sweep_cli
+from afcjax.sweep.cli import _os_error as os_error_text  # an OSError as a phrase (errno name, file, full disk)
+from afcjax.sweep.cli import _say as say  # print with control characters escaped
 from afcjax.validation import ParameterError, check_writable
 
 EXIT_BAD_INPUT = 2
+EXIT_FAILED = 1
 
 
 class _Parser(argparse.ArgumentParser):
@@ -40,7 +47,7 @@ def _add_mjx_check(sub) -> None:
         "and an open-loop walking replay against MuJoCo and MJX; print each quantity, its error and tolerance.",
     )
     p.add_argument("--json", action="store_true", help="print JSON rows instead of a table")
-    p.add_argument("--quick", action="store_true", help="the small CI version (fewer states and grounds)")
+    p.add_argument("--quick", action="store_true", help="the CI size: the same rows from fewer states, grounds and steps")
     p.set_defaults(func=_cmd_mjx_check)
 
 
@@ -138,8 +145,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         use_cpu_cores(args.cpu_devices)
         return args.func(args)
     except ParameterError as exc:
-        print(f"afcjax {args.command}: error: {exc}", file=sys.stderr)
+        say(f"afcjax {args.command}: error: {exc}", stream=sys.stderr)
         return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        say(f"afcjax {args.command}: interrupted (Ctrl-C); every file it wrote is whole, the one it was writing "
+            "is not left behind", stream=sys.stderr)
+        return sweep_cli.EXIT_INTERRUPTED
+    except BrokenProcessPool:
+        say(f"afcjax {args.command}: error: a worker process died (killed, or out of memory?); nothing it was "
+            "computing was written: run the same command again", stream=sys.stderr)
+        return EXIT_FAILED
+    except OSError as exc:
+        say(f"afcjax {args.command}: error: {os_error_text(exc)}; the file being written is not left behind",
+            stream=sys.stderr)
+        return EXIT_FAILED
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -105,13 +105,21 @@ def _show(arr: np.ndarray, bad: np.ndarray | None = None) -> str:
 def check_writable(option: str, path: str, *, folder: bool = False) -> None:
     """Raise ``ParameterError`` unless ``path`` can be written: a file's folder must exist and be writable; a
     folder (``folder=True``) may be created, so its nearest existing ancestor must be a writable folder.
-    Checked before any work, so a walk or a sweep never ends in a write error."""
+    Checked before any work and before anything is created, so a walk or a sweep never ends in a write error:
+    an empty name and names longer than the filesystem takes (a part over NAME_MAX bytes, the whole over
+    PATH_MAX) are refused too."""
+    kind = "folder" if folder else "file"
+    if not path.strip():
+        raise ParameterError(f"{option} must name a {kind}; got an empty name")
     target = os.path.abspath(path)
+    existing = target
+    while not os.path.exists(existing):
+        existing = os.path.dirname(existing)
+    _check_name_lengths(option, kind, path, target, existing)
     if folder:
         if os.path.exists(target) and not os.path.isdir(target):
             raise ParameterError(f"{option} {path!r} exists and is not a folder")
-        while not os.path.exists(target):
-            target = os.path.dirname(target)
+        target = existing
         if not os.path.isdir(target):
             raise ParameterError(f"{option} {path!r}: {target!r} is not a folder")
     else:
@@ -122,3 +130,22 @@ def check_writable(option: str, path: str, *, folder: bool = False) -> None:
             raise ParameterError(f"{option} {path!r}: the folder {target!r} does not exist")
     if not os.access(target, os.W_OK):
         raise ParameterError(f"{option} {path!r}: the folder {target!r} is not writable")
+
+
+def _check_name_lengths(option: str, kind: str, path: str, target: str, existing: str) -> None:
+    """``ParameterError`` when ``target`` (absolute) is longer than the filesystem of its nearest ``existing``
+    ancestor takes: the whole over PATH_MAX bytes, or a part to be created over NAME_MAX bytes."""
+    try:
+        name_max, path_max = os.pathconf(existing, "PC_NAME_MAX"), os.pathconf(existing, "PC_PATH_MAX")
+    except (OSError, ValueError):  # a filesystem that does not say: the write itself will tell
+        return
+    shown = repr(path) if len(path) <= 60 else repr(path[:57]) + "..."
+    size = len(os.fsencode(target))
+    if size >= path_max:
+        raise ParameterError(f"{option} {shown}: cannot create the {kind}: its absolute path is {size} bytes long; "
+                             f"the filesystem takes paths shorter than {path_max} bytes")
+    for part in os.path.relpath(target, existing).split(os.sep):
+        if len(os.fsencode(part)) > name_max:
+            raise ParameterError(f"{option} {shown}: cannot create the {kind}: a name in it is "
+                                 f"{len(os.fsencode(part))} bytes long; the filesystem takes names of at most "
+                                 f"{name_max} bytes")

@@ -301,11 +301,11 @@ def _outcome_line(summary: dict) -> str:
 
 
 def _cmd_walk(args) -> int:
-    if args.plot and not args.plot.lower().endswith(".png"):
+    if args.plot is not None and not args.plot.lower().endswith(".png"):  # "" is an error, not "no plot"
         raise ParameterError(f"--plot must name a .png file; got {args.plot!r}")
     if args.plot:
         check_writable("--plot", args.plot)
-    if args.animate:
+    if args.animate is not None:
         if not args.animate.lower().endswith((".gif", ".mp4")):
             raise ParameterError(f"--animate must name a .gif or .mp4 file; got {args.animate!r}")
         check_writable("--animate", args.animate)

@@ -10,6 +10,7 @@ import pytest
 
 import afcjax
 from afcjax.cli import main
+from afcjax.validation import check_writable
 
 
 @pytest.mark.parametrize(
@@ -112,6 +113,9 @@ def test_cli_bad_input_exits_2_and_writes_nothing(argv, tmp_path, capsys):
      "--cycles 20 nominal steps of 0.09 m end at x = 1.8 m"),
     (["--pothole", "0.2@6", "--cycles", "5"], "--pothole 0.2@6: span step 6 is never walked: --cycles 5 walks steps "
                                               "1-5; the span step must be in [2, 5]"),
+    # issue 37 item 8: an empty --plot / --animate walked and wrote nothing
+    (["--plot", ""], "--plot must name a .png file; got ''"),
+    (["--animate", ""], "--animate must name a .gif or .mp4 file; got ''"),
 ])
 def test_cli_walk_refuses_what_it_cannot_walk_and_says_what_to_change(argv, message, capsys):
     assert main(["walk"] + argv) == 2
@@ -327,3 +331,53 @@ def test_the_docs_name_the_verified_reader_of_sweep_results():
             assert "checks nothing" in around or "would read as rows" in around, (name, around)
     assert "Read with `afcjax.sweep.store.read_results(DIR)`" in " ".join(open(os.path.join(root, "docs/sweeps.md")).read().split())
 
+
+# --- issue 37 item 8: a sentence, not a traceback ----------------------------------------------------------------
+
+
+@pytest.mark.parametrize("argv", [["walk", "--plot", "w.png"], ["export-mjcf", "--out", "w.xml"], ["mjx-check"],
+                                  ["reproduce", "fig5", "--out", "o"], ["map", "d", "--x", "k", "--y", "c", "--out", "m.png"],
+                                  ["sweep", "s.toml", "--out", "d"]])
+@pytest.mark.parametrize("failure, code, line", [
+    (OSError(28, "No space left on device", "out/fig.png"), 1,
+     "error: No space left on device (ENOSPC) at 'out/fig.png': free some space; the file being written is not left "
+     "behind"),
+    (KeyboardInterrupt(), 130, "interrupted (Ctrl-C); every file it wrote is whole"),
+    (__import__("concurrent.futures.process").futures.process.BrokenProcessPool("gone"), 1,
+     "error: a worker process died (killed, or out of memory?)"),
+])
+def test_system_failures_of_every_command_are_one_line(argv, failure, code, line, monkeypatch, capsys):
+    """A full disk (walk --plot, map), Ctrl-C and a killed worker process were tracebacks: main() turns them into
+    one line on stderr naming the command and a nonzero exit code."""
+    import afcjax.cli as cli
+
+    build = cli.build_parser
+
+    def failing_parser():
+        parser = build()
+        for action in parser._subparsers._group_actions[0].choices.values():
+            action.set_defaults(func=lambda args: (_ for _ in ()).throw(failure))
+        return parser
+
+    monkeypatch.setattr(cli, "build_parser", failing_parser)
+    assert main(argv) == code
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(f"afcjax {argv[0]}: ") and line in err, err
+
+
+@pytest.mark.parametrize("option, path, folder, message", [
+    ("--out", "", True, "--out must name a folder; got an empty name"),
+    ("--plot", " ", False, "--plot must name a file; got an empty name"),
+    ("--out", "x" * 5000, True, "cannot create the folder: its absolute path is 5"),  # over PATH_MAX
+    ("--out", "a/" + "x" * 300 + "/b", True, "cannot create the folder: a name in it is 300 bytes long; the "
+                                             "filesystem takes names of at most 255 bytes"),
+    ("--plot", "y" * 300 + ".png", False, "cannot create the file: a name in it is 304 bytes long"),
+])
+def test_empty_and_overlong_outputs_are_refused_before_anything_is_made(option, path, folder, message, tmp_path,
+                                                                       monkeypatch):
+    """Issue 37 item 8: --out "" and a 5000-character --out were tracebacks (and left 20 nested folders)."""
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(afcjax.ParameterError, match=re.escape(message)):
+        check_writable(option, path, folder=folder)
+    assert main(["reproduce", "fig5", "--out", path]) == 2 if folder else True
+    assert list(tmp_path.iterdir()) == []

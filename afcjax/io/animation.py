@@ -102,8 +102,13 @@ def animate_walk(result, params, path: str, title: str = "", fps: int = 25, spee
     writer = animation.PillowWriter(fps=fps) if suffix == ".gif" else animation.FFMpegWriter(fps=fps)
 
     def write(tmp: str) -> None:  # the writers infer the format from the file name's suffix
-        movie.save(tmp + suffix, writer=writer)
-        os.replace(tmp + suffix, tmp)
+        try:
+            movie.save(tmp + suffix, writer=writer)
+            os.replace(tmp + suffix, tmp)
+        except BaseException:  # a full disk, Ctrl-C: no partial movie left beside the temporary
+            if os.path.exists(tmp + suffix):
+                os.unlink(tmp + suffix)
+            raise
 
     try:
         atomic_write(path, write)
