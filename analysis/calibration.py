@@ -71,9 +71,10 @@ ABLATIONS = {
     "calibrated, alpha = 0.55 at every speed": ("calibrated", {}, dict(relaxation=0.55)),
     "calibrated, alpha = 0.75 at every speed": ("calibrated", {}, dict(relaxation=0.75)),
     "calibrated, with the tracking offset": ("calibrated", dict(track_offset=True), {}),
-    "calibrated, no over-the-foot step rule": ("calibrated", {}, dict(pass_speed=0.0)),
-    "calibrated, no over-the-foot step rule, start at hip 0.7 m/s": ("calibrated", {}, dict(pass_speed=0.0), "nominal"),
+    "calibrated, with the over-the-foot step rule (pass_speed 0.3 m/s)": ("calibrated", {}, dict(pass_speed=0.3)),
     "calibrated, start at hip 0.7 m/s": ("calibrated", {}, {}, "nominal"),
+    "calibrated, with the over-the-foot step rule, start at hip 0.7 m/s": ("calibrated", {}, dict(pass_speed=0.3),
+                                                                           "nominal"),
     "calibrated, fixed L_S = 0.18 m": ("calibrated", {}, dict(step_exponent=0.0)),
 }
 """Variants of the calibrated preset, each one addition removed or changed: name -> (preset, AFC fields, AFCParams
@@ -361,8 +362,8 @@ _EXPLANATION = """
 ## 4. What the calibrated preset adds to the paper's law, and why
 
 The calibrated preset (`afcjax.control.presets.afc_preset("calibrated", u_fd)`) runs the printed first-order eqs. (2)
-and (3) (`AFC(mode="paper")`) with |lambda| <= 1 on the calibrated rod, no tracking offset and no x_fc floor. Two
-additions, each chosen on continuous ground only and ablated above:
+and (3) (`AFC(mode="paper")`) with |lambda| <= 1 on the calibrated rod, with no tracking offset and no x_fc floor.
+One addition, chosen on continuous ground only and ablated above:
 
 - **Relaxation alpha(u_fd)** (`AFCParams.relaxation`; the paper's law is alpha = 1): 0.55 up to 0.45 m/s, 0.75 from
   0.6 m/s, linear between (`presets.CALIBRATED_RELAXATION`). With a fixed step L_S the next cycle starts
@@ -370,16 +371,21 @@ additions, each chosen on continuous ground only and ablated above:
   with the calibrated constants (c_K > 1: the motors add kinetic energy every cycle), the x_f it needs falls as x_i
   grows: dx_f/dx_i = x_i / x_f > 1. So x_i' = L_S - x_f(x_i) has a multiplier below -1, a period-2 oscillation that
   grows (the paper's rod, c_K = 3/4 < 1, has |dx_f/dx_i| < 1 and is stable). Relaxed, the multiplier is
-  1 - alpha (1 + x_i/x_f): stable for alpha below about 0.9. A small alpha slows the loop against lambda's one-cycle lag:
-  at 0.75 m/s alpha = 0.55 oscillates with a period of about 5 cycles and +-8 %. The two points are the values that held
-  the most walks in scans of alpha = 0.3-1 at each speed (in-sample for the table above).
-- **Over-the-foot step rule** (`AFCParams.pass_speed` = 0.3 m/s, `afc.pass_step`): when eq. (3) brakes, the step is
-  shortened so that the next cycle starts at most sqrt(y (U^2 - 0.3^2) / g) behind its foot (a linear inverted
-  pendulum passing it at 0.3 m/s, U the rod's prediction at the command). It changes the step, never u_fd or x_fc. It
-  matters when the walk starts away from u_fd (the rows "start at hip 0.7 m/s"): braking by eq. (3) alone leaves the
-  CoM too far behind the next foot to pass over it.
-- The step length of the desired speed (0.3 s a step, `AFCParams.step_exponent` = 1), as in the robust preset:
-  slow walks need shorter steps (the row "fixed L_S = 0.18 m").
+  1 - alpha (1 + x_i/x_f): stable for alpha below about 0.9. A small alpha slows the loop against lambda's one-cycle
+  lag: at 0.75 m/s alpha = 0.55 oscillates with a period of about 5 cycles. The two points are the values that held
+  the most walks in scans of alpha = 0.3-1 at each speed (in-sample for the tables above).
+
+Kept from the robust preset: the step length of the desired speed (0.3 s a step, `AFCParams.step_exponent` = 1); slow
+walks need shorter steps (the row "fixed L_S = 0.18 m").
+
+Tried and left out (rows above): the tracking offset (last cycle's x_fc - x_f added to the command) and the
+over-the-foot step rule (`AFCParams.pass_speed`: when eq. (3) brakes, the step is shortened so that the next cycle starts
+at most sqrt(y (U^2 - v^2) / g) behind its foot; it changes the step, never u_fd or x_fc). Neither holds more walks.
+
+**Where it falls short**: a walk that starts far from u_fd (the rows "start at hip 0.7 m/s": the CoM at about 0.54 m/s
+against u_fd = 0.35 or 0.45) brakes by eq. (3) within one or two cycles and leaves the CoM too far behind the next foot
+to pass over it. The robust preset's x_fc floor exists for this; the paper gives no rule for it. Section 5 shows the same
+fall at the start of every Fig. 5 walk.
 """
 
 

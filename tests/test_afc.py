@@ -4,9 +4,10 @@ The 27-ground acceptance table is docs/afc-grounds.md (python -m analysis.afc_gr
 ground is checked so CI stays short.
 """
 import numpy as np
+import pytest
 
 import afcjax
-from afcjax.control.afc import AFC, AFCParams
+from afcjax.control.afc import AFC, AFCParams, pass_step
 from afcjax.sim import status as st
 
 
@@ -88,3 +89,16 @@ def test_afc_holds_the_speed_band_on_the_hardest_grounds():
     fraction = float(AFCParams().final_x_min_fraction)
     commanded_step = np.array([0.135 if u == 0.45 else 0.225 for _, _, u in cases])[:, None]
     assert np.all(np.asarray(r.records.x_fc)[:, 1:25] >= fraction * commanded_step - 1e-6)
+
+
+def test_pass_step_keeps_the_next_cycle_over_its_foot():
+    """The over-the-foot rule: the step it returns starts the next cycle exactly where a linear inverted pendulum
+    with the predicted end speed passes over the foot at pass_speed; off (0) or a step already short: unchanged."""
+    g, y, u, v, x_f = 9.81, 0.4, 0.5, 0.3, 0.06
+    afc = AFCParams(pass_speed=v)
+    step = float(pass_step(0.18, x_f, u, y, afc, g))
+    x_i = step - x_f
+    assert u**2 - g / y * x_i**2 == pytest.approx(v**2, rel=1e-5) and step < 0.18
+    assert float(pass_step(0.10, x_f, u, y, afc, g)) == pytest.approx(0.10)  # already passes
+    assert float(pass_step(0.18, x_f, u, y, AFCParams(), g)) == pytest.approx(0.18)  # off
+    assert float(pass_step(0.18, 0.0, 0.2, y, afc, g)) == pytest.approx(float(afc.step_length_min))  # floor

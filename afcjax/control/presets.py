@@ -21,10 +21,6 @@ constant outside (``calibrated_relaxation``). On this robot the deadbeat law alp
 section 4); the two points were chosen on the 27 continuous grounds at 0.35-0.75 m/s, never on a pothole."""
 
 
-CALIBRATED_PASS_SPEED = 0.3
-"""The calibrated preset's over-the-foot step rule (``AFCParams.pass_speed``, m/s): the robust preset's vault speed."""
-
-
 def calibrated_relaxation(desired_speed) -> float:
     """alpha (dimensionless) of the calibrated preset at u_fd = ``desired_speed`` (m/s): ``CALIBRATED_RELAXATION``
     interpolated linearly, constant beyond its end points."""
@@ -39,9 +35,8 @@ def afc_preset(name: str, desired_speed=0.6, **overrides) -> tuple[AFC, AFCParam
       deadbeat (alpha = 1), no tracking offset, no x_fc floor, the fixed L_S = 0.18 m. Kept as the measured
       demonstration that it stalls on this robot.
     - "calibrated": the same equations on the calibrated rod (``calibrate.calibrated_rod``), |lambda| <= 1, no x_fc
-      floor, with two additions: the relaxation alpha(u_fd) (``calibrated_relaxation``) and the over-the-foot step rule
-      (``AFCParams.pass_speed`` = ``CALIBRATED_PASS_SPEED``: a step shortened, never u_fd changed); and the step of
-      the desired speed (``afc.step_length``, 0.3 s a step; slow speeds need it to pass over the foot).
+      floor, no tracking offset, with one addition: the relaxation alpha(u_fd) (``calibrated_relaxation``); and the step
+      of the desired speed (``afc.step_length``, 0.3 s a step; slow speeds need it to pass over the foot).
     - "robust": the ``AFC()`` / ``AFCParams()`` defaults (paper rod, exact roots, lambda in [-2, 1], alpha = 0.75,
       tracking offset, x_fc >= 0.31 L_S).
     """
@@ -53,6 +48,6 @@ def afc_preset(name: str, desired_speed=0.6, **overrides) -> tuple[AFC, AFCParam
         fields = dict(common, relaxation=1.0, step_exponent=0.0)
         fields.update(overrides)
         return AFC(mode="paper", track_offset=False), AFCParams(**fields)
-    fields = dict(common, relaxation=calibrated_relaxation(desired_speed), pass_speed=CALIBRATED_PASS_SPEED, rod=calibrated_rod())
+    fields = dict(common, relaxation=calibrated_relaxation(desired_speed), rod=calibrated_rod())
     fields.update(overrides)
     return AFC(mode="paper", track_offset=False), AFCParams(**fields)
