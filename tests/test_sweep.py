@@ -416,7 +416,7 @@ def test_results_do_not_depend_on_chunk_size_or_device_count(tiny, local, tmp_pa
     assert rows[4]["status"].tolist() == _rows(tiny["ref"])["status"].tolist()
 
 
-def test_resume_after_sigkill_mid_run_matches_uninterrupted(tiny):
+def test_resume_after_sigkill_mid_run_matches_uninterrupted(tiny, capsys):
     run = str(tiny["root"] / "killed")
     proc = _sweep_process(tiny["spec"], run, tiny["cache"])
     deadline = time.monotonic() + 240
@@ -430,9 +430,8 @@ def test_resume_after_sigkill_mid_run_matches_uninterrupted(tiny):
     killed = sweep_store.read_manifest(run)
     assert 1 <= len(killed["completed"]) < 4 and not killed["complete"], killed["completed"]
 
-    again = _sweep_process(tiny["spec"], run, tiny["cache"])
-    _, err = again.communicate(timeout=300)
-    assert again.returncode == 2 and "pass --resume" in err  # no silent overwrite
+    assert cli.main(["sweep", tiny["spec"], "--out", run, "--chunk-size", "4"]) == 2  # no silent overwrite
+    assert "pass --resume" in capsys.readouterr().err
 
     resumed = _sweep_process(tiny["spec"], run, tiny["cache"], "--resume")
     out, err = resumed.communicate(timeout=300)
@@ -547,18 +546,24 @@ def test_sigint_mid_run_ends_in_one_line(tiny):
     assert _leftovers(tiny["root"] / "sigint") == [] and sweep_store.verify(run).intact
 
 
-@pytest.mark.parametrize("out, message", [
-    (os.path.join("a", "b", "x" * 300, "out"), "cannot create the folder"),  # a name longer than NAME_MAX
-    ("", "--out must name a folder; got an empty name"),
+@pytest.mark.parametrize("out", [
+    os.path.join("a", "b", "x" * 300, "out"),  # a name longer than NAME_MAX (255 bytes)
+    os.path.join(*["d" * 200] * 25, "out"),  # names of 200 bytes, the path longer than PATH_MAX (4096)
+    "",
 ])
-def test_an_out_that_cannot_be_made_is_a_sentence_and_leaves_no_folder(tiny, tmp_path, monkeypatch, capsys, out,
-                                                                       message):
-    """Issue 37 item 8: an over-long --out was an OSError traceback and left its first folders behind; --out ""
-    was a FileNotFoundError."""
+def test_an_out_that_cannot_be_made_is_a_sentence_and_leaves_no_folder(tiny, tmp_path, monkeypatch, capsys, out):
+    """Issue 37 item 8: an over-long --out was an OSError traceback and left 20 nested folders behind; --out ""
+    was a FileNotFoundError. The command line and the API below its checks (``run_sweep``) both refuse with a
+    sentence naming --out and leave nothing."""
     monkeypatch.chdir(tmp_path)
     assert cli.main(["sweep", tiny["spec"], "--out", out]) == 2
-    assert message in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert err.startswith("afcjax sweep: error: --out") and len(err.splitlines()) == 1, err
     assert list(tmp_path.iterdir()) == []
+    if out:
+        with pytest.raises(ParameterError, match=r"--out .*: cannot create the folder .* \(File name too long\)"):
+            sweep_run.run_sweep(sweep_spec.load(tiny["spec"]), out, progress=io.StringIO())
+        assert list(tmp_path.iterdir()) == []
 
 
 def _stage(run):
