@@ -280,13 +280,15 @@ def test_the_time_step_bound_holds_for_every_posture():
 
 
 def test_a_ground_too_soft_to_carry_the_robot_is_refused():
-    """-k 1e-3 reported foot_in_pothole on ground with no pothole: the robot's weight sank a foot
-    terrain.pothole_depth, the fall-into-a-pothole test. Refused below weight / pothole_depth (3188 N/m)."""
-    with pytest.raises(afcjax.ParameterError, match=r"terrain\.unit_stiffness = 0\.001 N/m cannot carry the robot: its "
-                       r"weight, 63\.8 N, alone sinks a foot 6\.38e\+04 m.*valid: terrain\.unit_stiffness > weight / "
-                       r"pothole_depth = 3188 N/m"):
+    """-k 1e-3 reported foot_in_pothole on ground with no pothole: a step sank a foot terrain.pothole_depth, the
+    fall-into-a-pothole test. Refused below 2 x weight / pothole_depth (6376.5 N/m; k = 4500 sank 20 mm)."""
+    with pytest.raises(afcjax.ParameterError, match=r"terrain\.unit_stiffness = 0\.001 N/m cannot carry the robot: a "
+                       r"step onto it sinks a foot up to 2 x weight / k = 1\.28e\+05 m \(weight 63\.8 N\).*valid: "
+                       r"terrain\.unit_stiffness > 2 x weight / pothole_depth = 6376\.5 N/m"):
         _walk(k=1e-3).validate()
-    _walk(k=3300.0).validate()
+    with pytest.raises(afcjax.ParameterError, match=r"terrain\.unit_stiffness = 4500 N/m cannot carry the robot"):
+        _walk(k=4500.0).validate()
+    _walk(k=6500.0).validate()
     _walk(k=3000.0, pothole_depth=0.05).validate()  # a deeper fall test carries it
 
 

@@ -18,8 +18,12 @@ so it holds for both feet together too. Measured (``python -m analysis.integrato
 section 4): within the bound every walk ended as at dt = 1e-5 s; beyond it most fell.
 
 The ground against the robot's weight (``check_ground_carries``): a foot that sinks ``terrain.pothole_depth``
-counts as fallen into a pothole (``afcjax.sim.status.FOOT_IN_POTHOLE``), so a ground whose spring lets the
-robot's weight alone sink a foot that deep would report a pothole fall on ground without one.
+counts as fallen into a pothole (``afcjax.sim.status.FOOT_IN_POTHOLE``: the test is the depth, not the
+pothole), so a ground on which an ordinary step sinks a foot that deep reports a pothole fall on ground without
+one. A weight put suddenly on an undamped spring sinks it up to ``IMPACT_FACTOR`` = 2 times its static
+deflection m g / k, so the ground must have k > 2 m g / pothole_depth (6376.5 N/m for UABOT and 2 cm). Measured
+on flat ground, 6 cycles at dt = 1e-4 s: k = 4500 N/m with c = 0 sank 20 mm (foot_in_pothole in cycle 1),
+k = 5500 completed at 19.6 mm, 6500 at 17.4 mm.
 """
 from __future__ import annotations
 
@@ -29,6 +33,9 @@ import numpy as np
 
 from afcjax.physics.params import RobotParams
 from afcjax.validation import ParameterError, is_concrete
+
+
+IMPACT_FACTOR = 2.0  # peak over static deflection of an undamped spring loaded suddenly
 
 
 def foot_mass_bound(robot: RobotParams):
@@ -73,25 +80,26 @@ def check_time_step(dt: float, robot: RobotParams, terrain: Any) -> None:
 
 
 def check_ground_carries(robot: RobotParams, terrain: Any) -> None:
-    """Raise ``ParameterError`` when a ground unit's spring lets the robot's weight sink a foot
-    ``terrain.pothole_depth`` or deeper at rest: k <= total_mass gravity / pothole_depth (element-wise)."""
+    """Raise ``ParameterError`` when a step can sink a foot ``terrain.pothole_depth`` into a ground unit
+    (module docstring): unless k > ``IMPACT_FACTOR`` total_mass gravity / pothole_depth (element-wise)."""
     if not _concrete(terrain.unit_stiffness, terrain.pothole_depth, robot.hip_mass, robot.thigh_mass,
                      robot.shank_mass, robot.gravity):
         return
     weight = np.asarray(robot.total_mass * robot.gravity, np.float64)[..., None]
     depth = np.asarray(terrain.pothole_depth, np.float64)[..., None]
     k = np.asarray(terrain.unit_stiffness, np.float64)
-    floor = np.broadcast_to(weight / depth, np.broadcast_shapes(k.shape, weight.shape, depth.shape))
+    floor = np.broadcast_to(IMPACT_FACTOR * weight / depth, np.broadcast_shapes(k.shape, weight.shape, depth.shape))
     if np.all(k > floor):
         return
     i = np.unravel_index(np.argmax(floor - k), floor.shape)
     k_i, w_i = float(np.broadcast_to(k, floor.shape)[i]), float(np.broadcast_to(weight, floor.shape)[i])
     d_i = float(np.broadcast_to(depth, floor.shape)[i])
     raise ParameterError(
-        f"terrain.unit_stiffness = {k_i:g} N/m cannot carry the robot: its weight, {w_i:.3g} N, alone sinks a foot "
-        f"{w_i / k_i:.3g} m, at least terrain.pothole_depth = {d_i:g} m, the depth at which a foot counts as fallen "
-        f"into a pothole; valid: terrain.unit_stiffness > weight / pothole_depth = {w_i / d_i:.4g} N/m (or a deeper "
-        f"terrain.pothole_depth)"
+        f"terrain.unit_stiffness = {k_i:g} N/m cannot carry the robot: a step onto it sinks a foot up to "
+        f"{IMPACT_FACTOR:g} x weight / k = {IMPACT_FACTOR * w_i / k_i:.3g} m (weight {w_i:.3g} N), at least "
+        f"terrain.pothole_depth = {d_i:g} m, the depth at which a foot counts as fallen into a pothole; valid: "
+        f"terrain.unit_stiffness > {IMPACT_FACTOR:g} x weight / pothole_depth = {IMPACT_FACTOR * w_i / d_i:.5g} N/m "
+        f"(or a deeper terrain.pothole_depth)"
     )
 
 
