@@ -124,7 +124,8 @@ def _walk_arguments(p) -> None:
     s = p.add_argument_group("simulation")
     s.add_argument("--cycles", type=int, default=30, help="walking cycles to simulate, default 30")
     s.add_argument("--max-time", type=float, default=None, help="simulated time limit (s), default 0.5 s per cycle + 2")
-    s.add_argument("--dt", type=float, default=1e-4, help="time step (s), default 1e-4")
+    s.add_argument("--dt", type=float, default=1e-4, help="time step (s), default 1e-4; at most 2e-3 and within the "
+                   "ground's stable step, (c + sqrt(c^2 + 4 k m)) / k (docs/model.md section 4)")
     s.add_argument("--contact-model", choices=CONTACT_MODELS, default="sharp",
                    help="sharp: Kelvin-Voigt with exact switches (the physics, default); smooth: softened switches "
                         "for gradients (docs/model.md section 3)")
