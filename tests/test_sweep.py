@@ -23,6 +23,7 @@ import pytest
 
 from afcjax import cli
 from afcjax.sim.records import WalkResult
+from afcjax.sweep import identity as sweep_identity
 from afcjax.sweep import maps, stats
 from afcjax.sweep import registry
 from afcjax.sweep import outcomes as sweep_outcomes
@@ -652,7 +653,7 @@ def test_resume_refuses_a_product_group_with_its_keys_swapped(tiny, local, tmp_p
     assert cli.main(["sweep", tiny["spec"], "--out", str(out), "--resume"]) == 0
     pd.testing.assert_frame_equal(_rows(str(out)), local["rows"])
     legacy = dict(sweep_store.read_manifest(str(out)), format=1,
-                  spec_hash=sweep_spec.spec_hash(manifest["spec"], ordered=False))
+                  spec_hash=sweep_identity.spec_hash(manifest["spec"], ordered=False))
     sweep_store.write_manifest(str(out), legacy)  # complete, as an earlier afcjax wrote it
     assert cli.main(["sweep", swapped, "--out", str(out), "--resume"]) == 2
     assert "keys in another order" in capsys.readouterr().err
@@ -687,10 +688,10 @@ def test_an_edited_terrain_file_is_refused_and_its_resume_equals_the_uninterrupt
     for name, args in files.items():
         (spec_dir / name).write_text(json.dumps(args))
     spec = _write(spec_dir, spec_text)
-    assert sweep_spec.named_files(sweep_spec.load(spec)) == {n: str(spec_dir / n) for n in files}
+    assert sweep_identity.named_files(sweep_spec.load(spec)) == {n: str(spec_dir / n) for n in files}
     ref, out = str(tmp_path / "ref"), tmp_path / "out"
     manifest = sweep_run.run_sweep(sweep_spec.load(spec), ref, chunk_size=4, progress=io.StringIO())
-    assert manifest["files"]["pothole.json"]["sha256"] == sweep_spec.file_sha256(str(spec_dir / "pothole.json"))
+    assert manifest["files"]["pothole.json"]["sha256"] == sweep_identity.file_sha256(str(spec_dir / "pothole.json"))
     same = ["terrain.args.path", "terrain.builder"], ["terrain.args.potholes", "terrain.builder"]  # the rest: equal
     pd.testing.assert_frame_equal(_rows(ref).drop(columns=same[0]), local["rows"].drop(columns=same[1]))
     shutil.copytree(ref, out)  # as if stopped after 2 of its 4 chunks

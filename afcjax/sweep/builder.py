@@ -12,7 +12,8 @@ from afcjax.control.strategy import StrategyParams
 from afcjax.physics.params import GaitParams, RobotParams
 from afcjax.sim.types import WalkParams
 from afcjax.sweep import registry
-from afcjax.sweep.spec import ALIASES, Spec, SpecError, call, is_number
+from afcjax.sweep.generators import is_number
+from afcjax.sweep.spec import ALIASES, Spec, SpecError, call
 
 
 class WalkBuilder:

@@ -21,7 +21,7 @@ from matplotlib.ticker import FixedFormatter, FixedLocator, NullFormatter, NullL
 from afcjax.io.files import atomic_write
 from afcjax.io.plotting import pyplot, save_atomic
 from afcjax.sweep import store
-from afcjax.sweep.spec import RANDOM_KINDS, value_scale
+from afcjax.sweep.generators import RANDOM_KINDS, value_scale
 from afcjax.sweep.stats import wilson_interval
 from afcjax.sweep.map_aliases import ALIASES
 from afcjax.validation import ParameterError

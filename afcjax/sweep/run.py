@@ -33,7 +33,6 @@ import jax
 import numpy as np
 import pyarrow as pa
 
-import afcjax
 from afcjax.io.progress import Progress
 from afcjax.physics.config import SimConfig, float64
 from afcjax.sim.batch import simulate_batch
@@ -43,7 +42,8 @@ from afcjax.sweep import store
 from afcjax.sweep.folder import folder
 from afcjax.sweep.outcomes import GROUND_COLUMNS, OUTCOMES, arrow_array, ground_summary, outcomes, param_column
 from afcjax.sweep.plan import Chunk, Plan, compiled_size, default_chunk_size, make_plan
-from afcjax.sweep.spec import Spec, SpecError, file_digests, spec_difference
+from afcjax.sweep.identity import file_digests, spec_difference
+from afcjax.sweep.spec import Spec, SpecError
 
 
 class TaskFailed(RuntimeError):
@@ -105,7 +105,7 @@ def versions() -> dict[str, str]:
 @functools.lru_cache(maxsize=1)
 def _installed_digest() -> str:
     """``files_digest`` of the afcjax this process imported (once per process: the code it runs)."""
-    return files_digest(os.path.dirname(afcjax.__file__))
+    return files_digest(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # afcjax/sweep/run.py
 
 
 def files_digest(root: str) -> str:

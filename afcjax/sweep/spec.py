@@ -25,27 +25,24 @@ variant names or a ``[params]`` value: "none", "step length", "velocity",
 ("landing" with the step-length substrategy, else "takeoff"). Static fields
 (``robot.with_cage``, ``terrain.basis``, controller and its options) are
 accepted as static choices: walks are grouped by their static configuration
-and array shapes, one compiled program per group.
+and array shapes, one compiled program per group. Generator tables expand in
+``afcjax.sweep.generators``; the spec's hash is ``afcjax.sweep.identity``'s.
 """
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
 import math
 import os
 import tomllib
-import zlib
 from typing import Any
 
 import numpy as np
 
 from afcjax.physics.config import CONTACT_MODELS, CONTACT_ONSETS
-from afcjax.sweep import registry
+from afcjax.sweep import generators, registry
+from afcjax.sweep.generators import GENERATORS, MAX_SEED, value_scale
+from afcjax.sweep.identity import spec_hash
 from afcjax.validation import ParameterError
-
-MAX_AXIS_VALUES = 1_000_000  # values of one axis (a generator's num, a range's length)
-MAX_SEED = 2**63 - 1  # seeds of random draws (sweep.seed, a generator's seed): numpy's SeedSequence takes any int >= 0
 
 
 class SpecError(ParameterError):
@@ -62,11 +59,8 @@ def call(fn, kwargs: dict, where: str):
 
 PRECISIONS = ("float32", "float64")
 ALIASES = {"terrain.stiffness": "terrain.unit_stiffness", "terrain.damping": "terrain.unit_damping"}
-GENERATORS = ("linspace", "logspace", "uniform", "loguniform", "range")
 # Without a [terrain] section: the nominal ground of the README (k = 48e4 N/m, c = 100 N*s/m).
 DEFAULT_TERRAIN = {"builder": "flat", "args": {"stiffness": 48e4, "damping": 100.0}}
-LOG_KINDS = ("logspace", "loguniform")
-RANDOM_KINDS = ("uniform", "loguniform")
 
 _SECTIONS = {
     "sweep": ("name", "description", "max_cycles", "max_time", "dt", "contact_model", "contact_onset", "precision", "seed"),
@@ -153,43 +147,6 @@ def load(path: str) -> Spec:
     except tomllib.TOMLDecodeError as exc:
         raise SpecError(f"spec {path!r} is not valid TOML: {exc}") from None
     return parse(data, folder=os.path.dirname(os.path.abspath(path)))
-
-
-def spec_hash(data: dict, ordered: bool = True) -> str:
-    """SHA-256 of the spec's content as written: compact JSON in the spec's own key order (independent of
-    formatting and comments). Key order is meaning (a product group's first key varies slowest: its walk
-    order), so it counts. ``ordered=False``: the sorted-key hash of manifests of format 1, which missed that."""
-    text = json.dumps(data, sort_keys=not ordered, separators=(",", ":"), default=str)
-    return hashlib.sha256(text.encode()).hexdigest()
-
-
-def spec_difference(old: Any, new: Any, where: str = "") -> str | None:
-    """The first difference between two parsed specs (``old``: a manifest's, ``new``: the spec file's), as a
-    phrase naming the key; None when they are the same, key order included. Values differ when their types
-    do (TOML tells ``1`` from ``1.0`` and ``true``)."""
-    if isinstance(old, dict) and isinstance(new, dict):
-        if set(old) != set(new):
-            key = next(k for k in [*new, *old] if (k in old) != (k in new))
-            return f"{_key_path(where, key)}: only in {'SPEC' if key in new else 'the manifest'}"
-        if list(old) != list(new):
-            return (f"{where or 'the sections'}: keys in another order ({', '.join(map(repr, new))} in SPEC, "
-                    f"{', '.join(map(repr, old))} in the manifest; in a product group the first key varies slowest, "
-                    "so the order is the walk order)")
-        found = (spec_difference(old[k], new[k], _key_path(where, k)) for k in new)
-    elif isinstance(old, list) and isinstance(new, list):
-        if len(old) != len(new):
-            return f"{where}: {len(new)} value(s) in SPEC, {len(old)} in the manifest"
-        found = (spec_difference(a, b, f"{where}[{i}]") for i, (a, b) in enumerate(zip(old, new)))
-    else:
-        return None if type(old) is type(new) and old == new else f"{where}: {new!r} in SPEC, {old!r} in the manifest"
-    return next((f for f in found if f is not None), None)
-
-
-def _key_path(where: str, key: str) -> str:
-    """``where`` and a key below it, as a spec message names it: ``sweep.max_time``, ``axes[1]['terrain.stiffness']``."""
-    if "." in key or not key.isidentifier():
-        return f"{where}[{key!r}]" if where else repr(key)
-    return f"{where}.{key}" if where else key
 
 
 def parse(data: dict, folder: str | None = None) -> Spec:
@@ -385,96 +342,8 @@ def _axis(path: str, value: Any, where: str, seed: int) -> Axis:
         return Axis(path, tuple(value), "list", value_scale(value))
     if not isinstance(value, dict):
         raise SpecError(f"{where}: expected a list of values or a generator table ({', '.join(GENERATORS)}); got {value!r}")
-    kinds = [g for g in GENERATORS if g in value]
-    if len(kinds) != 1:
-        raise SpecError(f"{where}: give exactly one of {', '.join(GENERATORS)}; got keys {sorted(value)}")
-    kind = kinds[0]
-    allowed = {kind, "num", "seed"} if kind in RANDOM_KINDS else {kind} if kind == "range" else {kind, "num"}
-    extra = set(value) - allowed
-    if extra:
-        raise SpecError(f"{where}: unknown key(s) {sorted(extra)} for {kind}; allowed: {sorted(allowed)}")
-    bounds = value[kind]
-    if kind == "range":
-        if not (isinstance(bounds, list) and len(bounds) in (2, 3) and all(_is_int(b) for b in bounds)):
-            raise SpecError(f"{where}: range must be [start, stop] or [start, stop, step] integers; got {bounds!r}")
-        if len(bounds) == 3 and bounds[2] == 0:
-            raise SpecError(f"{where}: range step must be a non-zero integer; got {bounds!r}")
-        if len(range(*bounds)) > MAX_AXIS_VALUES:
-            raise SpecError(f"{where}: range {bounds} has {len(range(*bounds))} values, more than {MAX_AXIS_VALUES}")
-        values = tuple(range(*bounds))
-        if not values:
-            raise SpecError(f"{where}: range {bounds} is empty")
-        return Axis(path, values, kind, "linear")
-    if not (isinstance(bounds, list) and len(bounds) == 2 and all(is_number(b) and math.isfinite(b) for b in bounds)):
-        raise SpecError(f"{where}: {kind} must be [low, high] finite numbers; got {bounds!r}")
-    if kind in RANDOM_KINDS and not bounds[0] < bounds[1]:
-        raise SpecError(f"{where}: {kind} draws from [low, high], low < high; got {bounds!r}")
-    num = value.get("num")
-    if isinstance(num, bool) or not isinstance(num, int) or not 1 <= num <= MAX_AXIS_VALUES:
-        raise SpecError(f"{where}: {kind} needs an integer num in [1, {MAX_AXIS_VALUES}]; got {num!r}")
-    lo, hi = (float(b) for b in bounds)
-    if kind in LOG_KINDS and not (lo > 0 and hi > 0):
-        raise SpecError(f"{where}: {kind} bounds must be > 0; got {bounds!r}")
-    if kind == "linspace":
-        values = np.linspace(lo, hi, num)
-    elif kind == "logspace":
-        values = np.geomspace(lo, hi, num)
-    else:
-        draw_seed = value.get("seed", [seed, zlib.crc32(path.encode())])
-        if "seed" in value and not (_is_int(draw_seed) and 0 <= draw_seed <= MAX_SEED):
-            raise SpecError(f"{where}: {kind} seed must be an integer in [0, {MAX_SEED}]; got {draw_seed!r}")
-        rng = np.random.default_rng(draw_seed)
-        values = rng.uniform(lo, hi, num) if kind == "uniform" else np.exp(rng.uniform(np.log(lo), np.log(hi), num))
-    return Axis(path, tuple(float(v) for v in values), kind, "log" if kind in LOG_KINDS else "linear")
-
-
-def named_files(spec: Spec) -> dict[str, str]:
-    """The files the spec's walks read: {the path as the spec gives it: the path it resolves to}. These are the
-    file arguments (``registry.PATH_ARGS``) of the builders in use, from the ``terrain.args.NAME`` axis when
-    there is one, else from ``[terrain] args``; relative ones resolve against ``spec.folder``."""
-    axes = {a.path: a.values for a in spec.axes}
-    builders = [spec.terrain["builder"], *axes.get("terrain.builder", ())]
-    found: dict[str, str] = {}
-    for builder in dict.fromkeys(b for b in builders if isinstance(b, str)):
-        for name in registry.PATH_ARGS.get(builder, ()):
-            values = axes.get(f"terrain.args.{name}", (spec.terrain["args"].get(name),))
-            for value in values:
-                if isinstance(value, str):
-                    found[value] = registry.resolve_paths(builder, {name: value}, spec.folder)[name]
-    return found
-
-
-def file_digests(spec: Spec) -> dict[str, dict[str, str | None]]:
-    """``named_files`` with each file's SHA-256 (hex; None when it cannot be read): {as given: {"path", "sha256"}}."""
-    return {given: {"path": path, "sha256": file_sha256(path)} for given, path in named_files(spec).items()}
-
-
-def file_sha256(path: str) -> str | None:
-    """SHA-256 (hex) of the file at ``path``; None when it cannot be read."""
     try:
-        with open(path, "rb") as f:
-            return hashlib.file_digest(f, "sha256").hexdigest()
-    except OSError:
-        return None
-
-
-def _is_int(v: Any) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool)
-
-
-def is_number(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
-
-
-def value_scale(values: list) -> str:
-    """``log`` for >= 3 positive values with a constant ratio, ``linear`` for other numbers, else categorical."""
-    if not all(is_number(v) for v in values):
-        return "categorical"
-    v = np.sort(np.asarray(values, dtype=float))
-    if v.size >= 3 and v[0] > 0:
-        ratios = v[1:] / v[:-1]
-        if np.all(ratios > 1.0) and np.ptp(np.log(ratios)) < 0.01 * np.mean(np.log(ratios)) + 1e-12:
-            return "log"
-    return "linear"
-
-
+        values, kind, scale = generators.expand(value, path, seed)
+    except ValueError as exc:
+        raise SpecError(f"{where}: {exc}") from None
+    return Axis(path, values, kind, scale)

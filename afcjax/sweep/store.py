@@ -35,7 +35,7 @@ import pyarrow.parquet as pq
 
 from afcjax.sweep import lock
 from afcjax.sweep.folder import folder
-from afcjax.sweep.spec import file_sha256, spec_hash
+from afcjax.sweep.identity import file_sha256, spec_hash
 from afcjax.validation import ParameterError
 
 MANIFEST = "manifest.json"
