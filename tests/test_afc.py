@@ -48,12 +48,15 @@ def test_afc_failure_is_a_status_not_a_crash():
 def test_afc_holds_the_desired_speed_and_fails_cleanly_on_too_soft_ground():
     """One batch: u_fd = 0.5625 m/s on the stiffest, least damped Table 3 x 4 ground and on PVC (Table 2):
     within 5 % from cycle 10 on (docs/afc-grounds.md: all 27 grounds, 55 cycles, largest error 2.9 %); a
-    ground 100 x softer than Table 3's softest (k = 300 N/m) is a fall with a status, no NaN."""
+    ground 100 x softer than Table 3's softest (k = 300 N/m) is refused by validation (it cannot carry the
+    robot, docs/model.md section 4) and, simulated unvalidated, a fall with a status, no NaN."""
     cases = [(48e4, 200.0, 0.5625), (9.7e4, 115.0, 0.5625), (300.0, 100.0, 0.5625)]
     params = afcjax.stack([
         afcjax.WalkParams(afcjax.RobotParams(), afcjax.flat_ground(k, c), afcjax.GaitParams(), AFCParams(desired_speed=u))
         for k, c, u in cases])
-    r = afcjax.simulate_batch(params, AFC(), max_cycles=25, max_time=14.0)
+    with pytest.raises(afcjax.ParameterError, match="terrain.unit_stiffness = 300 N/m cannot carry the robot"):
+        params.validate()
+    r = afcjax.simulate_batch(params, AFC(), max_cycles=25, max_time=14.0, validate=False)
     for j, (_, _, u_fd) in enumerate(cases[:2]):
         assert int(r.status[j]) == st.COMPLETED
         u_f = np.asarray(r.records.u_f[j])[9:]
