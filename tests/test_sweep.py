@@ -245,6 +245,7 @@ def test_random_draws_are_seeded():
          "axes[0] key 'terrain.args.stiffness': every ground unit's value is set by 'terrain.stiffness' in axes[0]"),
         ("[params]\n'terrain.unit_damping' = 5.0\n[[axes]]\n'terrain.args.damping' = [[1.0], [2.0]]\n",
          "set by 'terrain.unit_damping' in params after the builder"),
+        ("[sweep]\ndt = 5e-3\n", "sweep.dt must be a number in (0, 0.002]; got 0.005"),  # the integrator's range
     ],
 )
 def test_spec_errors_name_the_key(text, message):

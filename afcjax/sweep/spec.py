@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from afcjax.physics.config import CONTACT_MODELS, CONTACT_ONSETS
+from afcjax.physics.config import CONTACT_MODELS, CONTACT_ONSETS, DT_MAX
 from afcjax.sweep import generators, registry
 from afcjax.sweep.generators import GENERATORS, MAX_SEED, value_scale
 from afcjax.sweep.identity import spec_hash
@@ -162,7 +162,7 @@ def parse(data: dict, folder: str | None = None) -> Spec:
     sweep = _table(data, "sweep")
     max_cycles = _int(sweep, "sweep.max_cycles", 30, 1, 10000)
     max_time = _float(sweep, "sweep.max_time", 0.5 * max_cycles + 2.0, 0.0, 3600.0)
-    dt = _float(sweep, "sweep.dt", 1e-4, 0.0, 1e-2)
+    dt = _float(sweep, "sweep.dt", 1e-4, 0.0, DT_MAX)  # the integrator's trusted range (physics.config)
     contact_model = _choice(sweep, "sweep.contact_model", "sharp", CONTACT_MODELS)
     contact_onset = _choice(sweep, "sweep.contact_onset", "crossing", CONTACT_ONSETS)
     precision = _choice(sweep, "sweep.precision", "float32", PRECISIONS)
