@@ -262,6 +262,9 @@ def test_spec_errors_name_the_key(text, message):
         ("[controller]\nname = 'afc'\n[[axes]]\n'policy.desired_speed' = [0.6, 9.0]\n", "walk 1 .*afc.desired_speed must be in"),
         ("[[axes]]\n'robot.with_cage' = [1]\n", "robot.with_cage is a static choice of type bool"),
         ("[terrain]\nbuilder = 'flat'\nargs = { stiffness = 1e4 }\n", "terrain builder 'flat'"),
+        # the sweep's time step against each walk's ground (physics.limits), not only the ground alone
+        ("[sweep]\ndt = 2e-3\n[[axes]]\n'terrain.stiffness' = [3e4, 6e6]\n",
+         "walk 1 (terrain.stiffness = 6000000.0): config.dt = 0.002 s is beyond the integrator's stable step"),
     ],
 )
 def test_parameter_errors_are_found_before_any_work(text, message):

@@ -16,6 +16,7 @@ from typing import Any
 import jax
 import numpy as np
 
+from afcjax.physics.config import SimConfig
 from afcjax.sweep.builder import WalkBuilder
 from afcjax.sweep.outcomes import cell_value, column_types
 from afcjax.sweep.spec import Spec, SpecError
@@ -72,6 +73,7 @@ def _build_span(spec: Spec, lo: int, hi: int) -> dict[Any, tuple[list[int], Any]
     The key is (policy, tree structure, leaf shapes): walks of one key share a compiled program.
     """
     builder = WalkBuilder(spec)
+    sim = SimConfig(dt=spec.dt, contact_model=spec.contact_model, contact_onset=spec.contact_onset)
     found: dict[Any, tuple[list[int], list[Any]]] = {}
     for i in range(lo, hi):
         policy, params = builder(spec.point(i))
@@ -83,11 +85,11 @@ def _build_span(spec: Spec, lo: int, hi: int) -> dict[Any, tuple[list[int], Any]
     for key, (indices, trees) in found.items():
         batch = _stack_np(trees)
         try:
-            batch.validate()
+            batch.validate(sim)
         except ParameterError:
             for i, p in zip(indices, trees):  # locate the offending walk; a batch-only failure is a false alarm
                 try:
-                    p.validate()
+                    p.validate(sim)
                 except ParameterError as exc:
                     raise SpecError(f"walk {i} ({_describe(spec.point(i))}): {exc}") from None
         out[key] = (indices, batch)
