@@ -114,7 +114,7 @@ class RayEngine:
         """Settings of the Ray instance started for the run (none when joining a cluster: its ``ray start``
         set them). Workers at the driver's niceness (``worker_niceness`` 0: Ray adds it to the niceness its
         raylet inherited): Ray's default of 15 hands the CPU to the driver and Ray's own processes whenever
-        they run, which on a few cores slows every chunk (benchmarks/RESULTS.md, session 20).
+        they run, which on a few cores slows every chunk (benchmarks/RESULTS.md, "Ray's worker niceness").
         ``RAY_worker_niceness`` in the environment is left to decide."""
         if self.address or "RAY_worker_niceness" in os.environ:
             return {}

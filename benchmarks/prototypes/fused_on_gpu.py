@@ -10,7 +10,7 @@ and runs them (Triton on a GPU):
   quantity's scale, after each number of steps;
 - Fig. 5's batch (paper and improved presets, every variant and width, 14 cycles) walked with
   ``RunConfig.fused_kernels`` and without, float32 and float64: statuses and cycles that differ, and the
-  largest difference of the final state (benchmarks/RESULTS.md, session 19); ``--walks`` and ``--cycles``
+  largest difference of the final state (benchmarks/RESULTS.md, the fused path checked on the CPU); ``--walks`` and ``--cycles``
   take the first walks of the batch and fewer cycles (a quick check).
 Off the GPU the kernels are interpreted (slow, but the same check). Exits with status 1 if a walk's status
 or cycle count differs; ``--json`` appends one line per check (benchmarks/device_gpu.sh).
