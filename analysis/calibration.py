@@ -205,10 +205,7 @@ def _plot(path, held_out, models, held_lam, results, own, fit):
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.6))
     ax = axes[0]
     for (name, constants), colour in zip(models.items(), ("tab:red", "tab:blue")):
-        lam = calibrate.identified_lambda(constants, held_out.previous, lam_min=-1.0, lam_max=1.0)
-        import jax.numpy as jnp
-        now = {f: jnp.asarray(getattr(held_out, f)) for f in calibrate.RECORD_FIELDS}
-        pred = np.asarray(calibrate._velocity(constants, jnp.asarray(lam), now))
+        pred = calibrate.one_cycle_predictions(constants, held_out)
         ax.plot(held_out.u_f, pred, ".", ms=2, color=colour, alpha=0.5, label=f"{name}")
     lim = [0.2, 1.0]
     ax.plot(lim, lim, "k-", lw=0.8, label="prediction = measurement")

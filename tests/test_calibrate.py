@@ -24,7 +24,7 @@ def synthetic_cycles(constants, n_grounds=6, per_ground=40, seed=0, ground_lambd
     rows = dict(u_i=rng.uniform(0.3, 0.8, n), v_i=rng.uniform(0.0, 0.1, n), x_i=rng.uniform(0.05, 0.14, n),
                 y_i=rng.uniform(0.395, 0.405, n), x_f=rng.uniform(0.05, 0.13, n))
     with jax.enable_x64(True):
-        rows["u_f"] = np.asarray(calibrate._velocity(constants, jnp.asarray(lam[ground]), rows))
+        rows["u_f"] = np.asarray(calibrate.rod_speeds(constants, jnp.asarray(lam[ground]), rows))
     data = calibrate.CycleData(**rows, previous=dict(rows), ground=ground, walk=ground, speed=rows["u_i"])
     return data.select(data.u_f > 0.2)  # as collected: cycles of a robot walking forward
 

@@ -143,7 +143,9 @@ def cycle_data(result, ground_of_walk, speed_of_walk, *, skip: int = 2) -> Cycle
                      speed=np.asarray(speed_of_walk, np.float64)[walk])
 
 
-def _velocity(constants, lam, data):
+def rod_speeds(constants: rod.RodConstants, lam, data: dict):
+    """Eq. (1) on each row: U(lam_j; constants) for the rows of ``data`` (a dict of the record fields v_i, u_i, x_i,
+    x_f, y_i as (n,) arrays) and lam (n,). m/s, shape (n,); jittable and differentiable in constants and lam."""
     return jax.vmap(lambda l, vi, ui, xi, xf, yi: rod.rod_velocity(l, vi, ui, xi, xf, yi, constants=constants))(
         lam, data["v_i"], data["u_i"], data["x_i"], data["x_f"], data["y_i"])
 
@@ -157,13 +159,17 @@ def identified_lambda(constants: rod.RodConstants, data: dict, *, lam_min=-np.in
     return np.asarray(jax.vmap(one)(*(jnp.asarray(data[f]) for f in ("u_f", "v_i", "u_i", "x_i", "x_f", "y_i"))))
 
 
-def one_cycle_errors(constants: rod.RodConstants, data: CycleData, *, lam_min=-1.0, lam_max=1.0) -> np.ndarray:
-    """|U - u_f| / u_f per row: eq. (1) with lambda identified by eq. (2) on the cycle before (clipped to
-    [lam_min, lam_max]), the row's measured start state and x_f, against its measured u_f. The AFC's own
-    use of the model. Dimensionless, shape (n,)."""
+def one_cycle_predictions(constants: rod.RodConstants, data: CycleData, *, lam_min=-1.0, lam_max=1.0) -> np.ndarray:
+    """U per row (m/s, shape (n,)): eq. (1) with lambda identified by eq. (2) on the cycle before (clipped to
+    [lam_min, lam_max]), the row's measured start state and x_f. The AFC's own use of the model."""
     lam = identified_lambda(constants, data.previous, lam_min=lam_min, lam_max=lam_max)
     now = {f: jnp.asarray(getattr(data, f)) for f in RECORD_FIELDS}
-    return np.abs(np.asarray(_velocity(constants, jnp.asarray(lam), now)) - data.u_f) / data.u_f
+    return np.asarray(rod_speeds(constants, jnp.asarray(lam), now))
+
+
+def one_cycle_errors(constants: rod.RodConstants, data: CycleData, *, lam_min=-1.0, lam_max=1.0) -> np.ndarray:
+    """|U - u_f| / u_f per row, U = ``one_cycle_predictions``, against the row's measured u_f. Dimensionless, (n,)."""
+    return np.abs(one_cycle_predictions(constants, data, lam_min=lam_min, lam_max=lam_max) - data.u_f) / data.u_f
 
 
 class Calibration(NamedTuple):
@@ -198,7 +204,7 @@ def fit_rod_constants(data: CycleData, *, free: Sequence[str] = FREE_CONSTANTS, 
 
         def residuals(z, _):
             lam = z[len(free):][ground]
-            speed = _velocity(constants_of(z), lam, rows)
+            speed = rod_speeds(constants_of(z), lam, rows)
             return jnp.concatenate([(speed - rows["u_f"]) / rows["u_f"], ridge * z[len(free):]])
 
         z0 = jnp.concatenate([jnp.asarray([float(getattr(start, name)) for name in free]), jnp.zeros(n_grounds)])
