@@ -45,6 +45,9 @@ FREE_CONSTANTS = ("kinetic_gain", "work_gain", "radius_weight")
 LEVEL_START = rod.RodConstants(kinetic_gain=1.0, work_gain=1.0, radius_weight=0.0)
 """The fit's start: a lossless linear inverted pendulum (u_f^2 = K + g (x_f^2 - x_i^2) / y at lambda = 0)."""
 
+LM_TOLERANCES = dict(rtol=1e-10, atol=1e-12)
+"""The Levenberg-Marquardt tolerances of ``fit_rod_constants`` (``optimistix.LevenbergMarquardt``'s rtol, atol)."""
+
 RECORD_FIELDS = ("u_i", "v_i", "x_i", "y_i", "x_f", "u_f")
 """The cycle-record fields eq. (1) reads (``afcjax.sim.records.CycleRecord``)."""
 
@@ -184,36 +187,52 @@ class Calibration(NamedTuple):
     converged: bool
 
 
+def calibration_problem(data: CycleData, *, free: Sequence[str] = FREE_CONSTANTS,
+                        start: rod.RodConstants = LEVEL_START, ridge: float = 1.0):
+    """The least-squares problem of ``fit_rod_constants``: (residuals, z0).
+
+    z: the ``free`` fields of ``RodConstants`` in that order, then one lambda per ground, shape
+    (len(free) + grounds,), dimensionless. ``residuals(z)``: (U(lambda_g; constants) - u_f) / u_f per row,
+    then ``ridge`` * lambda_g per ground, shape (len(data) + grounds,), dimensionless; pure, jittable and
+    differentiable in z. z0: the ``start`` constants and every lambda 0. Call it, and use both, under
+    ``jax.enable_x64(True)`` (the rows are float64).
+    """
+    rows = {f: jnp.asarray(getattr(data, f), jnp.float64) for f in RECORD_FIELDS}
+    ground = jnp.asarray(data.ground)
+    n_grounds = int(data.ground.max()) + 1
+
+    def residuals(z):
+        lam = z[len(free):][ground]
+        speed = rod_speeds(constants_of(z, free=free, start=start), lam, rows)
+        return jnp.concatenate([(speed - rows["u_f"]) / rows["u_f"], ridge * z[len(free):]])
+
+    z0 = jnp.concatenate([jnp.asarray([float(getattr(start, name)) for name in free]), jnp.zeros(n_grounds)])
+    return residuals, z0
+
+
+def constants_of(z, *, free: Sequence[str] = FREE_CONSTANTS, start: rod.RodConstants = LEVEL_START) -> rod.RodConstants:
+    """``start`` with its ``free`` fields set to z[0 .. len(free) - 1] (the layout of ``calibration_problem``)."""
+    return start.replace(**{name: z[i] for i, name in enumerate(free)})
+
+
 def fit_rod_constants(data: CycleData, *, free: Sequence[str] = FREE_CONSTANTS, start: rod.RodConstants = LEVEL_START,
                       ridge: float = 1.0, max_steps: int = 200) -> Calibration:
     """Fit the ``free`` fields of ``RodConstants`` and one lambda per ground to ``data`` (module doc, item 2).
 
-    Residuals: (U(lambda_g; constants) - u_f) / u_f per row and ``ridge`` * lambda_g per ground;
-    optimistix Levenberg-Marquardt, exact Jacobian by autodiff, float64. Fields not in ``free`` keep their
-    ``start`` value.
+    Residuals: (U(lambda_g; constants) - u_f) / u_f per row and ``ridge`` * lambda_g per ground
+    (``calibration_problem``); optimistix Levenberg-Marquardt (``LM_TOLERANCES``), exact Jacobian by autodiff,
+    float64. Fields not in ``free`` keep their ``start`` value.
     """
     import optimistix as optx
 
     with jax.enable_x64(True):
-        rows = {f: jnp.asarray(getattr(data, f), jnp.float64) for f in RECORD_FIELDS}
-        ground = jnp.asarray(data.ground)
-        n_grounds = int(data.ground.max()) + 1
-
-        def constants_of(z):
-            return start.replace(**{name: z[i] for i, name in enumerate(free)})
-
-        def residuals(z, _):
-            lam = z[len(free):][ground]
-            speed = rod_speeds(constants_of(z), lam, rows)
-            return jnp.concatenate([(speed - rows["u_f"]) / rows["u_f"], ridge * z[len(free):]])
-
-        z0 = jnp.concatenate([jnp.asarray([float(getattr(start, name)) for name in free]), jnp.zeros(n_grounds)])
-        solution = optx.least_squares(residuals, optx.LevenbergMarquardt(rtol=1e-10, atol=1e-12), z0,
+        residuals, z0 = calibration_problem(data, free=free, start=start, ridge=ridge)
+        solution = optx.least_squares(lambda z, _: residuals(z), optx.LevenbergMarquardt(**LM_TOLERANCES), z0,
                                       max_steps=max_steps, throw=False)
         z = np.asarray(solution.value)
-        fitted = start.replace(**{name: float(z[i]) for i, name in enumerate(free)})
+        fitted = constants_of([float(v) for v in z], free=free, start=start)
         fitted = rod.RodConstants(*(float(getattr(fitted, f.name)) for f in dataclasses.fields(rod.RodConstants)))
-        return Calibration(fitted, z[len(free):], np.asarray(residuals(jnp.asarray(z), None))[: len(data)],
+        return Calibration(fitted, z[len(free):], np.asarray(residuals(jnp.asarray(z)))[: len(data)],
                            int(solution.stats["num_steps"]), bool(solution.result == optx.RESULTS.successful))
 
 

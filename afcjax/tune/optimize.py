@@ -66,15 +66,16 @@ def gradient_descent(value_and_grad: Callable, z0, optimizer: optax.GradientTran
 
 
 def cma_es(batch_loss: Callable, z0, *, sigma0: float, popsize: int, budget: float, steps_per_candidate: float,
-           seed: int = 0, report: Callable[[int, float], None] | None = None) -> Trace:
+           seed: int = 0, report: Callable[[int, float], None] | None = None, seconds: float = np.inf) -> Trace:
     """CMA-ES (``cma.CMAEvolutionStrategy``) on ``batch_loss(Z (popsize, n)) -> (popsize,)`` until the budget
-    (forward walk-steps) is spent. Non-finite losses count as +inf (a failed candidate)."""
+    (forward walk-steps) is spent or, after a generation, ``seconds`` of wall time have passed. Non-finite losses
+    count as +inf (a failed candidate)."""
     import cma  # optional dependency (afcjax[tune])
 
     es = cma.CMAEvolutionStrategy(np.asarray(z0, float), sigma0,
                                   {"popsize": popsize, "seed": seed + 1, "verbose": -9})
     trace, spent, t0, generation = Trace(), 0.0, time.perf_counter(), 0
-    while spent + popsize * steps_per_candidate <= budget:
+    while spent + popsize * steps_per_candidate <= budget and time.perf_counter() - t0 < seconds:
         candidates = np.asarray(es.ask())
         losses = np.asarray(batch_loss(jnp.asarray(candidates)), float)
         losses = np.where(np.isfinite(losses), losses, np.inf)
