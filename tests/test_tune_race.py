@@ -9,7 +9,7 @@ from afcjax.control import calibrate
 from afcjax.tune import calibration_race
 from test_calibrate import CALIBRATED_LIKE, synthetic_cycles
 
-SECONDS = 1.0  # wall-clock allowed to each method
+SECONDS = 0.5  # wall-clock allowed to each method
 
 
 def noisy_cycles(seed=0) -> calibrate.CycleData:
@@ -44,7 +44,7 @@ def test_lm_lowers_the_loss_and_is_the_fit(raced):
     """The timed LM ends below the start, at the loss and constants of ``fit_rod_constants`` on the same data."""
     data, result = raced
     fit = calibrate.fit_rod_constants(data)
-    for method in ("lm_exact", "lm_finite_difference"):
+    for method in ("lm_exact", "lm_exact_dense", "lm_finite_difference"):
         trace = result.traces[method]
         assert trace.best[-1] < 0.5 * result.start_loss, method
         np.testing.assert_allclose(trace.best_z[:3], [getattr(fit.constants, f) for f in calibrate.FREE_CONSTANTS],
@@ -59,8 +59,9 @@ def test_central_difference_jacobian_matches_autodiff(x64):
     residuals, z0 = calibrate.calibration_problem(noisy_cycles())
     z = z0 + 0.05
     exact = jax.jacfwd(residuals)(z)
-    fd = jax.jacfwd(calibration_race.central_difference_jacobian(residuals))(z)
-    np.testing.assert_allclose(calibration_race.central_difference_jacobian(residuals)(z), residuals(z), rtol=0)
+    wrapped = calibration_race.with_jacobian(residuals, calibration_race.central_differences(residuals))
+    fd = jax.jacfwd(wrapped)(z)
+    np.testing.assert_allclose(wrapped(z), residuals(z), rtol=0)
     np.testing.assert_allclose(fd, exact, atol=1e-8)
     assert np.max(np.abs(exact)) > 0.1  # not a vacuous comparison
 

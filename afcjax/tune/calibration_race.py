@@ -1,16 +1,20 @@
-"""The rod-model calibration raced three ways at equal wall-clock: loss against seconds (issue 38, task 1).
+"""The rod-model calibration raced at equal wall-clock, LM against CMA-ES: loss against seconds (issue 38, task 1).
 
 One residual, ``calibrate.calibration_problem`` (the residual ``calibrate.fit_rod_constants`` minimises:
 (U(lambda_g; c_K, c_W, kappa) - u_f) / u_f per cycle plus ridge * lambda_g per ground), one start (the
-problem's z0), one loss, 0.5 * sum(residuals^2) (dimensionless, optimistix's own), and three optimizers:
+problem's z0), one loss, 0.5 * sum(residuals^2) (dimensionless, optimistix's own), and four racers: one
+Levenberg-Marquardt with three Jacobians, and CMA-ES:
 
 - ``"lm_exact"``: optimistix Levenberg-Marquardt with the tolerances of ``fit_rod_constants``
   (``calibrate.LM_TOLERANCES``) and the exact Jacobian by forward-mode autodiff: the fit itself, stepped from
   Python (``solver.init`` / ``solver.step`` / ``solver.terminate``, what ``optx.least_squares`` runs in a
   while loop) so that the loss of the accepted iterate can be timed after every step;
-- ``"lm_finite_difference"``: the same solver and loop on a residual whose derivative is the central-difference
-  Jacobian (``central_difference_jacobian``: 2 n residual evaluations at z +- h e_i, in the same jitted step);
-  only the Jacobian differs from ``"lm_exact"``;
+- ``"lm_exact_dense"``: the same solver and loop, the exact Jacobian handed to it as a dense matrix
+  (``with_jacobian``: ``jax.jacfwd`` of the residual) instead of optimistix's ``jax.linearize`` operator, which
+  its QR solve materialises again inside every step;
+- ``"lm_finite_difference"``: the same solver and loop, the dense Jacobian by central differences
+  (``central_differences``: 2 n residual evaluations at z +- h e_i, in the same jitted step); only the
+  Jacobian's values differ from ``"lm_exact_dense"``;
 - ``"cma_es"``: ``optimize.cma_es`` on the jitted, vmapped loss of a generation's candidates.
 
 Each method runs until it stops (LM: converged or ``max_steps``) or ``seconds`` have passed, whichever is
@@ -29,12 +33,12 @@ import numpy as np
 from afcjax.control import calibrate
 from afcjax.tune.optimize import Trace, cma_es
 
-METHODS = ("lm_exact", "lm_finite_difference", "cma_es")
+METHODS = ("lm_exact", "lm_exact_dense", "lm_finite_difference", "cma_es")
 """The racers, in the order ``race`` runs them."""
 
 FD_STEP = 1e-6
-"""Central-difference step h (in z's units: the constants and lambdas, all O(1) and dimensionless); near the
-float64 optimum (3 eps)^(1/3) ~ 1e-5 for O(1) curvature, and small against the fit's curvature scale."""
+"""Central-difference step h (in z's units: the constants and lambdas, all O(1) and dimensionless): the
+truncation error (~h^2) and the float64 rounding (~eps / h ~ 2e-10) of O(1) Jacobian entries both stay small."""
 
 
 class RaceResult(NamedTuple):
@@ -55,30 +59,37 @@ def loss_of(residuals: Callable) -> Callable:
     return lambda z: 0.5 * jnp.sum(residuals(z) ** 2)
 
 
-def central_difference_jacobian(residuals: Callable, step: float = FD_STEP) -> Callable:
-    """``residuals`` (z (n,) -> (m,)) with the same values, whose derivative is the central-difference Jacobian
-    J_ij = (r_i(z + h e_j) - r_i(z - h e_j)) / (2 h), h = ``step``: what forward-mode autodiff (``jax.jvp``,
-    ``jax.linearize``, so optimistix's Jacobian) sees is J_fd t, 2 n evaluations of ``residuals`` (vmapped)
-    per Jacobian."""
+def central_differences(residuals: Callable, step: float = FD_STEP) -> Callable:
+    """z (n,) -> the central-difference Jacobian of ``residuals`` (m, n): J_ij = (r_i(z + h e_j) - r_i(z - h e_j)) /
+    (2 h), h = ``step``; 2 n evaluations of ``residuals``, vmapped."""
+    def jacobian(z):
+        offsets = step * jnp.eye(z.shape[0], dtype=z.dtype)
+        return (jax.vmap(residuals)(z + offsets) - jax.vmap(residuals)(z - offsets)).T / (2.0 * step)
+    return jacobian
+
+
+def with_jacobian(residuals: Callable, jacobian: Callable) -> Callable:
+    """``residuals`` (z (n,) -> (m,)) with the same values, whose derivative is the dense matrix ``jacobian(z)``
+    (m, n): what forward-mode autodiff (``jax.jvp``, ``jax.linearize``, so optimistix's Jacobian) sees is
+    jacobian(z) @ t, so LM's linear solves see that matrix (``central_differences``, or ``jax.jacfwd(residuals)``
+    for the exact one as a dense matrix)."""
     @jax.custom_jvp
-    def fd_residuals(z):
+    def wrapped(z):
         return residuals(z)
 
-    @fd_residuals.defjvp
+    @wrapped.defjvp
     def _jvp(primals, tangents):
         (z,), (t,) = primals, tangents
-        offsets = step * jnp.eye(z.shape[0], dtype=z.dtype)
-        jac = (jax.vmap(residuals)(z + offsets) - jax.vmap(residuals)(z - offsets)).T / (2.0 * step)
-        return residuals(z), jac @ t
+        return residuals(z), jacobian(z) @ t
 
-    return fd_residuals
+    return wrapped
 
 
 def levenberg_marquardt(residuals: Callable, z0, *, seconds: float, max_steps: int = 200) -> tuple[Trace, float]:
     """optimistix Levenberg-Marquardt (``calibrate.LM_TOLERANCES``) on ``residuals`` from z0, one jitted
     ``solver.step`` per Python iteration, timed after each: (trace, compile seconds). Stops when the solver
     terminates, after ``max_steps`` steps, or once ``seconds`` have passed. Jacobian: forward-mode autodiff of
-    ``residuals`` (wrap it in ``central_difference_jacobian`` for finite differences). Call under x64."""
+    ``residuals`` (wrap it with ``with_jacobian`` to give it another). Call under x64."""
     import equinox as eqx
     import optimistix as optx
 
@@ -138,7 +149,7 @@ def _from_start(trace: Trace, start_loss: float, z0) -> Trace:
 
 def race(data: calibrate.CycleData, *, seconds: float, ridge: float = 1.0, sigma0: float = 0.3,
          popsize: int | None = None, fd_step: float = FD_STEP, max_steps: int = 200, seed: int = 0) -> RaceResult:
-    """The three ``METHODS`` on ``calibrate.calibration_problem(data, ridge=ridge)`` from its z0, each for at most
+    """The ``METHODS`` on ``calibrate.calibration_problem(data, ridge=ridge)`` from its z0, each for at most
     ``seconds`` of wall time (LM stops earlier when it converges), one after the other on this machine.
     popsize: CMA-ES's population (``default_popsize`` of the unknowns unless given); sigma0: its initial step
     (z's units); fd_step: the central-difference step h."""
@@ -147,10 +158,11 @@ def race(data: calibrate.CycleData, *, seconds: float, ridge: float = 1.0, sigma
         loss = loss_of(residuals)
         start_loss = float(jax.jit(loss)(z0))
         popsize = popsize or default_popsize(int(z0.shape[0]))
-        runs = {"lm_exact": levenberg_marquardt(residuals, z0, seconds=seconds, max_steps=max_steps),
-                "lm_finite_difference": levenberg_marquardt(central_difference_jacobian(residuals, fd_step), z0,
-                                                            seconds=seconds, max_steps=max_steps),
-                "cma_es": cma_es_race(loss, z0, seconds=seconds, sigma0=sigma0, popsize=popsize, seed=seed)}
+        jacobians = {"lm_exact": None, "lm_exact_dense": jax.jacfwd(residuals),
+                     "lm_finite_difference": central_differences(residuals, fd_step)}
+        runs = {m: levenberg_marquardt(residuals if j is None else with_jacobian(residuals, j), z0, seconds=seconds,
+                                       max_steps=max_steps) for m, j in jacobians.items()}
+        runs["cma_es"] = cma_es_race(loss, z0, seconds=seconds, sigma0=sigma0, popsize=popsize, seed=seed)
         return RaceResult({m: _from_start(runs[m][0], start_loss, np.asarray(z0)) for m in METHODS},
                           {m: runs[m][1] for m in METHODS}, start_loss, popsize)
 
