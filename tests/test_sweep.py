@@ -447,6 +447,10 @@ def test_resume_after_sigkill_mid_run_matches_uninterrupted(tiny, capsys):
     assert not [f for f in os.listdir(os.path.join(run, "results")) if f.startswith(".")]
 
 
+# Random grounds in 4 planning spans (PLAN_SPAN walks each), so that --jobs 2 starts its workers.
+PLANNED_IN_SPANS = 4 * sweep_plan.PLAN_SPAN
+
+
 def _one_line_error(err: str, what: str) -> str:
     """The error line that ends a stopped sweep's stderr (after its progress lines), checked to be one line
     starting with ``afcjax sweep: error: WHAT`` and no traceback above it."""
@@ -519,7 +523,7 @@ def test_ctrl_c_and_a_killed_planning_process_end_in_one_line(tiny, local, tmp_p
     pd.testing.assert_frame_equal(_rows(str(out)), local["rows"])
 
     spec = _write(tmp_path, '[sweep]\nmax_cycles = 2\n[terrain]\nbuilder = "random"\nargs = { seed = 0 }\n'
-                            '[[axes]]\n"terrain.args.seed" = { range = [0, 8000] }\n', "planning.toml")
+                            f'[[axes]]\n"terrain.args.seed" = {{ range = [0, {PLANNED_IN_SPANS}] }}\n', "planning.toml")
     planned = tmp_path / "planning"
     proc = subprocess.Popen([sys.executable, "-m", "afcjax.cli", "sweep", spec, "--out", str(planned), "--jobs", "2"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
@@ -1129,7 +1133,7 @@ def _running(pid: int) -> bool:
 def test_planning_workers_die_with_a_killed_sweep(tmp_path):
     """Issue 13 item 8: kill -9 of a --jobs 2 sweep during planning left its two workers (400 MB each) running."""
     spec = _write(tmp_path, '[sweep]\nmax_cycles = 2\n[terrain]\nbuilder = "random"\nargs = { seed = 0 }\n'
-                            '[[axes]]\n"terrain.args.seed" = { range = [0, 8000] }\n')
+                            f'[[axes]]\n"terrain.args.seed" = {{ range = [0, {PLANNED_IN_SPANS}] }}\n')
     proc = subprocess.Popen([sys.executable, "-m", "afcjax.cli", "sweep", spec, "--out", str(tmp_path / "out"),
                              "--jobs", "2"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     workers, deadline = [], time.time() + 120

@@ -102,19 +102,23 @@ class Terrain:
         starts = np.asarray(self.unit_start)
         if np.any(np.diff(starts, axis=-1) < 0):
             raise ParameterError(f"terrain.unit_start must be ascending; got {starts.tolist()}")
-        lo = np.atleast_2d(np.asarray(self.pothole_start))
-        hi = np.atleast_2d(np.asarray(self.pothole_end))
-        if lo.size == 0:
+        if holes[-1] == 0:
             return self
-        for row_lo, row_hi in zip(lo.reshape(-1, lo.shape[-1]), hi.reshape(-1, hi.shape[-1])):
-            real = is_real(row_lo)
-            if np.any(row_hi[real] <= row_lo[real]):
-                raise ParameterError("terrain potholes must have positive width (end > start)")
-            order = np.argsort(row_lo[real])
-            a, b = row_lo[real][order], row_hi[real][order]
-            if np.any(a[1:] < b[:-1]):
-                raise ParameterError(f"terrain potholes overlap: intervals {list(zip(a.tolist(), b.tolist()))}")
-        return self
+        lo = np.asarray(self.pothole_start).reshape(-1, holes[-1])  # one row per walk
+        hi = np.asarray(self.pothole_end).reshape(-1, holes[-1])
+        real = is_real(lo)
+        empty = np.any(real & (hi <= lo), axis=1)
+        order = np.argsort(np.where(real, lo, np.inf), axis=1, kind="stable")  # each row's real potholes first, by start
+        a, b = np.take_along_axis(lo, order, axis=1), np.take_along_axis(hi, order, axis=1)
+        overlap = np.any(np.take_along_axis(real, order, axis=1)[:, 1:] & (a[:, 1:] < b[:, :-1]), axis=1)
+        if not np.any(empty | overlap):
+            return self
+        row = int(np.argmax(empty | overlap))
+        if empty[row]:
+            raise ParameterError("terrain potholes must have positive width (end > start)")
+        count = int(np.sum(real[row]))
+        intervals = list(zip(a[row, :count].tolist(), b[row, :count].tolist()))
+        raise ParameterError(f"terrain potholes overlap: intervals {intervals}")
 
 
 def flat(stiffness: float, damping: float, **kwargs: Any) -> Terrain:

@@ -47,8 +47,9 @@ def add_parsers(sub) -> None:
                    help="walks per compiled call (default: the walks in equal chunks of at most 256)")
     p.add_argument("--max-walks", type=int, default=None, metavar="N", help="run only the first N walks")
     p.add_argument("--jobs", type=int, default=1, metavar="N",
-                   help="processes that build the walks before the run (default 1; e.g. the CPU count for "
-                   "1e5 random terrains, ~3 ms each to build)")
+                   help="processes that build the walks before the run (default 1; planning works on arrays, "
+                   "1e6 random terrains in about 10 s, so more help only builders without a column form that "
+                   "take milliseconds a terrain, such as terrain files)")
     p.add_argument("--step-progress", action="store_true",
                    help="also show the blocks of steps done inside the running chunk (the walk then carries host "
                    "callbacks: about 25 %% slower on 2 CPU cores; the rows do not change)")

@@ -1,7 +1,9 @@
 """Planning a sweep: every walk built and validated before any simulation, grouped by static
 configuration (one compiled program per group) and cut into chunks padded to one compiled size.
 
-Planning runs in worker processes for large specs (``jobs``); the workers die with their parent."""
+Spans of ``PLAN_SPAN`` walks are built as arrays (``afcjax.sweep.columns``: no call per walk; a million random
+grounds in seconds, benchmarks/planning.py), in this process or in worker processes (``jobs``); the workers
+die with their parent."""
 from __future__ import annotations
 
 import concurrent.futures
@@ -11,22 +13,20 @@ import multiprocessing
 import os
 import signal
 import sys
-from typing import Any
+from typing import Any, Callable
 
 import jax
 import numpy as np
 
-from afcjax.physics.config import SimConfig
-from afcjax.sweep.builder import WalkBuilder
-from afcjax.sweep.outcomes import cell_value, column_types
+from afcjax.sweep.columns import SpanBuilder
+from afcjax.sweep.outcomes import column_types
 from afcjax.sweep.spec import Spec, SpecError
-from afcjax.validation import ParameterError
 
 
 DEFAULT_MAX_CHUNK = 256
 
 
-PLAN_SPAN = 2048  # walks built per planning task (make_plan)
+PLAN_SPAN = 65536  # walks built per planning task (make_plan): arrays of this length bound its memory
 
 
 LANES = 8  # walks per SIMD vector we pad to (float32 on AVX2), see compiled_size
@@ -46,7 +46,8 @@ class Plan:
     """Validated sweep layout: ``n_walks`` walks in ``chunks`` of ``chunk_size`` (one program per group).
 
     ``policies[g]`` is group g's static policy and ``batches[chunk.index]`` the chunk's ``WalkParams``
-    stacked on a leading walk axis (NumPy, unpadded): built once while planning, run as they are.
+    stacked on a leading walk axis (NumPy, unpadded; a leaf the same for every walk of its group is a read-only
+    ``np.broadcast_to`` view): built once while planning, run as they are.
     """
 
     spec: Spec
@@ -59,41 +60,9 @@ class Plan:
     batches: dict
 
 
-def _stack_np(trees: list) -> Any:
-    return jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *trees)
-
-
-def _describe(point: dict) -> str:
-    return ", ".join(f"{k} = {cell_value(v)}" for k, v in point.items())
-
-
 def _build_span(spec: Spec, lo: int, hi: int) -> dict[Any, tuple[list[int], Any]]:
-    """Build and validate walks lo..hi-1; {group key: (walk indices, their stacked WalkParams)}.
-
-    The key is (policy, tree structure, leaf shapes): walks of one key share a compiled program.
-    """
-    builder = WalkBuilder(spec)
-    sim = SimConfig(dt=spec.dt, contact_model=spec.contact_model, contact_onset=spec.contact_onset)
-    found: dict[Any, tuple[list[int], list[Any]]] = {}
-    for i in range(lo, hi):
-        policy, params = builder(spec.point(i))
-        leaves, treedef = jax.tree.flatten(params)
-        indices, trees = found.setdefault((policy, treedef, tuple(np.shape(x) for x in leaves)), ([], []))
-        indices.append(i)
-        trees.append(params)
-    out = {}
-    for key, (indices, trees) in found.items():
-        batch = _stack_np(trees)
-        try:
-            batch.validate(sim)
-        except ParameterError:
-            for i, p in zip(indices, trees):  # locate the offending walk; a batch-only failure is a false alarm
-                try:
-                    p.validate(sim)
-                except ParameterError as exc:
-                    raise SpecError(f"walk {i} ({_describe(spec.point(i))}): {exc}") from None
-        out[key] = (indices, batch)
-    return out
+    """``SpanBuilder(spec).build(lo, hi)``: a planning worker's task."""
+    return SpanBuilder(spec).build(lo, hi)
 
 
 def _worker_init(precision: str, parent: int) -> None:
@@ -135,7 +104,8 @@ def _spans(spec: Spec, n: int, jobs: int):
     started are dropped, not built."""
     bounds = [(lo, min(lo + PLAN_SPAN, n)) for lo in range(0, n, PLAN_SPAN)]
     if jobs == 1 or len(bounds) == 1:
-        return (_build_span(spec, lo, hi) for lo, hi in bounds)
+        builder = SpanBuilder(spec)
+        return (builder.build(lo, hi) for lo, hi in bounds)
     pool = concurrent.futures.ProcessPoolExecutor(
         min(jobs, len(bounds)), mp_context=multiprocessing.get_context("spawn"),
         initializer=_worker_init, initargs=(spec.precision, os.getpid()),
@@ -154,11 +124,13 @@ def _spans(spec: Spec, n: int, jobs: int):
 MAX_WALKS = 1_000_000  # walks a spec may plan without --max-walks (checked before planning)
 
 
-def make_plan(spec: Spec, chunk_size: int, max_walks: int | None = None, jobs: int = 1) -> Plan:
-    """Build and validate every walk (``SpecError`` naming the walk and field), group and chunk them.
+def make_plan(spec: Spec, chunk_size: int, max_walks: int | None = None, jobs: int = 1,
+              progress: Callable[[int], None] | None = None) -> Plan:
+    """Build and validate every walk (``SpecError`` naming the walk and field), group and chunk them;
+    ``progress(n)`` after each span of n walks built (None: silent).
 
     ``jobs`` > 1 builds spans of ``PLAN_SPAN`` walks in that many processes (the same plan; for
-    builders that cost milliseconds a walk, such as the random terrains).
+    builders without a column form that cost milliseconds a terrain, such as terrain files).
     """
     if chunk_size < 1:
         raise SpecError(f"--chunk-size must be >= 1; got {chunk_size}")
@@ -173,17 +145,30 @@ def make_plan(spec: Spec, chunk_size: int, max_walks: int | None = None, jobs: i
     members: dict[Any, list[int]] = {}
     parts: dict[Any, list[Any]] = {}
     for span in _spans(spec, n, jobs):
+        if progress is not None:
+            progress(sum(len(indices) for indices, _ in span.values()))
         for key, (indices, batch) in span.items():
             members.setdefault(key, []).extend(indices)
             parts.setdefault(key, []).append(batch)
     chunks, batches = [], {}
     for g, (key, walks) in enumerate(members.items()):
-        stacked = jax.tree.map(lambda *xs: np.concatenate(xs), *parts[key])
+        stacked = jax.tree.map(_concatenate, *parts[key])
         for start in range(0, len(walks), chunk_size):
             batches[len(chunks)] = jax.tree.map(lambda x: x[start : start + chunk_size], stacked)
             chunks.append(Chunk(len(chunks), g, tuple(walks[start : start + chunk_size])))
     policies = tuple(key[0] for key in members)
     return Plan(spec, n, chunk_size, tuple(chunks), len(members), column_types(spec), policies, batches)
+
+
+def _concatenate(*parts: np.ndarray) -> np.ndarray:
+    """The spans' parts of one leaf end to end; parts that all repeat one walk's value (``np.broadcast_to`` views,
+    ``columns.broadcast``) stay one view."""
+    first = parts[0]
+    if len(parts) == 1:
+        return first
+    if all(p.strides[:1] == (0,) and np.array_equal(p[0], first[0]) for p in parts):
+        return np.broadcast_to(first[0], (sum(len(p) for p in parts),) + first.shape[1:])
+    return np.concatenate(parts)
 
 
 def compiled_size(chunk_size: int, n_devices: int) -> int:

@@ -20,8 +20,9 @@ Registered here:
   flat ground, ``scenario.fig5``), ``preset`` (the Fig. 6 table sets,
   ``scenario.preset``), ``file`` (a terrain file, ``terrain_file.load_scenario``;
   a relative ``path`` is read from the spec file's folder, ``PATH_ARGS``) and
-  ``random`` (``afcjax.paper.generator.random_scenario``); the scenario builders take the
-  pothole placement ``anchor`` and ``margin`` (m);
+  ``random`` (``afcjax.paper.generator.random_scenario``; with a ``terrain.args.seed`` axis the planner
+  draws every seed's ground at once, ``COLUMN_BUILDERS``); the scenario builders take the pothole placement
+  ``anchor`` and ``margin`` (m);
 - controllers ``fixed`` (``FixedGait``), ``afc`` (``AFC``) and ``strategy``
   (``PotholeStrategy``: options ``base`` = "afc" | "fixed" and ``mode`` of its
   AFC, default the AFC's; params ``afc`` = a table of ``AFCParams`` fields and the
@@ -46,7 +47,7 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import os
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -57,6 +58,7 @@ from afcjax.paper import generator as terrain_gen
 from afcjax.paper import scenario
 from afcjax.paper import terrain_file
 from afcjax.physics.terrain import Terrain, flat, ground
+from afcjax.sweep import random_grounds
 from afcjax.validation import ParameterError
 
 # Modules that register builders or controllers when imported (terrain scenarios, strategies).
@@ -133,17 +135,37 @@ def file_terrain(path: str, anchor: str = "landing", margin: float = 0.01) -> Te
     return terrain_file.load_scenario(path, placement=_placement(anchor, margin)).terrain
 
 
-def random_terrain(seed: int, anchor: str = "landing", margin: float = 0.01, **dist: Any) -> Terrain:
-    """A seeded random ground (``afcjax.paper.generator.random_scenario``); ``dist`` overrides fields of
-    ``TerrainDistribution`` (ranges as [lo, hi] lists: ``stiffness`` in N/m, ``width`` in m ...)."""
+def _distribution(dist: dict) -> terrain_gen.TerrainDistribution:
+    """``TerrainDistribution`` with the fields ``dist`` gives ([lo, hi] lists as tuples); unknown names refused."""
     fields = {f.name for f in dataclasses.fields(terrain_gen.TerrainDistribution)}
     unknown = sorted(set(dist) - fields)
     if unknown:
         raise ParameterError(f"unknown TerrainDistribution field(s) {unknown}; known: {', '.join(sorted(fields))}")
-    values = {k: tuple(v) if isinstance(v, list) else v for k, v in dist.items()}
-    return terrain_gen.random_scenario(
-        seed, terrain_gen.TerrainDistribution(**values), placement=_placement(anchor, margin)
-    ).terrain
+    return terrain_gen.TerrainDistribution(**{k: tuple(v) if isinstance(v, list) else v for k, v in dist.items()})
+
+
+def random_terrain(seed: int, anchor: str = "landing", margin: float = 0.01, **dist: Any) -> Terrain:
+    """A seeded random ground (``afcjax.paper.generator.random_scenario``); ``dist`` overrides fields of
+    ``TerrainDistribution`` (ranges as [lo, hi] lists: ``stiffness`` in N/m, ``width`` in m ...)."""
+    return terrain_gen.random_scenario(seed, _distribution(dist), placement=_placement(anchor, margin)).terrain
+
+
+class ColumnError(ParameterError):
+    """A column builder's problem with entry ``row`` (0-based) of its column; the planner names that walk."""
+
+    def __init__(self, row: int, message: str):
+        super().__init__(message)
+        self.row = row
+
+
+def random_terrain_columns(seed: Sequence, anchor: str = "landing", margin: float = 0.01, **dist: Any) -> Terrain:
+    """``random_terrain`` for every seed of the column ``seed`` at once: one stacked terrain (NumPy leaves, a
+    leading walk axis; ``afcjax.sweep.random_grounds``), the same bit for bit as the grounds one at a time."""
+    bad = next((i for i, s in enumerate(seed) if isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0),
+               None)
+    if bad is not None:
+        raise ColumnError(bad, f"seed must be a non-negative integer; got {seed[bad]!r}")
+    return random_grounds.random_terrains(seed, _distribution(dist), _placement(anchor, margin))
 
 
 def strategy_policy(base: str = "afc", mode: str = AFC.mode) -> PotholeStrategy:
@@ -160,6 +182,11 @@ TERRAIN_BUILDERS: dict[str, Callable[..., Terrain]] = {
     "flat": flat, "ground": ground, "fig5": fig5_terrain, "preset": preset_terrain, "file": file_terrain,
     "random": random_terrain,
 }
+
+# Column forms of builders: name -> (argument, fn). ``fn(values, **other_args)`` builds the terrains of a whole
+# column of that argument at once (stacked on a leading axis, each as the builder makes it); it raises
+# ``ColumnError`` naming the entry it refuses. The planner uses it when a sweep axis gives the argument.
+COLUMN_BUILDERS: dict[str, tuple[str, Callable[..., Terrain]]] = {"random": ("seed", random_terrain_columns)}
 
 # Builder arguments that name files: a sweep spec's relative paths there are read from the spec's folder.
 PATH_ARGS: dict[str, tuple[str, ...]] = {"file": ("path",)}

@@ -44,6 +44,7 @@ from afcjax.sweep.outcomes import GROUND_COLUMNS, OUTCOMES, arrow_array, ground_
 from afcjax.sweep.plan import Chunk, Plan, compiled_size, default_chunk_size, make_plan
 from afcjax.sweep.identity import file_digests, spec_difference
 from afcjax.sweep.spec import Spec, SpecError
+from afcjax.validation import ParameterError
 
 
 class TaskFailed(RuntimeError):
@@ -95,8 +96,14 @@ def versions() -> dict[str, str]:
     commits."""
     import jaxlib
 
+    try:
+        version = importlib.metadata.version("afcjax")
+    except importlib.metadata.PackageNotFoundError:
+        raise ParameterError("afcjax has no package metadata here (imported from a source tree that is not "
+                             "installed?); a sweep records the installed version in its manifest: install it with "
+                             "pip install -e . (or pip install --no-deps -e .)") from None
     return {
-        "afcjax": importlib.metadata.version("afcjax"), "afcjax_files": _installed_digest(),
+        "afcjax": version, "afcjax_files": _installed_digest(),
         "jax": jax.__version__, "jaxlib": jaxlib.__version__, "numpy": np.__version__, "pyarrow": pa.__version__,
         "python": platform.python_version(),
     }
@@ -124,20 +131,31 @@ def files_digest(root: str) -> str:
 
 
 def device() -> dict[str, Any]:
-    """This process's JAX devices: platform, kind and count (the count decides ``compiled_size``)."""
-    devices = jax.local_devices()
+    """This process's JAX devices: platform, kind and count (the count decides ``compiled_size``);
+    ``ParameterError`` when JAX has none (JAX_PLATFORMS names a backend this machine cannot start)."""
+    try:
+        devices = jax.local_devices()
+    except RuntimeError as exc:
+        raise ParameterError(f"JAX cannot start a device here ({exc}); check JAX_PLATFORMS") from None
     return {"platform": devices[0].platform, "kind": devices[0].device_kind, "count": len(devices)}
 
 
-def sweep_metadata(plan: Plan, max_walks: int | None) -> dict[str, Any]:
-    """Provenance of a sweep (also the Parquet schema metadata of every chunk)."""
+def provenance() -> dict[str, Any]:
+    """What a sweep records of this process (package versions, devices, the git revision): found before planning,
+    so that a check of them that fails (no package metadata, no device) fails before any work."""
+    return {"versions": versions(), "device": device(), "git_revision": _git_revision()}
+
+
+def sweep_metadata(plan: Plan, max_walks: int | None, found: dict[str, Any]) -> dict[str, Any]:
+    """Provenance of a sweep (also the Parquet schema metadata of every chunk); ``found``: ``provenance()``."""
     spec = plan.spec
     return {
         "spec_hash": spec.hash, "spec_name": spec.name, "n_walks": plan.n_walks, "max_walks": max_walks,
         "chunk_size": plan.chunk_size, "n_chunks": len(plan.chunks), "n_programs": plan.n_groups,
         "precision": spec.precision, "max_cycles": spec.max_cycles, "max_time": spec.max_time, "dt": spec.dt,
-        "contact_model": spec.contact_model, "contact_onset": spec.contact_onset, "versions": versions(), "device": device(),
-        "git_revision": _git_revision(), "actuator_work_available": "actuator_work" in WalkResult._fields,
+        "contact_model": spec.contact_model, "contact_onset": spec.contact_onset, "versions": found["versions"],
+        "device": found["device"], "git_revision": found["git_revision"],
+        "actuator_work_available": "actuator_work" in WalkResult._fields,
     }
 
 
@@ -310,12 +328,13 @@ def _run_locked(spec, out_dir, chunk_size, max_walks, resume, jobs, progress, en
 
 def _run_engine(spec, out_dir, manifest, chunk_size, max_walks, jobs, progress, engine: Engine) -> dict[str, Any]:
     files = file_digests(spec)  # before planning reads them
+    found = provenance()  # its checks before the work
     t0 = time.perf_counter()
     plan = make_plan(spec, chunk_size, max_walks, jobs)
     plan_s = time.perf_counter() - t0
     progress.write(f"planned {plan.n_walks} walks ({len(plan.chunks)} chunks, {plan.n_groups} program(s)) "
                    f"in {plan_s:.1f} s\n")
-    metadata = sweep_metadata(plan, max_walks)
+    metadata = sweep_metadata(plan, max_walks, found)
     if manifest is None:
         manifest = {
             "format": store.FORMAT, "spec_hash": spec.hash, "spec": spec.raw, "spec_folder": spec.folder,

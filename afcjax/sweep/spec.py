@@ -94,6 +94,12 @@ class Group:
         lengths = [len(a.values) for a in self.axes]
         return math.prod(lengths) if self.mode == "product" else lengths[0]
 
+    def indices(self, j: np.ndarray) -> list[np.ndarray]:
+        """For the group's points ``j`` (an integer array), the index into each axis's values (``point``'s)."""
+        if self.mode == "zip":
+            return [j] * len(self.axes)
+        return list(np.unravel_index(j, [len(a.values) for a in self.axes]))
+
     def point(self, i: int) -> dict[str, Any]:
         if self.mode == "zip":
             return {a.path: a.values[i] for a in self.axes}
@@ -129,6 +135,12 @@ class Spec:
     @property
     def axes(self) -> tuple[Axis, ...]:
         return tuple(a for g in self.groups for a in g.axes)
+
+    def indices(self, walks: np.ndarray) -> list[np.ndarray]:
+        """For the walks ``walks`` (an integer array), the index into each axis's values (``axes`` order): walk i's
+        point is ``{a.path: a.values[idx[i]] for a, idx in zip(axes, indices)}``, as ``point`` gives it."""
+        parts = np.unravel_index(walks, [g.size for g in self.groups]) if self.groups else []
+        return [idx for group, j in zip(self.groups, parts) for idx in group.indices(j)]
 
     def point(self, i: int) -> dict[str, Any]:
         point: dict[str, Any] = {}
