@@ -35,6 +35,7 @@ def test_every_method_runs_with_monotone_time_stamps(raced):
         assert trace.seconds[0] == 0.0 and trace.loss[0] == result.start_loss, method
         assert np.all(np.diff(trace.seconds) >= 0), method
         assert np.all(np.diff(trace.best) <= 0), method
+        assert trace.budget[0] == 0 and np.all(np.diff(trace.budget) > 0), method  # residual evaluations spent
         assert trace.seconds[-1] < SECONDS + 0.5, method  # stops at the limit (after one more step or generation)
         assert result.compile_seconds[method] > 0, method
     assert result.traces["cma_es"].seconds[-1] >= SECONDS  # CMA-ES ran until the limit
@@ -49,7 +50,9 @@ def test_lm_lowers_the_loss_and_is_the_fit(raced):
         assert trace.best[-1] < 0.5 * result.start_loss, method
         np.testing.assert_allclose(trace.best_z[:3], [getattr(fit.constants, f) for f in calibrate.FREE_CONSTANTS],
                                    atol=1e-7, err_msg=method)
-    assert int(result.traces["lm_exact"].budget[-1]) == fit.steps
+    assert len(result.traces["lm_exact"].loss) - 1 == fit.steps
+    n = len(fit.ground_lambda) + 3
+    assert result.traces["lm_exact"].budget[-1] == fit.steps * (n + 1)  # evaluations: the residual and n tangents
     fit_loss = 0.5 * np.sum(np.concatenate([fit.residuals, fit.ground_lambda]) ** 2)  # ridge 1
     np.testing.assert_allclose(result.traces["lm_exact"].best[-1], fit_loss, rtol=1e-10)
     assert result.traces["cma_es"].best[-1] < result.start_loss
@@ -66,12 +69,12 @@ def test_central_difference_jacobian_matches_autodiff(x64):
     assert np.max(np.abs(exact)) > 0.1  # not a vacuous comparison
 
 
-def test_time_to_reach():
+def test_first_reach():
     from afcjax.tune.optimize import Trace
 
     trace = Trace()
     for loss, seconds in ((3.0, 0.0), (2.0, 0.5), (2.5, 0.7), (1.0, 1.2)):
-        trace.add(loss, np.zeros(1), 0, seconds)
-    assert calibration_race.time_to_reach(trace, 2.0) == 0.5
-    assert calibration_race.time_to_reach(trace, 1.5) == 1.2
-    assert calibration_race.time_to_reach(trace, 0.5) == np.inf
+        trace.add(loss, np.zeros(1), 10 * seconds, seconds)
+    assert calibration_race.first_reach(trace, 2.0) == (0.5, 5.0)
+    assert calibration_race.first_reach(trace, 1.5) == (1.2, 12.0)
+    assert calibration_race.first_reach(trace, 0.5) == (np.inf, np.inf)

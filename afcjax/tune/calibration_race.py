@@ -36,6 +36,12 @@ from afcjax.tune.optimize import Trace, cma_es
 METHODS = ("lm_exact", "lm_exact_dense", "lm_finite_difference", "cma_es")
 """The racers, in the order ``race`` runs them."""
 
+EVALUATIONS_PER_STEP = {"lm_exact": lambda n: 1 + n, "lm_exact_dense": lambda n: 1 + n,
+                        "lm_finite_difference": lambda n: 1 + 2 * n}
+"""Residual evaluations one LM step costs with n unknowns: the residual and its Jacobian, counting each of the n
+forward-mode tangents as one evaluation (one costs 1-3 on its own; vmapped they share the primal) and each central
+difference as two. The machine-independent cost axis beside the wall-clock."""
+
 FD_STEP = 1e-6
 """Central-difference step h (in z's units: the constants and lambdas, all O(1) and dimensionless): the
 truncation error (~h^2) and the float64 rounding (~eps / h ~ 2e-10) of O(1) Jacobian entries both stay small."""
@@ -44,8 +50,8 @@ truncation error (~h^2) and the float64 rounding (~eps / h ~ 2e-10) of O(1) Jaco
 class RaceResult(NamedTuple):
     """``race``'s outcome: per method (``METHODS``) its ``Trace`` (``loss``: 0.5 * sum(residuals^2) of the
     iterate after each LM step, or of each CMA-ES generation's best candidate; ``best``: the lowest so far;
-    ``seconds``: wall seconds since the method's clock started; ``budget``: steps or generations done; the first
-    entry is the start z0 at 0 s) and its compile-and-first-call seconds (not in the trace); the start loss; the
+    ``seconds``: wall seconds since the method's clock started; ``budget``: residual evaluations spent,
+    ``EVALUATIONS_PER_STEP`` per LM step and one per CMA-ES candidate; the first entry is the start z0 at 0 s) and its compile-and-first-call seconds (not in the trace); the start loss; the
     CMA-ES population used."""
 
     traces: dict
@@ -85,11 +91,13 @@ def with_jacobian(residuals: Callable, jacobian: Callable) -> Callable:
     return wrapped
 
 
-def levenberg_marquardt(residuals: Callable, z0, *, seconds: float, max_steps: int = 200) -> tuple[Trace, float]:
+def levenberg_marquardt(residuals: Callable, z0, *, seconds: float, max_steps: int = 200,
+                        evaluations_per_step: float = 1.0) -> tuple[Trace, float]:
     """optimistix Levenberg-Marquardt (``calibrate.LM_TOLERANCES``) on ``residuals`` from z0, one jitted
     ``solver.step`` per Python iteration, timed after each: (trace, compile seconds). Stops when the solver
     terminates, after ``max_steps`` steps, or once ``seconds`` have passed. Jacobian: forward-mode autodiff of
-    ``residuals`` (wrap it with ``with_jacobian`` to give it another). Call under x64."""
+    ``residuals`` (wrap it with ``with_jacobian`` to give it another). The trace's budget counts
+    ``evaluations_per_step`` per step. Call under x64."""
     import equinox as eqx
     import optimistix as optx
 
@@ -113,7 +121,7 @@ def levenberg_marquardt(residuals: Callable, z0, *, seconds: float, max_steps: i
     z, state = z0, init(z0)
     for n in range(max_steps):
         z, state, loss, done = step(z, state)
-        trace.add(float(loss), z, n + 1, time.perf_counter() - t0)
+        trace.add(float(loss), z, (n + 1) * evaluations_per_step, time.perf_counter() - t0)
         if bool(done) or trace.seconds[-1] >= seconds:
             break
     return trace, compile_seconds
@@ -134,7 +142,6 @@ def cma_es_race(loss: Callable, z0, *, seconds: float, sigma0: float, popsize: i
     compile_seconds = time.perf_counter() - t0
     trace = cma_es(batch_loss, np.asarray(z0), sigma0=sigma0, popsize=popsize, budget=np.inf, steps_per_candidate=1.0,
                    seed=seed, seconds=seconds)
-    trace.budget = [b / popsize for b in trace.budget]  # generations, not candidates
     return trace, compile_seconds
 
 
@@ -160,14 +167,16 @@ def race(data: calibrate.CycleData, *, seconds: float, ridge: float = 1.0, sigma
         popsize = popsize or default_popsize(int(z0.shape[0]))
         jacobians = {"lm_exact": None, "lm_exact_dense": jax.jacfwd(residuals),
                      "lm_finite_difference": central_differences(residuals, fd_step)}
+        n = int(z0.shape[0])
         runs = {m: levenberg_marquardt(residuals if j is None else with_jacobian(residuals, j), z0, seconds=seconds,
-                                       max_steps=max_steps) for m, j in jacobians.items()}
+                                       max_steps=max_steps, evaluations_per_step=EVALUATIONS_PER_STEP[m](n))
+                for m, j in jacobians.items()}
         runs["cma_es"] = cma_es_race(loss, z0, seconds=seconds, sigma0=sigma0, popsize=popsize, seed=seed)
         return RaceResult({m: _from_start(runs[m][0], start_loss, np.asarray(z0)) for m in METHODS},
                           {m: runs[m][1] for m in METHODS}, start_loss, popsize)
 
 
-def time_to_reach(trace: Trace, target: float) -> float:
-    """Wall seconds at which ``trace``'s best loss first is <= target (inf if never)."""
+def first_reach(trace: Trace, target: float) -> tuple[float, float]:
+    """(wall seconds, budget) at which ``trace``'s best loss first is <= target ((inf, inf) if never)."""
     hit = np.flatnonzero(np.asarray(trace.best) <= target)
-    return float(trace.seconds[hit[0]]) if hit.size else float("inf")
+    return (float(trace.seconds[hit[0]]), float(trace.budget[hit[0]])) if hit.size else (np.inf, np.inf)

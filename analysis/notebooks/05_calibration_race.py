@@ -82,8 +82,9 @@ LABELS = {"lm_exact": "LM, exact Jacobian (autodiff, optimistix's operator): the
           "cma_es": "CMA-ES"}
 COLOURS = dict(zip(calibration_race.METHODS, ("tab:blue", "tab:purple", "tab:orange", "tab:green")))
 targets = [r.traces["cma_es"].best[-1] for r in results]  # CMA-ES's final loss in each race
-reach = {m: np.array([calibration_race.time_to_reach(r.traces[m], t * (1 + REACHED)) for r, t in zip(results, targets)])
-         for m in calibration_race.METHODS}
+first = {m: np.array([calibration_race.first_reach(r.traces[m], t * (1 + REACHED)) for r, t in zip(results, targets)])
+         for m in calibration_race.METHODS}  # (race, (seconds, evaluations))
+reach, evaluations = ({m: v[:, 0] for m, v in first.items()}, {m: v[:, 1] for m, v in first.items()})
 median = {m: float(np.median(v)) for m, v in reach.items()}
 cma_seconds = float(np.median([r.traces["cma_es"].seconds[-1] for r in results]))
 print(f"start loss {results[0].start_loss:.6g}; {REPEATS} races in {race_seconds:.1f} s; load average after each "
@@ -91,16 +92,22 @@ print(f"start loss {results[0].start_loss:.6g}; {REPEATS} races in {race_seconds
 for i, r in enumerate(results):
     for m, trace in r.traces.items():
         print(f"race {i} {m:21s} final loss {trace.best[-1]:.15g} after {trace.seconds[-1]:.3f} s, "
-              f"{int(trace.budget[-1])} {'generations' if m == 'cma_es' else 'steps'}; compile "
-              f"{r.compile_seconds[m]:.2f} s; reaches CMA-ES's final loss at {reach[m][i]:.4g} s")
+              f"{len(trace.loss) - 1} {'generations' if m == 'cma_es' else 'steps'}, {trace.budget[-1]:.0f} residual "
+              f"evaluations; compile {r.compile_seconds[m]:.2f} s; reaches CMA-ES's final loss at {reach[m][i]:.4g} s "
+              f"({evaluations[m][i]:.0f} evaluations)")
 for m in calibration_race.METHODS[:-1]:
     print(f"{m}: median time to CMA-ES's final loss {median[m]:.3g} s = {median[m] / cma_seconds:.2e} of CMA-ES's "
           f"wall-clock (<= 1/3: {median[m] <= cma_seconds / 3}), {median[m] / median['cma_es']:.2e} of CMA-ES's own "
-          f"median time to it ({median['cma_es']:.3g} s)")
+          f"median time to it ({median['cma_es']:.3g} s); residual evaluations to it {evaluations[m].tolist()} against "
+          f"CMA-ES's {evaluations['cma_es'].tolist()}")
+low = min(t.best[-1] for r in results for t in r.traces.values())  # the lowest final loss of all
+for m in calibration_race.METHODS:
+    at_min = np.array([calibration_race.first_reach(r.traces[m], low * (1 + REACHED)) for r in results])
+    print(f"{m}: within {REACHED:g} of the lowest final loss {low:.15g} at {np.round(at_min[:, 0], 3).tolist()} s, "
+          f"{at_min[:, 1].tolist()} evaluations")
 print("constants (c_K, c_W, kappa):", {m: np.round(t.best_z[:3], 6).tolist() for m, t in results[0].traces.items()})
 
 # %%
-low = min(t.best[-1] for r in results for t in r.traces.values())
 fig, axes = plt.subplots(1, 2, figsize=(15, 6.2))
 for i, r in enumerate(results):
     for m, trace in r.traces.items():
@@ -108,7 +115,7 @@ for i, r in enumerate(results):
         style = dict(color=COLOURS[m], alpha=1.0 if i == 0 else 0.35, lw=1.6 if i == 0 else 0.8,
                      label=LABELS[m] if i == 0 else None)
         axes[0].loglog(seconds, best, marker="." if m != "cma_es" and i == 0 else None, **style)
-        axes[1].loglog(seconds, np.maximum(best - low, 1e-16), **style)
+        axes[1].loglog(np.asarray(trace.budget[1:]), np.maximum(best - low, 1e-16), **style)
 for m in calibration_race.METHODS:
     if np.isfinite(median[m]):
         axes[0].axvline(median[m], color=COLOURS[m], ls=":", alpha=0.8)
@@ -119,9 +126,12 @@ axes[0].set_ylabel("best loss so far, 0.5 sum(residuals^2) (dimensionless, log)"
 axes[0].set_title(f"loss vs wall-clock; dotted: median first time within {REACHED:g} (relative) of CMA-ES's final loss",
                   fontsize=10)
 axes[1].set_ylabel("best loss so far - lowest final loss (log, floor 1e-16)")
-axes[1].set_title("excess over the lowest final loss of all (float64 rounding of the sum ~1e-15)", fontsize=10)
+axes[1].set_title("excess over the lowest final loss of all, against the work done (independent of the load)",
+                  fontsize=10)
+axes[0].set_xlabel("wall-clock since the method's start (s, log; compilation excluded)")
+axes[1].set_xlabel("residual evaluations (log; LM step: 1 + n, central differences 1 + 2n, n unknowns; CMA-ES: "
+                   "1 a candidate)")
 for ax in axes:
-    ax.set_xlabel("wall-clock since the method's start (s, log; compilation excluded)")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
 fig.suptitle(f"Rod-model calibration (c_K, c_W, kappa + one lambda per ground, ridge 1): {len(data)} cycles, "
