@@ -135,6 +135,17 @@ def test_column_errors_name_the_walk():
         sweep_plan.make_plan(_parse(text), chunk_size=4)
 
 
+def test_a_builder_registered_again_loses_its_column_form(monkeypatch):
+    from afcjax.sweep import registry
+
+    monkeypatch.setattr(registry, "TERRAIN_BUILDERS", dict(registry.TERRAIN_BUILDERS))
+    monkeypatch.setattr(registry, "COLUMN_BUILDERS", dict(registry.COLUMN_BUILDERS))
+    registry.register_terrain("random", lambda seed: registry.flat(1e4 + seed, 10.0))
+    text = '[terrain]\nbuilder = "random"\nargs = { seed = 0 }\n[[axes]]\n"terrain.args.seed" = [3, 4]\n'
+    plan = sweep_plan.make_plan(_parse(text), chunk_size=4)
+    assert plan.batches[0].terrain.unit_stiffness[:, 0].tolist() == [1e4 + 3, 1e4 + 4]
+
+
 def test_validation_names_the_first_failing_walk_of_many():
     text = ('[terrain]\nbuilder = "random"\nargs = { seed = 0 }\n[[axes]]\n"terrain.args.seed" = { range = [0, 300] }\n'
             '[[axes]]\n"gait.final_com_x" = [0.09, 0.2]\n')  # x_f beyond L_S = 0.18 m: every odd walk

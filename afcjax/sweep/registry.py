@@ -212,8 +212,10 @@ CONTROLLERS: dict[str, Controller] = {
 
 
 def register_terrain(name: str, builder: Callable[..., Terrain]) -> None:
-    """Make ``builder(**args) -> Terrain`` available to specs as ``builder = name``."""
+    """Make ``builder(**args) -> Terrain`` available to specs as ``builder = name`` (a column form registered
+    under that name before goes: it built another builder's terrains)."""
     TERRAIN_BUILDERS[name] = builder
+    COLUMN_BUILDERS.pop(name, None)
 
 
 def register_controller(name: str, controller: Controller) -> None:
