@@ -51,8 +51,8 @@ class RaceResult(NamedTuple):
     """``race``'s outcome: per method (``METHODS``) its ``Trace`` (``loss``: 0.5 * sum(residuals^2) of the
     iterate after each LM step, or of each CMA-ES generation's best candidate; ``best``: the lowest so far;
     ``seconds``: wall seconds since the method's clock started; ``budget``: residual evaluations spent,
-    ``EVALUATIONS_PER_STEP`` per LM step and one per CMA-ES candidate; the first entry is the start z0 at 0 s) and its compile-and-first-call seconds (not in the trace); the start loss; the
-    CMA-ES population used."""
+    ``EVALUATIONS_PER_STEP`` per LM step and one per CMA-ES candidate; the first entry is the start z0 at 0 s)
+    and its compile-and-first-call seconds (not in the trace); the start loss; the CMA-ES population used."""
 
     traces: dict
     compile_seconds: dict

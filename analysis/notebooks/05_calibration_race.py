@@ -126,11 +126,12 @@ axes[0].set_ylabel("best loss so far, 0.5 sum(residuals^2) (dimensionless, log)"
 axes[0].set_title(f"loss vs wall-clock; dotted: median first time within {REACHED:g} (relative) of CMA-ES's final loss",
                   fontsize=10)
 axes[1].set_ylabel("best loss so far - lowest final loss (log, floor 1e-16)")
-axes[1].set_title("excess over the lowest final loss of all, against the work done (independent of the load)",
-                  fontsize=10)
+axes[1].set_title("excess over the lowest final loss, against the work done (independent of the load);\n"
+                  "the two exact-Jacobian LMs take the same steps (blue under purple)", fontsize=10)
 axes[0].set_xlabel("wall-clock since the method's start (s, log; compilation excluded)")
-axes[1].set_xlabel("residual evaluations (log; LM step: 1 + n, central differences 1 + 2n, n unknowns; CMA-ES: "
-                   "1 a candidate)")
+unknowns = len(results[0].traces["lm_exact"].best_z)
+axes[1].set_xlabel(f"residual evaluations (log): an LM step 1 + n, with differences 1 + 2n (n = {unknowns}); "
+                   "a candidate 1")
 for ax in axes:
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
