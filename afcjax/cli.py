@@ -16,6 +16,7 @@ from typing import Sequence
 
 from afcjax import walk_cli
 from afcjax.control.afc import AFCParams
+from afcjax.control.presets import AFC_PRESETS, POTHOLE_SPEEDS
 from afcjax.sim.batch import use_cpu_cores
 from afcjax.sweep import cli as sweep_cli
 from afcjax.sweep.cli import _os_error as os_error_text  # an OSError as a phrase (errno name, file, full disk)
@@ -82,20 +83,29 @@ def _cmd_mjx_check(args) -> int:
 def _add_reproduce(sub) -> None:
     p = sub.add_parser(
         "reproduce",
-        help="reproduce a paper experiment (fig5, fig6, kappa, experiment): data, figures, summary",
+        help="reproduce a paper experiment (fig5, fig6, kappa, experiment) or check every claim (claims): data, "
+        "figures, summary",
         description="Run one of the paper's pothole experiments in one batched call and write CSV data, PNG "
         "figures and a markdown summary into --out (docs/potholes.md describes the set-ups).",
     )
-    p.add_argument("target", choices=("fig5", "fig6", "kappa", "experiment"),
+    p.add_argument("target", choices=("fig5", "fig6", "kappa", "experiment", "claims"),
                    help="fig5: widths 0.19-0.27 m x four strategy variants; fig6: Tables 5+6+7 and 5+8+9 with and "
                    "without the controller; kappa: the physical-experiment case (kappa = 0.32) on Table 2 materials; experiment: "
-                   "that pothole on a mixed pavement of both materials, three runs, Figs. 8-10's quantities")
+                   "that pothole on a mixed pavement of both materials, three runs, Figs. 8-10's quantities; claims: "
+                   "all four for every preset at its own u_fd, and a table of the paper's claims against them "
+                   "(docs/paper-claims.md; about 15 minutes on 2 cores)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (created)")
-    p.add_argument("--u-fd", type=float, default=None, help="AFC nominal desired velocity (m/s), default 0.45")
-    p.add_argument("--preset", choices=("improved", "paper"), default="improved",
-                   help="pothole controller: improved (default; lambda held through special cycles, footholds "
-                   "realigned, over-the-foot floor on x_fc, slow-down to the crossing speed, braking and eq. 6 "
-                   "bounded, no give-up) or paper (the paper-faithful reading); docs/potholes.md section 2")
+    p.add_argument("--u-fd", type=float, default=None, help="AFC nominal desired velocity (m/s), default the "
+                   "preset's: " + ", ".join(f"{k} {v:g}" for k, v in POTHOLE_SPEEDS.items()))
+    p.add_argument("--preset", choices=AFC_PRESETS, default=None,
+                   help="the controller (afcjax.control.presets): robust (default; the robust AFC and strategy: lambda "
+                   "held through special cycles, footholds realigned, over-the-foot floor on x_fc, slow-down to the "
+                   "crossing speed, braking and eq. 6 bounded, no give-up), calibrated (the strategy as printed over "
+                   "the AFC on the calibrated rod) or literal (the strategy as printed over the printed AFC); "
+                   "docs/potholes.md section 2, docs/paper-claims.md. claims runs all three")
+    p.add_argument("--cage", action="store_true",
+                   help="experiment: the robot in the paper's 5.8 kg guide cage (horizontal inertia at the hip, no "
+                   "weight; files experiment_cage*)")
     p.add_argument("--damping-unit", choices=("printed", "slip"), default="printed",
                    help="fig6: Tables 6 and 8 damping in 1e5 N*s/m as printed, or 1e3 (unit slip)")
     p.set_defaults(func=_cmd_reproduce)
@@ -104,18 +114,33 @@ def _add_reproduce(sub) -> None:
 def _cmd_reproduce(args) -> int:
     from afcjax.paper import reproduce
 
-    afc = reproduce.POTHOLE_AFC if args.u_fd is None else AFCParams(desired_speed=args.u_fd)
-    afc.validate()
+    if args.cage and args.target != "experiment":
+        raise ParameterError(f"--cage is an option of reproduce experiment, not of reproduce {args.target}")
+    if args.target == "claims":
+        if args.preset is not None or args.u_fd is not None:
+            raise ParameterError("reproduce claims runs every preset at its own u_fd: leave out --preset and --u-fd")
+        from afcjax.paper import claims
+
+        check_writable("--out", args.out, folder=True)
+        table = claims.write_claims(args.out)
+        with open(f"{args.out}/claims.md") as fh:
+            print(fh.read())
+        print(f"{int((table.verdict != 'no').sum())}/{len(table)} claim checks hold; files in {args.out}")
+        return 0
+    preset = args.preset or "robust"
+    AFCParams(desired_speed=reproduce.pothole_speed(preset, args.u_fd)).validate()
     check_writable("--out", args.out, folder=True)
+    chosen = dict(preset=preset, u_fd=args.u_fd)
     if args.target == "fig5":
-        walks = reproduce.reproduce_fig5(args.out, afc=afc, preset=args.preset)
+        walks = reproduce.reproduce_fig5(args.out, **chosen)
     elif args.target == "fig6":
-        walks = reproduce.reproduce_fig6(args.out, afc=afc, damping_unit=args.damping_unit, preset=args.preset)
+        walks = reproduce.reproduce_fig6(args.out, damping_unit=args.damping_unit, **chosen)
     elif args.target == "kappa":
-        walks = reproduce.reproduce_kappa(args.out, afc=afc, preset=args.preset)
+        walks = reproduce.reproduce_kappa(args.out, **chosen)
     else:
-        walks = reproduce.reproduce_experiment(args.out, afc=afc, preset=args.preset)
-    with open(f"{args.out}/{args.target}.md") as fh:
+        walks = reproduce.reproduce_experiment(args.out, cage=args.cage, **chosen)
+    name = "experiment_cage" if args.target == "experiment" and args.cage else args.target
+    with open(f"{args.out}/{name}.md") as fh:
         print(fh.read())
     print(f"{int(walks.completed.sum())}/{len(walks)} walks completed; files in {args.out}")
     return 0

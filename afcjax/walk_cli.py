@@ -97,11 +97,13 @@ def _walk_arguments(p) -> None:
     c.add_argument("--controller", choices=("fixed", "afc"), default="fixed",
                    help="fixed: the nominal gait every cycle; afc: the adaptive feedforward controller (eqs. 2-3)")
     c.add_argument("--u-fd", type=float, default=0.6, help="AFC desired end-of-cycle CoM velocity u_fd (m/s), default 0.6")
-    c.add_argument("--afc-preset", choices=AFC_PRESETS, default="robust",
-                   help="the AFC: robust (default; paper rod, exact roots, lambda in [-2, 1], relaxation 0.75, "
-                   "tracking offset, x_fc floor), calibrated (the printed eqs. 2-3 on the rod model fitted to this "
-                   "robot, |lambda| <= 1, relaxation alpha(u_fd), over-the-foot step rule) or literal (the printed "
-                   "eqs. 2-3 on the paper's rod, |lambda| <= 1, deadbeat, fixed L_S); docs/calibration.md")
+    c.add_argument("--preset", choices=AFC_PRESETS, default="robust",
+                   help="the controller (afcjax.control.presets): robust (default; the AFC on the paper's rod with exact "
+                   "roots, lambda in [-2, 1], relaxation 0.75, tracking offset, x_fc floor; with --strategy the robust "
+                   "pothole strategy), calibrated (the printed eqs. 2-3 on the rod model fitted to this robot, "
+                   "|lambda| <= 1, relaxation alpha(u_fd); with --strategy the strategy as printed) or literal (the "
+                   "printed eqs. 2-3 on the paper's rod, |lambda| <= 1, deadbeat, fixed L_S; with --strategy the "
+                   "strategy as printed); docs/calibration.md, docs/potholes.md section 2")
     c.add_argument("--afc-mode", choices=("closed", "exact", "paper"), default=None,
                    help="override the preset's eqs. 2-3: exact roots from closed forms (robust), the same by Newton "
                    "iterations, or the paper's first-order steps (calibrated, literal)")
@@ -109,11 +111,9 @@ def _walk_arguments(p) -> None:
                    help="override the preset's x_fc update relaxation alpha in (0, 1] (robust 0.75)")
     c.add_argument("--strategy", choices=tuple(STRATEGIES), default=None,
                    help="pothole strategy over the controller: eq. 5 step length, eq. 6 desired velocity (AFC "
-                   "only), both, or none (span steps only); needs potholes given as W@P or a --terrain preset")
-    c.add_argument("--preset", choices=("improved", "paper"), default="improved",
-                   help="with --strategy: the improved pothole controller (default) or the paper-faithful reading "
-                   "(docs/potholes.md section 2); the walk keeps --step-length as the plan step L_Sd at every "
-                   "u_fd (afcjax reproduce scales it with the improved preset)")
+                   "only), both, or none (span steps only); needs potholes given as W@P or a --terrain preset; the "
+                   "walk keeps --step-length as the plan step L_Sd at every u_fd (afcjax reproduce uses the "
+                   "preset's pothole gait, afcjax.control.presets.pothole_gait)")
     a = p.add_argument_group("gait (nominal; the AFC starts from it)")
     a.add_argument("--step-length", type=float, default=0.18, help="step length L_S (m), default 0.18; with --controller afc the step at u_fd = 0.6 m/s, "
                    "scaled by u_fd / 0.6 (afcjax.control.afc.step_length)")
@@ -162,7 +162,8 @@ def _walk_terrain_and_policy(args):
     """(Terrain, policy, policy parameters) from the walk options; ParameterError on bad combinations."""
     from afcjax.control.afc import AFC
     from afcjax.control.policy import FixedGait
-    from afcjax.control.strategy import PotholeStrategy, preset_params
+    from afcjax.control.presets import strategy_params
+    from afcjax.control.strategy import PotholeStrategy
     from afcjax.paper import scenario
     from afcjax.physics.terrain import PAD, ground
 
@@ -195,13 +196,13 @@ def _walk_terrain_and_policy(args):
                                               placement=placement, friction=friction).terrain
     else:
         terrain = ground([-PAD], [args.stiffness], [args.damping], potholes=by_x, friction=friction)
-    afc_policy, afc = afc_preset(args.afc_preset, args.u_fd,
+    afc_policy, afc = afc_preset(args.preset, args.u_fd,
                                  **({} if args.relaxation is None else dict(relaxation=args.relaxation)))
     if args.afc_mode is not None:
         afc_policy = dataclasses.replace(afc_policy, mode=args.afc_mode)
     if args.strategy is not None:
         base = "afc" if args.controller == "afc" else "fixed"
-        return terrain, PotholeStrategy(base, afc_policy), preset_params(
+        return terrain, PotholeStrategy(base, afc_policy), strategy_params(
             args.preset, afc, step_length_control=step_on, velocity_control=velocity_on)
     if args.controller == "afc":
         return terrain, afc_policy, afc
@@ -239,7 +240,7 @@ def _check_potholes_reached(args, robot, gait) -> None:
     by_x = [(a, b) for kind, a, b in args.pothole if kind == "x"]
     if not by_x:
         return
-    nominal = float(step_length(gait, afc_preset(args.afc_preset, args.u_fd)[1]) if args.controller == "afc"
+    nominal = float(step_length(gait, afc_preset(args.preset, args.u_fd)[1]) if args.controller == "afc"
                     else gait.step_length)
     end, widest = args.cycles * nominal, max_step_length(robot, gait)
     for start, width in by_x:
@@ -362,7 +363,7 @@ def _walk_title(args) -> str:
     ground = f"k = {args.stiffness:g} N/m, c = {args.damping:g} N*s/m" if flat else f"terrain {args.terrain}"
     holes = ", ".join(f"{a:g} m @ step {b:g}" if kind == "step" else f"{b:g} m from x = {a:g} m"
                       for kind, a, b in args.pothole)
-    ctrl = "fixed gait" if args.controller == "fixed" else f"AFC u_fd = {args.u_fd:g} m/s"
+    ctrl = "fixed gait" if args.controller == "fixed" else f"AFC ({args.preset}) u_fd = {args.u_fd:g} m/s"
     if args.strategy:
         ctrl += f", strategy {args.strategy} ({args.preset})"
     holes = f", pothole {holes}" if holes else ""

@@ -119,16 +119,17 @@ def tracking_rows(results, speeds, cycles: int, settle: int, configurations) -> 
     return rows
 
 
+SLOW_FIG5_SPEED = 0.45  # m/s: Fig. 5 at the robust preset's pothole speed, on the paper's fixed 0.18 m step
+
+
 def fig5_over_calibrated():
-    """Fig. 5's 36 walks (reproduce.fig5_cases: 4 variants x 9 widths, k = 48e4, c = 100) with the paper's strategy
-    (``StrategyParams.paper``) over the calibrated AFC at 0.45 m/s: (per-walk table, per-cycle table). The only pothole
-    runs of this script: out-of-sample, nothing is chosen on them."""
-    from afcjax.control.strategy import PotholeStrategy
+    """Fig. 5's 36 walks (reproduce.fig5_cases: 4 variants x 9 widths, k = 48e4, c = 100) with the calibrated preset (the
+    strategy as printed over the calibrated AFC) at ``SLOW_FIG5_SPEED`` on the literal preset's 0.18 m step: (per-walk
+    table, per-cycle table). The only pothole runs of this script: out-of-sample, nothing is chosen on them."""
     from afcjax.paper import reproduce
 
-    policy, afc = presets.afc_preset("calibrated", reproduce.POTHOLE_SPEED)
-    walks, cycles, _ = reproduce.run_cases(reproduce.fig5_cases(afc=afc, preset="paper"), PotholeStrategy(afc=policy),
-                                           reproduce.FIG5_CYCLES)
+    cases = reproduce.fig5_cases(preset="calibrated", u_fd=SLOW_FIG5_SPEED, gait_preset="literal")
+    walks, cycles, _ = reproduce.run_cases(cases, reproduce.controller("calibrated"), reproduce.FIG5_CYCLES)
     return walks, cycles
 
 
@@ -184,7 +185,7 @@ def main(argv=None) -> int:
     ablation = tracking_rows(check_presets(CHECK_SPEEDS, CHECK_CYCLES, ABLATIONS), CHECK_SPEEDS, CHECK_CYCLES, SETTLE,
                              ABLATIONS)
 
-    print("   Fig. 5 with the paper's strategy over the calibrated AFC", file=sys.stderr)
+    print("   Fig. 5 with the calibrated preset at 0.45 m/s on 0.18 m steps", file=sys.stderr)
     fig5 = fig5_over_calibrated()
     models = {"paper rod": rod.PAPER_ROD, "calibrated rod": fit.constants}
     held = {m: calibrate.one_cycle_errors(c, held_out) for m, c in models.items()}
@@ -268,11 +269,14 @@ def _fig5_lines(fig5) -> list[str]:
 
     walks, cycles = fig5
     widths = sorted(walks.width.unique())
-    lines = ["## 5. Out of sample: Fig. 5 with the paper's strategy over the calibrated AFC", "",
-             f"`reproduce.fig5_cases(afc=calibrated, preset=\"paper\")`: k = {scenario.FIG5_STIFFNESS:.3g} N/m, "
-             f"c = {scenario.FIG5_DAMPING:.3g} N*s/m, span step {scenario.FIG5_STEP}, u_fd = 0.45 m/s, the paper's "
-             "strategy fields (`StrategyParams.paper`: eq. (2) every cycle, eq. (6) as printed, no slow-down, no held lambda) "
-             "over `afc_preset(\"calibrated\")`. Cells: `walks`, or the status @ the 1-based cycle it fell in.", "",
+    lines = [f"## 5. Out of sample: Fig. 5 with the calibrated preset at {SLOW_FIG5_SPEED} m/s on 0.18 m steps", "",
+             f"`reproduce.fig5_cases(preset=\"calibrated\", u_fd={SLOW_FIG5_SPEED}, gait_preset=\"literal\")`: "
+             f"k = {scenario.FIG5_STIFFNESS:.3g} N/m, c = {scenario.FIG5_DAMPING:.3g} N*s/m, span step {scenario.FIG5_STEP}, "
+             "the strategy as printed (`StrategyParams.paper`: eq. (2) every cycle, eq. (6) as printed, no slow-down, no "
+             "held lambda) over `afc_preset(\"calibrated\")`, on the paper's fixed L_Sd = 0.18 m. Cells: `walks`, or the "
+             "status @ the 1-based cycle it fell in. Every walk falls on the continuous ground before the pothole, so the "
+             "calibrated preset's pothole runs use u_fd = 0.6 m/s, the speed of its 0.18 m step (`presets.POTHOLE_SPEEDS`); "
+             "their results, against every claim of the paper, are in [paper-claims.md](paper-claims.md).", "",
              "| variant | " + " | ".join(f"{w:.2f}" for w in widths) + " |", "|---|" + "---|" * len(widths)]
     for variant in VARIANTS:
         sub = walks[walks.variant == variant].sort_values("width")

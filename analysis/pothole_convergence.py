@@ -2,7 +2,7 @@
 
     python -m analysis.pothole_convergence --out docs/pothole-convergence.md [--csv DIR]
 
-Walks (improved preset, the default controller): the Fig. 5 table (4 variants x 9 widths at u_fd = 0.45 m/s,
+Walks (robust preset, the default controller): the Fig. 5 table (4 variants x 9 widths at u_fd = 0.45 m/s,
 ``reproduce.fig5_cases``), the whole strategy on the Fig. 5 ground for widths 0.19-0.31 m at u_fd = 0.45, 0.6
 and 0.75 m/s (``pothole_presets.fig5_ground_cases``) and Fig. 6 (both table sets, with and without the
 controller, ``reproduce.fig6_cases``). Each set runs in one batch per setting; the report lists every walk whose
@@ -44,7 +44,7 @@ def case_sets():
     fig6_cycles = max(label["stop"] for label, _ in fig6["with"])
     return {
         "Fig. 5 table": (PotholeStrategy(), FIG5_CYCLES, fig5_cases()),
-        "Fig. 5 ground, whole strategy": (PotholeStrategy(), FIG5_CYCLES, fig5_ground_cases("improved")),
+        "Fig. 5 ground, whole strategy": (PotholeStrategy(), FIG5_CYCLES, fig5_ground_cases("robust")),
         "Fig. 6, with the controller": (PotholeStrategy("afc"), fig6_cycles, fig6["with"]),
         "Fig. 6, without it": (PotholeStrategy("fixed"), fig6_cycles, fig6["without"]),
     }

@@ -1,17 +1,18 @@
-"""The pothole controllers side by side: the paper-faithful preset, the improved one and its ablations.
+"""The pothole controllers side by side: the robust preset, the strategy as printed over the same AFC, and ablations.
 
     python -m analysis.pothole_presets --out docs/pothole-presets.md [--mc 256] [--grid] [--csv DIR]
 
 Three studies, each one batched call (docs/potholes.md sections 2-4 explain the controllers):
 
 1. **Fig. 5 ground** (k = 48e4 N/m, c = 100 N*s/m, one pothole at span step 6), whole strategy (both
-   substrategies), widths 0.19-0.31 m, u_fd = 0.45, 0.6 and 0.75 m/s, 20 cycles: the presets "paper" and
-   "improved" and the improved preset with one departure switched back to the paper's reading (ablation).
+   substrategies), widths 0.19-0.31 m, u_fd = 0.45, 0.6 and 0.75 m/s, 20 cycles: the robust preset, the
+   "printed strategy" (its AFC with the strategy as printed, ``strategy.paper_fields``, on the fixed L_Sd), and the
+   robust preset with one departure switched back to the paper's reading (ablation).
 2. **Table 3 x 4 grid** (``--grid``): the 25 grounds x the 9 Fig. 5 widths (0.19-0.27 m) at u_fd = 0.45 m/s,
-   improved preset, whole strategy, step length only and velocity only.
+   robust preset, whole strategy, step length only and velocity only.
 3. **Monte Carlo** (``--mc N``): N random series from ``afcjax.paper.generator`` (45 steps, 4-8 potholes of
    0.19-0.25 m, k log-uniform on [3e4, 6.9e5] N/m and c on [35, 5.12e4] N*s/m, i.e. Tables 2-4's full
-   ranges), improved and paper presets at u_fd = 0.45 m/s: completion rate with its Wilson 95 % interval.
+   ranges), the robust preset and the printed strategy at u_fd = 0.45 m/s: completion rate with its Wilson 95 % interval.
 
 Writes a markdown report (``--out``) and, with ``--csv DIR``, one CSV per study. Progress goes to stderr.
 """
@@ -26,7 +27,8 @@ import numpy as np
 import pandas as pd
 
 from afcjax.control.afc import AFCParams
-from afcjax.control.strategy import VARIANTS, PotholeStrategy
+from afcjax.control.presets import POTHOLE_SPEEDS
+from afcjax.control.strategy import VARIANTS, PotholeStrategy, paper_fields
 from afcjax.paper import generator as terrain_gen
 from afcjax.paper import scenario
 from afcjax.paper import tables
@@ -38,25 +40,27 @@ from afcjax.sweep.stats import wilson_interval
 SPEEDS = (0.45, 0.6, 0.75)  # m/s
 WIDE = tuple(round(0.19 + 0.01 * i, 2) for i in range(13))  # m, 0.19 ... 0.31
 FIG5 = WIDE[:9]  # 0.19 ... 0.27
-POTHOLE_SPEED = 0.45  # m/s, u_fd of the grid and the Monte Carlo (as ``afcjax reproduce``)
+POTHOLE_SPEED = POTHOLE_SPEEDS["robust"]  # m/s, u_fd of the grid and the Monte Carlo (as ``afcjax reproduce``)
 MC_DIST, MC_CYCLES = terrain_gen.MONTE_CARLO, terrain_gen.MONTE_CARLO_CYCLES
-# The improved preset with one departure put back to the paper's reading:
-# name -> (field overrides, preset whose gait and placement the walks use)
+PRINTED = "printed strategy"  # the robust AFC with the strategy as printed, on the paper's fixed L_Sd
+# The robust preset with one departure put back to the paper's reading, or all of the strategy's (PRINTED):
+# name -> (strategy field overrides, preset whose gait and placement the walks use)
 ABLATIONS = {
-    "improved": ({}, "improved"),
-    "lambda on every cycle": (dict(hold_lambda=0.0), "improved"),
-    "lambda identified right after a span": (dict(hold_after=0.0), "improved"),
-    "no realignment": (dict(realign=0.0), "improved"),
-    "no vault guard": (dict(vault_guard=0.0), "improved"),
-    "vault guard without loss floor": (dict(loss_floor=-10.0), "improved"),
-    "adjustment x_fc unbounded": (dict(adjust_com_fraction=10.0), "improved"),
-    "no slow-down to cross": (dict(crossing=0.0), "improved"),
-    "eq. 6 boost + 0.1 m/s": (dict(velocity_cap=0.1), "improved"),
-    "eq. 6 unbounded": (dict(velocity_cap=10.0), "improved"),
-    "AFC's x_fc floor (0.03 m)": (dict(brake_x_min=0.03), "improved"),
-    "span x_fc <= 0.16 m": (dict(span_x_max=0.16), "improved"),
-    "give up after 3 no-root cycles": (dict(give_up=1.0), "improved"),
-    "fixed L_Sd = 0.18 m": ({}, "paper"),
+    PRINTED: (paper_fields(AFCParams()), "literal"),
+    "robust": ({}, "robust"),
+    "lambda on every cycle": (dict(hold_lambda=0.0), "robust"),
+    "lambda identified right after a span": (dict(hold_after=0.0), "robust"),
+    "no realignment": (dict(realign=0.0), "robust"),
+    "no vault guard": (dict(vault_guard=0.0), "robust"),
+    "vault guard without loss floor": (dict(loss_floor=-10.0), "robust"),
+    "adjustment x_fc unbounded": (dict(adjust_com_fraction=10.0), "robust"),
+    "no slow-down to cross": (dict(crossing=0.0), "robust"),
+    "eq. 6 boost + 0.1 m/s": (dict(velocity_cap=0.1), "robust"),
+    "eq. 6 unbounded": (dict(velocity_cap=10.0), "robust"),
+    "AFC's x_fc floor (0.03 m)": (dict(brake_x_min=0.03), "robust"),
+    "span x_fc <= 0.16 m": (dict(span_x_max=0.16), "robust"),
+    "give up after 3 no-root cycles": (dict(give_up=1.0), "robust"),
+    "fixed L_Sd = 0.18 m": ({}, "literal"),
 }
 
 
@@ -84,17 +88,15 @@ def run(cases, cycles: int, label: str) -> pd.DataFrame:
 
 def fig5_ground_cases(*controllers: str):
     """(label, WalkParams) of the whole strategy on the Fig. 5 ground, widths 0.19-0.31 m x ``SPEEDS``, for each
-    named controller ("paper" or a key of ``ABLATIONS``; all of them when none is named)."""
+    named controller (a key of ``ABLATIONS``; all of them when none is named), all over the robust AFC."""
     cases = []
     for u in SPEEDS:
-        afc = AFCParams(desired_speed=u)
-        for name in controllers or ("paper",) + tuple(ABLATIONS):
-            overrides, gait_preset = ABLATIONS.get(name, ({}, "paper"))
-            preset = "paper" if name == "paper" else "improved"
+        for name in controllers or tuple(ABLATIONS):
+            overrides, gait_preset = ABLATIONS[name]
             for width in WIDE:
                 terrain = scenario.fig5(width, placement=pothole_placement(u, gait_preset, "landing")).terrain
                 cases.append((dict(controller=name, u_fd=u, width=width),
-                              strategy_walk(terrain, afc, preset, gait_preset=gait_preset, **overrides)))
+                              strategy_walk(terrain, "robust", u, gait_preset=gait_preset, **overrides)))
     return cases
 
 
@@ -105,45 +107,45 @@ def fig5_study() -> pd.DataFrame:
 def grid_study() -> pd.DataFrame:
     k_values = tables.interpret(3)["stiffness"].to_numpy()
     c_values = tables.interpret(4)["damping"].to_numpy()
-    afc = AFCParams(desired_speed=POTHOLE_SPEED)
     cases = []
     for variant in ("both", "step length", "velocity"):
         step_on, velocity_on = VARIANTS[variant]
-        placement = pothole_placement(POTHOLE_SPEED, "improved", scenario.anchor_for(step_on))
+        placement = pothole_placement(POTHOLE_SPEED, "robust", scenario.anchor_for(step_on))
         for k in k_values:
             for c in c_values:
                 for width in FIG5:
                     terrain = scenario.fig5(width, placement=placement, stiffness=float(k), damping=float(c)).terrain
                     cases.append((dict(variant=variant, k=float(k), c=float(c), width=width),
-                                  strategy_walk(terrain, afc, "improved", step_on, velocity_on)))
+                                  strategy_walk(terrain, "robust", POTHOLE_SPEED, step_on, velocity_on)))
     return run(cases, 20, "Table 3 x 4 grid x widths")
 
 
-def mc_study(n: int, speeds=(POTHOLE_SPEED,), presets=("improved", "paper"), seed0: int = 20261214) -> pd.DataFrame:
-    """N random series (seeds seed0 ... seed0 + n - 1, the same series at every speed) per preset and speed."""
+def mc_study(n: int, speeds=(POTHOLE_SPEED,), presets=("robust", PRINTED), seed0: int = 20261214) -> pd.DataFrame:
+    """N random series (seeds seed0 ... seed0 + n - 1, the same series at every speed) per controller (a key of
+    ``ABLATIONS``) and speed."""
     cases = []
     for u in speeds:
-        afc = AFCParams(desired_speed=u)
         for preset in presets:
-            placement = pothole_placement(u, preset, "landing")
+            overrides, gait_preset = ABLATIONS[preset]
+            placement = pothole_placement(u, gait_preset, "landing")
             for seed in range(seed0, seed0 + n):
                 sc = terrain_gen.random_scenario(seed, MC_DIST, placement=placement)
                 widths = np.asarray(sc.pothole_width)
                 count = int((np.asarray(sc.pothole_step) != scenario.NO_POTHOLE).sum())
                 cases.append((dict(controller=preset, u_fd=u, seed=seed, potholes=count, widest=float(widths.max())),
-                              strategy_walk(sc.terrain, afc, preset)))
+                              strategy_walk(sc.terrain, "robust", u, gait_preset=gait_preset, **overrides)))
     return run(cases, MC_CYCLES, f"Monte Carlo, {n} series x {len(presets)} presets x {len(speeds)} speeds")
 
 
 def plot_mc_map(mc: pd.DataFrame, path: str) -> None:
-    """Completion rate of the improved preset per (number of potholes, widest pothole) cell, one panel per
+    """Completion rate of the robust preset per (number of potholes, widest pothole) cell, one panel per
     speed; each cell is labelled with its rate and its n."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    imp = mc[mc.controller == "improved"].copy()
+    imp = mc[mc.controller == "robust"].copy()
     edges = np.round(np.arange(MC_DIST.width[0], MC_DIST.width[1] + 1e-9, 0.01), 2)  # the widest one goes in the top bin
     imp["width_bin"] = np.clip(np.digitize(imp.widest, edges[1:-1]), 0, len(edges) - 2)
     counts = list(range(MC_DIST.n_potholes[0], MC_DIST.n_potholes[1] + 1))
@@ -179,7 +181,7 @@ def _cell(row) -> str:
 
 def report(fig5: pd.DataFrame | None, grid: pd.DataFrame | None, mc: pd.DataFrame | None, command: str,
            mc_map: str | None = None) -> str:
-    lines = ["# Pothole controllers: paper-faithful, improved, ablations", "",
+    lines = ["# Pothole controllers: robust, the printed strategy, ablations", "",
              f"Generated by `{command}` (analysis/pothole_presets.py). Cells: `.` = walked all cycles, else the "
              "status and the 1-based cycle it fell in (the span cycle is 6). Controllers: docs/potholes.md section 2.",
              ""]
@@ -189,16 +191,16 @@ def report(fig5: pd.DataFrame | None, grid: pd.DataFrame | None, mc: pd.DataFram
             sub = fig5[fig5.u_fd == u]
             lines += [f"u_fd = {u} m/s:", "", "| controller | " + " | ".join(f"{w:.2f}" for w in WIDE) + " | walks |",
                       "|---|" + "---|" * (len(WIDE) + 1)]
-            for name in ["paper"] + list(ABLATIONS):
+            for name in ABLATIONS:
                 rows = sub[sub.controller == name].sort_values("width")
                 lines.append(f"| {name} | " + " | ".join(_cell(r) for r in rows.itertuples())
                              + f" | {int(rows.completed.sum())}/{len(rows)} |")
             lines.append("")
         totals = fig5.groupby("controller").completed.agg(["sum", "count"])
         lines += ["Totals over the three speeds (39 walks each): " + ", ".join(
-            f"{name} {int(totals.loc[name, 'sum'])}" for name in ["paper"] + list(ABLATIONS)) + ".", ""]
+            f"{name} {int(totals.loc[name, 'sum'])}" for name in ABLATIONS) + ".", ""]
     if grid is not None:
-        lines += ["## 2. Table 3 x 4 grounds x widths 0.19-0.27 m (u_fd = 0.45 m/s, improved preset)", "",
+        lines += ["## 2. Table 3 x 4 grounds x widths 0.19-0.27 m (u_fd = 0.45 m/s, robust preset)", "",
                   "| variant | walks | share |", "|---|---|---|"]
         for variant, sub in grid.groupby("variant", sort=False):
             lines.append(f"| {variant} | {int(sub.completed.sum())}/{len(sub)} | {sub.completed.mean():.1%} |")
@@ -222,14 +224,14 @@ def report(fig5: pd.DataFrame | None, grid: pd.DataFrame | None, mc: pd.DataFram
             lines.append(f"| {u} | {name} | {k}/{n} | {k / n:.3f} | {float(lo):.3f}-{float(hi):.3f} | "
                          f"{sub.no_root_cycles.mean():.2f} |")
         lines.append("")
-        for u, sub in mc[mc.controller == "improved"].groupby("u_fd"):
+        for u, sub in mc[mc.controller == "robust"].groupby("u_fd"):
             lines.append(f"Improved preset at {u} m/s, completion by number of potholes: " + ", ".join(
                 f"{c}: {int(s.completed.sum())}/{len(s)}" for c, s in sub.groupby("potholes")) + "; how the others "
                 "fell: " + (", ".join(f"{k} {v}" for k, v in sub[~sub.completed].status.value_counts().items())
                             or "none") + ".")
         lines.append("")
         if mc_map:
-            lines += [f"Figure `{mc_map}`: the improved preset's completion per (number of potholes, widest pothole) "
+            lines += [f"Figure `{mc_map}`: the robust preset's completion per (number of potholes, widest pothole) "
                       "cell, one panel per speed, each cell labelled with its share and its n.", ""]
     return "\n".join(lines)
 
@@ -242,8 +244,9 @@ def main(argv=None) -> int:
     parser.add_argument("--mc", type=int, default=0, help="also N random series per preset and speed (0: skip)")
     parser.add_argument("--mc-speeds", default=str(POTHOLE_SPEED),
                         help="comma-separated u_fd (m/s) of the Monte Carlo (default %(default)s)")
-    parser.add_argument("--mc-presets", default="improved,paper", help="comma-separated presets of the Monte Carlo")
-    parser.add_argument("--mc-map", default=None, help="PNG of the improved preset's completion by width and count")
+    parser.add_argument("--mc-presets", default=f"robust,{PRINTED}",
+                        help="comma-separated controllers (ABLATIONS keys) of the Monte Carlo (default %(default)s)")
+    parser.add_argument("--mc-map", default=None, help="PNG of the robust preset's completion by width and count")
     parser.add_argument("--skip-fig5", action="store_true", help="leave out study 1")
     args = parser.parse_args(argv)
     fig5 = None if args.skip_fig5 else fig5_study()

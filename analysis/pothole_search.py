@@ -2,11 +2,11 @@
 
     python -m analysis.pothole_search CONFIGS.json --out RESULTS.jsonl [--mc 40] [--seed0 1000]
 
-CONFIGS.json is a list of objects, each one configuration of the improved preset:
+CONFIGS.json is a list of objects, each one configuration of the robust preset:
 
     [{"u": 0.6}, {"u": 0.6, "vault_guard": 0.0}, {"u": 0.75, "plan": 0.18, "afc.relaxation": 0.5}]
 
-``u``: u_fd (m/s, default 0.45); ``plan``: the plan step L_Sd (m; default ``strategy.pothole_gait``'s, x_fc
+``u``: u_fd (m/s, default 0.45); ``plan``: the plan step L_Sd (m; default ``presets.pothole_gait``'s, x_fc
 scaled with it); ``afc.F`` / ``gait.F``: AFCParams / GaitParams fields; every other key a ``StrategyParams``
 field. Per configuration, in two batched calls for all of them: the whole strategy on the Fig. 5 ground for
 widths 0.19-0.31 m (20 cycles) and ``--mc`` random series (``pothole_presets.MC_DIST``, seeds ``--seed0`` on,
@@ -25,7 +25,8 @@ import time
 import numpy as np
 
 from afcjax.control.afc import AFCParams
-from afcjax.control.strategy import PotholeStrategy, StrategyParams, pothole_gait
+from afcjax.control.presets import pothole_gait
+from afcjax.control.strategy import PotholeStrategy, StrategyParams
 from afcjax.paper import generator as terrain_gen
 from afcjax.paper import scenario
 from afcjax.physics.params import RobotParams
@@ -39,7 +40,7 @@ def build(config: dict):
     """(GaitParams, StrategyParams, Placement) of one configuration (see the module doc)."""
     u = config.get("u", 0.45)
     afc = AFCParams(desired_speed=u, **{k[4:]: v for k, v in config.items() if k.startswith("afc.")})
-    gait = pothole_gait(u, "improved")
+    gait = pothole_gait(u, "robust")
     if "plan" in config:
         L = config["plan"]
         gait = gait.replace(step_length=L, final_com_x=float(gait.final_com_x) * L / float(gait.step_length))

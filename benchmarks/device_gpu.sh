@@ -3,7 +3,7 @@
 # CUDA build of jax 0.11.2), in one call of at most 9 minutes:
 #   0. the README's GPU route: a virtual environment over the image's packages, afcjax without dependencies;
 #   1. the device (nvidia-smi, jax, jaxlib, devices);
-#   2. Fig. 5's batch (both presets, 72 walks, 14 cycles, float32) walked with RunConfig.fused_kernels and
+#   2. Fig. 5's batches (literal and robust presets, 36 walks each, 14 cycles, float32) walked with RunConfig.fused_kernels and
 #      without: statuses and cycles must be identical (benchmarks/prototypes/fused_on_gpu.py exits 1 if not);
 #   3. benchmarks/throughput.py --fused at batch 16384, then 131072 (one process each, so that a timeout in the
 #      second keeps the first): physics, fused physics, the XLA walk and the fused walk, steps/s, same run;

@@ -21,7 +21,6 @@ import jax
 import numpy as np
 
 import afcjax
-from afcjax.control.strategy import PotholeStrategy
 from afcjax.paper import reproduce
 
 PATH = os.path.join(os.path.dirname(__file__), "data", "golden_walks.npz")
@@ -29,7 +28,7 @@ MACHINE_KEY = "machine"  # the CPU model (``machine()``) that wrote the file
 # Largest |new - saved| on another CPU, as a fraction of the leaf's largest |saved| (3x and 300x what was seen)
 OTHER_CPU_TOLERANCE = {"float32": 5e-2, "float64": 1e-9}
 GROUNDS = ((48e4, 100.0), (3e4, 200.0), (12e4, 3200.0))  # Fig. 5's ground and two Table 3 x 4 pairs
-PRECISIONS = {"float32": ("fixed", "afc", "strategy-improved", "strategy-paper"), "float64": ("fixed", "strategy-improved")}
+PRECISIONS = {"float32": ("fixed", "afc", "strategy-robust", "strategy-literal"), "float64": ("fixed", "strategy-robust")}
 
 
 def _case(name: str):
@@ -43,9 +42,9 @@ def _case(name: str):
         params = [afcjax.WalkParams(robot, afcjax.flat_ground(k, c), gait, afc) for k, c in GROUNDS]
         return afcjax.AFC(), afcjax.stack(params), 10, 0
     preset = name.split("-")[1]
-    widths = (0.22, 0.27) if preset == "improved" else (0.22,)
+    widths = (0.22, 0.27) if preset == "robust" else (0.22,)
     cases = reproduce.fig5_cases(widths, preset=preset)
-    return PotholeStrategy(), afcjax.stack([p for _, p in cases]), 12, 0
+    return reproduce.controller(preset), afcjax.stack([p for _, p in cases]), 12, 0
 
 
 def compute(precision: str, name: str) -> dict[str, np.ndarray]:

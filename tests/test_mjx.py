@@ -199,15 +199,13 @@ def test_plain_mujoco_bench_runs_and_stands():
 
 def _preset_walk(cycles: int):
     """A Table 5+6+7 walk (footstep-basis units, potholes) with the AFC and both strategies, sampled every 10 ms."""
-    from afcjax.control.afc import AFC, AFCParams
-    from afcjax.control.strategy import PotholeStrategy, preset_params
+    from afcjax.control.presets import strategy_preset
     from afcjax.paper import scenario
 
     terrain = scenario.preset("table5-6-7", placement=scenario.Placement(anchor=scenario.anchor_for(1.0))).terrain
-    params = afcjax.WalkParams(afcjax.RobotParams(), terrain, afcjax.GaitParams(),
-                               preset_params("improved", AFCParams(desired_speed=0.45), step_length_control=1.0,
-                                             velocity_control=1.0))
-    result = afcjax.simulate(params, PotholeStrategy("afc", AFC()), max_cycles=cycles, max_time=0.5 * cycles + 2,
+    policy, strategy = strategy_preset("robust", 0.45, step_length_control=1.0, velocity_control=1.0)
+    params = afcjax.WalkParams(afcjax.RobotParams(), terrain, afcjax.GaitParams(), strategy)
+    result = afcjax.simulate(params, policy, max_cycles=cycles, max_time=0.5 * cycles + 2,
                              trajectory_every=100)
     return params, result
 

@@ -348,7 +348,7 @@ def test_periodic_state_is_a_fixed_point(x64, mode):
 
 EXPECTED_HOLDS = {
     "A3_printed": False, "A3_corrected": True, "A5": True, "A8_sigma_positive": True,
-    "A7_sigma_increasing": False, "A15": False, "mono1_xi": True, "mono2_LS": True, "mono3_level_set": True,
+    "A7_sigma_increasing": False, "A10": True, "A11": True, "A12_A14": False, "A13_A14": False, "A15": False, "mono1_xi": True, "mono2_LS": True, "mono3_level_set": True,
     "table1_gait1": True, "table1_gait2": True, "table1_gait3": True, "B14_B19_all_lambda": False,
     "AFC_uf_to_ufd": False, "periodic_stable": False, "D1_lambda_vs_LS": False, "D2_xi_vs_LS": True,
     "D3_uf_vs_LS": False,
@@ -378,5 +378,6 @@ def test_claims_evidence_numbers(claims):
     assert ev["A3_corrected"]["max_rel_err"] < 1e-9
     assert ev["A7_sigma_increasing"]["max_dsigma_dx"] < 0  # sigma decreases with x_i: (A.7) has the wrong sign
     assert ev["A15"]["exact_mean_dlam_for_dx_+0.02"] < 0  # lam falls when the CoM starts further back
+    assert ev["A13_A14"]["frac_agree"] == 0.0  # lam = Num / Den <= 0 puts beta between beta_t and sqrt(sigma)
     assert ev["AFC_uf_to_ufd"]["exact_max_rel_uf_bias"] < 1e-9  # exact AFC is deadbeat on the rod plant
     assert ev["D2_xi_vs_LS"]["D2_exact_frac_agree"] == 1.0

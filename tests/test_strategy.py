@@ -6,8 +6,8 @@ import pytest
 import afcjax
 from afcjax.paper import scenario
 from afcjax.sim import status as st
-from afcjax.control.strategy import (PotholeStrategy, StrategyParams, crossing_speed, orbital_energy, pothole_gait,
-                             preset_params, vault_floor)
+from afcjax.control.presets import POTHOLE_SPEEDS, afc_preset, pothole_gait, strategy_params, strategy_preset
+from afcjax.control.strategy import PotholeStrategy, StrategyParams, crossing_speed, orbital_energy, vault_floor
 
 WIDTH = 0.20  # m
 SPAN = scenario.FIG5_STEP  # span step P: the span cycle is P - 1 (0-based), the adjustment cycle P - 2
@@ -17,44 +17,47 @@ U_FD = 0.45
 FAST = 0.6  # m/s: above the crossing speed of the 0.18 m plan step
 
 
-def _walk(step_on, velocity_on, preset="paper", u_fd=U_FD, width=WIDTH):
+def _walk(step_on, velocity_on, fields="printed", u_fd=U_FD, width=WIDTH):
+    """A Fig. 5 walk over the robust AFC (``PotholeStrategy()``) with the strategy's ``fields``: "printed"
+    (``StrategyParams.paper``, on the paper's fixed L_Sd: the literal preset's gait) or "robust" (the defaults)."""
+    preset = "literal" if fields == "printed" else "robust"
     anchor = "landing" if step_on else "takeoff"
     placement = scenario.Placement.for_robot(gait=pothole_gait(u_fd, preset), anchor=anchor)
     terrain = scenario.fig5(width, placement=placement).terrain
-    policy = preset_params(preset, afcjax.AFCParams(desired_speed=u_fd), step_length_control=step_on,
-                           velocity_control=velocity_on)
+    policy = strategy_params(preset, afcjax.AFCParams(desired_speed=u_fd), step_length_control=step_on,
+                             velocity_control=velocity_on)
     return afcjax.WalkParams(afcjax.RobotParams(), terrain, pothole_gait(u_fd, preset), policy)
 
 
 @pytest.fixture(scope="module")
 def result():
-    """Walks 0, 1: the paper preset with both substrategies and with none; 2: the improved preset, both;
-    3: the improved preset at u_fd = FAST; 4: the improved preset at 0.75 m/s over a 0.30 m pothole. One batch:
-    the presets differ in leaves only."""
-    params = afcjax.stack([_walk(1.0, 1.0), _walk(0.0, 0.0), _walk(1.0, 1.0, "improved"),
-                           _walk(1.0, 1.0, "improved", FAST), _walk(1.0, 1.0, "improved", 0.75, 0.30)])
+    """All over the robust AFC. Walks 0, 1: the strategy as printed with both substrategies and with none; 2: the
+    robust strategy, both; 3: the robust strategy at u_fd = FAST; 4: the robust strategy at 0.75 m/s over a 0.30 m
+    pothole. One batch: the two sets of fields differ in leaves only."""
+    params = afcjax.stack([_walk(1.0, 1.0), _walk(0.0, 0.0), _walk(1.0, 1.0, "robust"),
+                           _walk(1.0, 1.0, "robust", FAST), _walk(1.0, 1.0, "robust", 0.75, 0.30)])
     return afcjax.simulate_batch(params, PotholeStrategy(), max_cycles=12, max_time=8.0)
 
 
 def test_whole_strategy_crosses_and_no_strategy_falls(result):
-    """Measured (docs/potholes.md): at W_g = 0.20 m the whole strategy walks on with either preset, without
+    """Measured (docs/potholes.md): at W_g = 0.20 m the whole strategy walks on with either set of fields, without
     a substrategy the walk stalls in the recovery cycles."""
     assert int(result.status[0]) == st.COMPLETED
     assert int(result.status[2]) == st.COMPLETED
     assert int(result.status[1]) == st.STALL and SPAN <= int(result.cycles[1]) < 12
 
 
-def test_improved_preset_strides_over_a_wide_pothole_at_speed(result):
-    """Measured (docs/pothole-presets.md): at 0.75 m/s the improved preset walks a 0.30 m pothole, 6 cycles past
+def test_robust_preset_strides_over_a_wide_pothole_at_speed(result):
+    """Measured (docs/pothole-presets.md): at 0.75 m/s the robust preset walks a 0.30 m pothole, 6 cycles past
     the recovery cycle; without the loss floor of its vault bound it stalled 5 cycles after the span (session 6)."""
     assert int(result.status[4]) == st.COMPLETED
 
 
-def test_improved_preset_realigns_and_bounds_eq6(result):
-    """Improved preset: the recovery step returns to planned foothold P + 1 (at (P + 1) L_Sd, within the
+def test_robust_preset_realigns_and_bounds_eq6(result):
+    """Robust preset: the recovery step returns to planned foothold P + 1 (at (P + 1) L_Sd, within the
     tracking error), eq. (6) raises u_fd by at most velocity_cap, and lambda is held through the adjustment
     and span cycles."""
-    p = preset_params("improved")
+    p = strategy_params("robust", afcjax.AFCParams())
     L = np.asarray(result.records.step_length[2])
     nominal = float(afcjax.GaitParams().step_length)
     footholds = np.cumsum(L)
@@ -71,11 +74,11 @@ def test_improved_preset_realigns_and_bounds_eq6(result):
     assert lam[i + 2 + int(p.hold_after)] != lam[i - 1]  # then it is identified again
 
 
-def test_improved_preset_bounds_the_adjustment_and_slows_down_to_cross(result):
+def test_robust_preset_bounds_the_adjustment_and_slows_down_to_cross(result):
     """The adjustment cycle's x_fc is at most adjust_com_fraction of its step; at u_fd = FAST the walk aims at
     the crossing speed from slow_before cycles before the span cycle to slow_after cycles after it, and at
     FAST elsewhere; at U_FD (below the crossing speed) u_fd never exceeds U_FD but in eq. (6)'s i + 3."""
-    p = preset_params("improved")
+    p = strategy_params("robust", afcjax.AFCParams())
     L, x_fc = np.asarray(result.records.step_length[2]), np.asarray(result.records.x_fc[2])
     assert x_fc[SPAN - 2] <= float(p.adjust_com_fraction) * L[SPAN - 2] + 1e-6
     assert int(result.status[3]) == st.COMPLETED
@@ -96,16 +99,29 @@ def test_improved_preset_bounds_the_adjustment_and_slows_down_to_cross(result):
 
 
 def test_presets_differ_in_leaves_only():
-    paper, improved = preset_params("paper"), preset_params("improved")
-    assert jax.tree.structure(paper) == jax.tree.structure(improved)
+    paper, robust = strategy_params("literal", afcjax.AFCParams()), strategy_params("robust", afcjax.AFCParams())
+    assert jax.tree.structure(paper) == jax.tree.structure(robust)
     assert float(paper.hold_lambda) == 0.0 and float(paper.give_up) == 1.0 and float(paper.realign) == 0.0
     assert float(paper.brake_x_min) == float(afcjax.AFCParams().final_x_min)
     assert float(paper.crossing) == 0.0 and float(paper.vault_guard) == 0.0 and float(paper.adjust_com_fraction) >= 1
     assert float(pothole_gait(0.45).step_length) == pytest.approx(0.18)
     assert float(pothole_gait(0.75).step_length) == pytest.approx(0.225)
-    assert float(pothole_gait(0.75, "paper").step_length) == pytest.approx(0.18)
+    assert float(pothole_gait(0.75, "literal").step_length) == pytest.approx(0.18)
+    assert float(pothole_gait(0.45, "calibrated").step_length) == pytest.approx(0.135)  # its AFC's 0.3 s step
+    assert float(pothole_gait(0.6, "calibrated").step_length) == pytest.approx(0.18)
     with pytest.raises(afcjax.ParameterError, match="preset"):
-        preset_params("magic")
+        strategy_params("improved", afcjax.AFCParams())
+
+
+def test_strategy_presets_pair_each_afc_with_its_strategy():
+    """literal and calibrated: the strategy as printed over the preset's AFC (policy and rod); robust: the
+    robust strategy over the robust AFC; each at its own pothole speed unless one is given."""
+    for name in POTHOLE_SPEEDS:
+        policy, params = strategy_preset(name, velocity_control=0.0)
+        afc_policy, afc = afc_preset(name, POTHOLE_SPEEDS[name])
+        assert policy.afc == afc_policy and params.afc == afc and float(params.velocity_control) == 0.0
+        assert float(params.hold_lambda) == (1.0 if name == "robust" else 0.0)
+    assert float(strategy_preset("calibrated", 0.7)[1].afc.desired_speed) == 0.7
 
 
 def test_vault_floor_is_the_lip_energy_bound():
@@ -159,9 +175,9 @@ def test_strategy_parameters_are_validated():
 
 
 def test_strategy_walks_ground_without_potholes():
-    """A terrain with no potholes (shape (0,) pothole arrays) is a valid input: the improved strategy walks it
+    """A terrain with no potholes (shape (0,) pothole arrays) is a valid input: the robust strategy walks it
     as a normal AFC walk with the crossing speed never applied (it used to fail in a min over no potholes)."""
-    policy = preset_params("improved", afcjax.AFCParams(desired_speed=FAST))
+    policy = strategy_params("robust", afcjax.AFCParams(desired_speed=FAST))
     params = afcjax.WalkParams(afcjax.RobotParams(), afcjax.flat_ground(48e4, 3200.0), pothole_gait(FAST), policy)
     r = afcjax.simulate(params, PotholeStrategy(), max_cycles=8, max_time=6.0)
     assert int(r.status) == st.COMPLETED

@@ -126,26 +126,25 @@ def test_derivatives_through_split_arrays_are_the_step_s(x64):
 
 
 def test_a_batch_walked_on_split_arrays_is_the_same_walks(x64):
-    """Fig. 5's pothole walks (some stride over, some fall in) and one on NaN ground, with the loop on split
-    arrays against the vector layout: statuses and cycles identical (the NaN walk's is NONFINITE, the others
-    carry on), the rest to rounding."""
-    from afcjax.control.strategy import PotholeStrategy
+    """Fig. 5's pothole walks with the literal preset (they fall in different ways and cycles) and one on NaN ground,
+    with the loop on split arrays against the vector layout: statuses and cycles identical (the NaN walk's is
+    NONFINITE, the others carry on), the rest to rounding."""
     from afcjax.paper import reproduce
     from afcjax.sim import status as st
     from afcjax.sim import walk as walk_module
 
-    cases = [p for _, p in reproduce.fig5_cases((0.21, 0.27), preset="paper")]
+    cases = [p for _, p in reproduce.fig5_cases((0.21, 0.27), preset="literal")]
     cases.append(cases[0].replace(terrain=cases[0].terrain.replace(
         unit_stiffness=jnp.full_like(cases[0].terrain.unit_stiffness, jnp.nan))))
     params = afcjax.stack(cases)
-    run = afcjax.RunConfig(PotholeStrategy(), max_cycles=14, max_time=10.0)
+    run = afcjax.RunConfig(reproduce.controller("literal"), max_cycles=14, max_time=10.0)
     simulate = lambda unrolled: jax.jit(functools.partial(walk_module._simulate, run=run, start=None,
                                                           walks=walk_module.Walks(True, unrolled)))(params)
     ref, got = simulate(False), simulate(True)
     np.testing.assert_array_equal(got.status, ref.status)
     np.testing.assert_array_equal(got.cycles, ref.cycles)
     assert int(got.status[-1]) == st.NONFINITE
-    assert len(set(np.asarray(ref.status[:-1]).tolist())) == 2, ref.status
+    assert len(set(np.asarray(ref.status[:-1]).tolist())) >= 2, ref.status
     # The sums' order differs (rounding, ~1e-16), and contact amplifies it over 14 cycles: measured 8e-9 of
     # a record's value (5e-12 m/s on a small speed), so the bound is 1e-9 of each leaf's largest value.
     for path, a, b in zip(jax.tree_util.tree_leaves_with_path(ref), jax.tree.leaves(ref), jax.tree.leaves(got)):

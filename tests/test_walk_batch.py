@@ -22,27 +22,25 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 def _mixed_batch():
     """AFC walks that land at different times (three grounds, two speeds), and Fig. 5's pothole walks at two
-    widths with the paper's preset (some stride over, some fall in at different cycles), so that some
+    widths with the literal preset (its walks fall at different cycles), so that some
     steps book touchdowns for part of the batch only."""
     robot, gait = afcjax.RobotParams(), afcjax.GaitParams()
     afc = [afcjax.WalkParams(robot, afcjax.flat_ground(k, c), gait, afcjax.AFCParams(desired_speed=u))
            for k, c in ((48e4, 100.0), (3e4, 200.0), (12e4, 3200.0)) for u in (0.45, 0.6)]
-    return afcjax.stack(afc), afcjax.stack([p for _, p in reproduce.fig5_cases((0.21, 0.27), preset="paper")])
+    return afcjax.stack(afc), afcjax.stack([p for _, p in reproduce.fig5_cases((0.21, 0.27), preset="literal")])
 
 
 @pytest.mark.parametrize("case", ["afc", "potholes"])
 def test_a_batch_walks_each_walk_as_vmap_of_walk_does(x64, case):
-    from afcjax.control.strategy import PotholeStrategy
-
     afc, holes = _mixed_batch()
-    params, policy = (afc, afcjax.AFC()) if case == "afc" else (holes, PotholeStrategy())
+    params, policy = (afc, afcjax.AFC()) if case == "afc" else (holes, reproduce.controller("literal"))
     run = afcjax.RunConfig(policy, max_cycles=14, max_time=10.0)
     ref = jax.jit(jax.vmap(functools.partial(walk, run=run)))(params)
     got = jax.jit(functools.partial(walk_batch, run=run))(params)
     np.testing.assert_array_equal(got.status, ref.status)
     np.testing.assert_array_equal(got.cycles, ref.cycles)
-    if case == "potholes":  # walks end differently, so the batch has both branches in its steps
-        assert len(set(np.asarray(ref.status).tolist())) == 2, ref.status
+    if case == "potholes":  # walks end in different ways and cycles, so the batch has both branches in its steps
+        assert len(set(np.asarray(ref.status).tolist())) >= 2 and len(set(np.asarray(ref.cycles).tolist())) >= 2, ref
     # Not bit for bit: XLA fuses the touchdown branch differently inside the batch-level cond
     # (float64: ~1e-14 relative, float32: ~1e-5 over 8-14 cycles; statuses and cycle counts identical).
     for path, a, b in zip(jax.tree_util.tree_leaves_with_path(ref), jax.tree.leaves(ref), jax.tree.leaves(got)):
@@ -66,9 +64,8 @@ def test_a_batch_split_over_two_cpu_devices_gives_the_same_walks():
         use_cpu_cores(int(sys.argv[1]))
         jax.config.update("jax_enable_x64", True)
         from afcjax.paper import reproduce
-        from afcjax.control.strategy import PotholeStrategy
-        params = afcjax.stack([p for _, p in reproduce.fig5_cases((0.21, 0.27), preset="paper")][:5])
-        r = afcjax.simulate_batch(params, PotholeStrategy(), max_cycles=14, max_time=10.0)
+        params = afcjax.stack([p for _, p in reproduce.fig5_cases((0.21, 0.27), preset="literal")][:5])
+        r = afcjax.simulate_batch(params, reproduce.controller("literal"), max_cycles=14, max_time=10.0)
         print(json.dumps([len(jax.devices()), np.asarray(r.status).tolist(), np.asarray(r.records.u_f).tolist()]))
     """)
     outs = []

@@ -43,12 +43,14 @@ Per cycle n, with X the stance foot's x at the start of the cycle (m):
   cycle (a different gait, not the ground's dissipation): the AFC keeps the
   last lambda and eq. (2) resumes on the recovery cycle.
 
-The field defaults of ``StrategyParams`` are the improved controller
+The field defaults of ``StrategyParams`` are the robust controller's
 (``hold_lambda``, ``realign``, ``brake_x_min``, ``span_x_max``, ``velocity_cap``,
 ``give_up``, ``adjust_com_fraction``, ``vault_guard``, ``crossing``);
-``StrategyParams.paper`` is the paper-faithful reading (eq. (2) on every cycle,
-L_Sd from wherever the foot is, eq. (6) as printed, the AFC's x_fc range and
-give-up rule, no slow-down). docs/potholes.md section 2 compares them.
+``StrategyParams.paper`` (fields ``paper_fields``) is the strategy as printed (eq. (2) on every
+cycle, L_Sd from wherever the foot is, eq. (6) as printed, the AFC's x_fc range and
+give-up rule, no slow-down). The named controllers that combine an AFC with these fields
+("literal", "calibrated", "robust") are ``afcjax.control.presets``; docs/potholes.md section 2
+compares them.
 
 A pothole at span step 2 has its adjustment cycle at cycle 0, whose command
 is the nominal start; the step-length substrategy cannot act on it.
@@ -61,9 +63,8 @@ from typing import Any, NamedTuple
 import jax.numpy as jnp
 
 from afcjax._struct import pytree_dataclass
-from afcjax.control.afc import AFC, AFCParams, AFCState, step_length as afc_step_length
+from afcjax.control.afc import AFC, AFCParams, AFCState
 from afcjax.control.policy import Command
-from afcjax.physics.params import GaitParams
 from afcjax.validation import ParameterError, check_choice, check_range, is_concrete
 
 BASES = ("afc", "fixed")
@@ -119,8 +120,8 @@ class StrategyParams:
     without a real x_fc (the AFC's rule); 0.0 = never: such a cycle takes the nearest feasible x_fc
     (``Command.no_root``) and the walk ends only when the robot physically falls.
 
-    The field defaults are the improved controller (docs/potholes.md section 2);
-    ``StrategyParams.paper`` is the paper-faithful reading.
+    The field defaults are the robust controller's (docs/potholes.md section 2);
+    ``StrategyParams.paper`` is the strategy as printed (``paper_fields``).
     """
 
     afc: AFCParams = AFCParams()
@@ -148,14 +149,8 @@ class StrategyParams:
 
     @classmethod
     def paper(cls, afc: AFCParams = AFCParams(), **overrides) -> "StrategyParams":
-        """The paper-faithful reading: lambda identified on every cycle, the one-cycle law (no vault
-        guard), nominal L_Sd from wherever the foot is, eq. (6) unbounded, the AFC's own x_fc range
-        (span and adjustment cycles too), its give-up rule and no slow-down to cross. Keywords override fields."""
-        fields = dict(hold_lambda=0.0, vault_guard=0.0, realign=0.0, span_x_max=afc.final_x_max,
-                      velocity_cap=10.0, brake_x_min=afc.final_x_min, give_up=1.0, adjust_com_fraction=10.0,
-                      crossing=0.0)
-        fields.update(overrides)
-        return cls(afc, **fields)
+        """The strategy as printed over the AFC parameters ``afc`` (``paper_fields``); keywords override fields."""
+        return cls(afc, **{**paper_fields(afc), **overrides})
 
     def validate(self) -> "StrategyParams":
         self.afc.validate()
@@ -181,33 +176,13 @@ class StrategyParams:
         return self
 
 
-PRESETS = ("improved", "paper")
-
-
-def preset_params(name: str, afc: AFCParams = AFCParams(), **overrides) -> "StrategyParams":
-    """``StrategyParams`` of a named controller: "improved" (the field defaults, docs/potholes.md section
-    2) or "paper" (``StrategyParams.paper``); ``afc`` is the AFC base's parameters, keywords override."""
-    check_choice("strategy preset", name, PRESETS)
-    return StrategyParams.paper(afc, **overrides) if name == "paper" else StrategyParams(afc, **overrides)
-
-
-def pothole_gait(desired_speed, name: str = "improved", gait: GaitParams = GaitParams()) -> GaitParams:
-    """Nominal gait of a pothole walk at u_fd = ``desired_speed`` (m/s): its step is the plan L_Sd that the
-    potholes are placed on (``scenario.Placement.for_robot(gait=...)``).
-
-    "paper": ``gait`` unchanged (L_Sd = 0.18 m at every speed). "improved": L_Sd grows with the speed
-    as the AFC's step of the desired speed (``afc.step_length``, 0.3 s per step) but never below
-    gait.step_length, L_Sd = max(0.18, 0.3 u_fd) m, and x_fc scales with it; 0.75 m/s takes 0.225 m
-    steps (the swing saturates the hip at 0.18 m, docs/model.md section 9).
-    """
-    check_choice("strategy preset", name, PRESETS)
-    if name == "paper":
-        return gait
-    plan = AFCParams(desired_speed=desired_speed, step_length_min=float(gait.step_length))
-    L = round(float(afc_step_length(gait, plan)), 6)  # to the micrometre: the float32 rule, exact plan values
-    if L == float(gait.step_length):
-        return gait
-    return gait.replace(step_length=L, final_com_x=float(gait.final_com_x) * L / float(gait.step_length))
+def paper_fields(afc: AFCParams) -> dict:
+    """The ``StrategyParams`` fields (name -> value) in which the strategy as printed departs from the field
+    defaults: lambda identified on every cycle, the one-cycle law (no vault guard), nominal L_Sd from wherever
+    the foot is, eq. (6) unbounded, the AFC's own x_fc range ``afc.final_x_min/max`` (span and adjustment
+    cycles too), its give-up rule and no slow-down to cross."""
+    return dict(hold_lambda=0.0, vault_guard=0.0, realign=0.0, span_x_max=afc.final_x_max, velocity_cap=10.0,
+                brake_x_min=afc.final_x_min, give_up=1.0, adjust_com_fraction=10.0, crossing=0.0)
 
 
 class StrategyState(NamedTuple):

@@ -269,16 +269,17 @@ def plot_fig6(per_cycle, walks, pothole_steps, path: str, settings: str = "") ->
 
 
 def plot_experiment(per_cycle, walks, path: str, span_cycle: int, title: str = "") -> None:
-    """Figs. 8-10 layout for the experiment analogue: per cycle (1-based) u_fc, v_sc, the CoM relative to the
-    stance foot (x_i behind it at the start, x_f ahead at the end) and L_S, one line per run; the adjustment,
-    span and recovery cycles shaded; the stance foot's material as marker fill (filled: board, open: PVC)."""
+    """Figs. 8-10 layout for the experiment analogue: per cycle (1-based) u_fc, v_sc and the average speed u_avg,
+    the CoM relative to the stance foot (x_i behind it at the start, x_f ahead at the end) and L_S, one line per
+    run; the adjustment, span and recovery cycles shaded in three colours; the stance foot's material as marker
+    fill (filled: board, open: PVC)."""
     plt = pyplot()
     fig, axes = plt.subplots(4, 1, figsize=(9, 10.8), sharex=True)
-    panels = (("u_f", "u_fc: end velocity (m/s)"), ("v_sc", "v_sc: lowest speed (m/s)"),
+    panels = (("u_f", "u_fc: end velocity (m/s)"), ("v_sc", "v_sc: lowest speed (solid),\nu_avg: average (dotted) (m/s)"),
               ("x_f", "x_f (solid), x_i (dashed) (m)"), ("step_length", "step length L_S (m)"))
     for ax, (field, label) in zip(axes, panels):
-        for offset, name in ((-1, "adjustment"), (0, "span"), (1, "recovery")):
-            ax.axvspan(span_cycle + offset - 0.5, span_cycle + offset + 0.5, color=f"{0.8 + 0.05 * offset}",
+        for offset, name, shade in ((-1, "adjustment", "#fdd0a2"), (0, "span", "#c6dbef"), (1, "recovery", "#c7e9c0")):
+            ax.axvspan(span_cycle + offset - 0.5, span_cycle + offset + 0.5, color=shade,
                        label=f"{name} cycle" if field == "u_f" else None)
         for k, run in enumerate(dict.fromkeys(walks.run)):
             sub = per_cycle[per_cycle.run == run]
@@ -291,6 +292,8 @@ def plot_experiment(per_cycle, walks, path: str, span_cycle: int, title: str = "
             ax.plot(sub.cycle[~board], sub[field][~board], "o", mfc="white", color=color, ms=4)
             if field == "x_f":
                 ax.plot(sub.cycle, sub.x_i, "--", color=color, lw=1.0)
+            if field == "v_sc" and "u_avg" in sub:
+                ax.plot(sub.cycle, sub.u_avg, ":", color=color, lw=1.2)
             if not walk.completed and len(sub):
                 ax.plot(sub.cycle.iloc[-1], sub[field].iloc[-1], "x", color="red", ms=9, mew=2)
         ax.set_ylabel(label)
@@ -300,5 +303,55 @@ def plot_experiment(per_cycle, walks, path: str, span_cycle: int, title: str = "
     fig.suptitle(title, fontsize=9)
     fig.tight_layout(rect=(0, 0, 1, 0.97))
     add_status_caption(fig, walks.status, width=130)
+    save_atomic(fig, path)
+    plt.close(fig)
+
+
+# Fig. 7's panels: (label, gait, cycle offset from the span cycle, instant within the cycle: 0 start, 0.5 mid, 1 end)
+SNAPSHOTS = (("(a) initial", "NG", -2, 0.0), ("(b) SSP", "NG", -2, 0.5), ("(c) final", "NG", -2, 1.0),
+             ("(d) initial", "SG", -1, 0.0), ("(e) SSP", "SG", -1, 0.5), ("(f) final", "SG", -1, 1.0),
+             ("(g) initial", "LG", 0, 0.0), ("(h) SSP", "LG", 0, 0.5), ("(i) final", "LG", 0, 1.0),
+             ("(j) SSP", "RG", 1, 0.5), ("(k) final", "RG", 1, 1.0), ("(l) SSP", "NG", 2, 0.5))
+GAIT_NAMES = {"NG": "nominal gait", "SG": "short step (adjustment)", "LG": "long step (span)", "RG": "back-leg recovery"}
+
+
+def plot_snapshots(robot: RobotParams, terrain: Terrain, t, q, touchdowns, span_cycle: int, path: str,
+                   title: str = "") -> None:
+    """Fig. 7's layout: the robot (leg A solid, leg B dashed, CoM red) at the start, middle (single support, SSP)
+    and end of the normal cycle before the adjustment, of the adjustment (SG), span (LG) and recovery (RG) cycles
+    and of the normal cycle after them (``SNAPSHOTS``), on the ground with its potholes. t (n,) s, q (n, 6): one
+    walk's trajectory samples; touchdowns: the touchdown time (s) that ends each cycle; span_cycle: 1-based. A
+    panel whose cycle the walk did not reach says so."""
+    plt = pyplot()
+    t, q, touchdowns = np.asarray(t), np.asarray(q), np.asarray(touchdowns)
+    fig, axes = plt.subplots(3, 4, figsize=(11, 7.2), sharey=True)
+    for ax, (label, gait, offset, where) in zip(axes.ravel(), SNAPSHOTS):
+        cycle = span_cycle + offset  # 1-based: from touchdown cycle - 1 (t = 0 for cycle 1) to touchdown cycle
+        ax.set_title(f"{label} of {gait}, cycle {cycle}", fontsize=8)
+        ax.set_aspect("equal")
+        ax.set_ylim(-0.13, 0.66)  # room for the pothole label below the ground
+        if cycle > len(touchdowns):
+            ax.text(0.5, 0.5, "not reached", transform=ax.transAxes, ha="center")
+            continue
+        start = touchdowns[cycle - 2] if cycle > 1 else 0.0
+        inside = np.flatnonzero((t >= start) & (t <= touchdowns[cycle - 1]))
+        i = inside[min(int(round(where * (len(inside) - 1))), len(inside) - 1)]
+        pts = stick_points(robot, q[i])
+        ax.plot(pts[:3, 0], pts[:3, 1], "-", color="tab:blue", lw=2.2)
+        ax.plot(pts[2:, 0], pts[2:, 1], "--", color="tab:orange", lw=2.2)
+        c = np.asarray(kin.com_position(robot, q[i]))
+        ax.plot([c[0]], [c[1]], "o", color="tab:red", ms=4)
+        x0 = float(q[i, 0])
+        draw_terrain(ax, terrain, x0 - 0.45, x0 + 0.45)
+        ax.set_xlim(x0 - 0.45, x0 + 0.45)
+        ax.text(0.02, 0.96, f"t = {t[i]:.2f} s", transform=ax.transAxes, va="top", fontsize=7)
+        ax.tick_params(labelsize=7)
+    for ax in axes[-1]:
+        ax.set_xlabel("x (m)", fontsize=8)
+    for ax in axes[:, 0]:
+        ax.set_ylabel("y (m)", fontsize=8)
+    legend = "; ".join(f"{k}: {v}" for k, v in GAIT_NAMES.items())
+    fig.suptitle(f"{title}\nleg A solid, leg B dashed, CoM red; {legend}", fontsize=9)
+    fig.tight_layout(rect=(0, 0, 1, 0.94))
     save_atomic(fig, path)
     plt.close(fig)

@@ -66,6 +66,35 @@ def _appendix_a_claims():
         _claim("A8_sigma_positive", "eq. (A.8)", "sigma > 0", jnp.all(sigma > 0), min_sigma=jnp.min(sigma)),
         _claim("A7_sigma_increasing", "eqs. (A.7)-(A.8)", "d sigma / d dx > 0 (printed +12 Ke_i y^3 x/(4y^2+x^2)^2)",
                jnp.all(dsigma > 0), max_dsigma_dx=jnp.max(dsigma), min_dsigma_dx=jnp.min(dsigma)),
+    ] + _appendix_a_domains(beta[ok], sigma[ok], r_f[ok], u_f[ok], lam1[ok], (u**2 + v**2)[ok], x_i[ok], y)
+
+
+def _appendix_a_domains(beta, sigma, r_f, u_f, lam, ke, x_i, y, g=9.81):
+    """(A.9)-(A.14) on the points where beta is real, with the brace of (A.3) restored (docs/rod-model.md section 3):
+    beta_t = 2 R_f u_f / sqrt(3 y_i) (the beta for U(0) = u_f), Num(beta) = 2 beta^2 - 2 beta_t beta (A.9),
+    Den(beta) = beta^2 - sigma, lam = Num / Den (eq. (2), one Newton step), beta_0 of (A.10) read the same way. Points
+    whose u_f is not real (the rod does not reach the touchdown at the grid's lambda) are left out."""
+    real = np.asarray((u_f > 0) & jnp.isfinite(lam))  # U = 0: the rod stops short (safe_sqrt of a negative radicand)
+    beta, sigma, r_f, u_f, lam, ke, x_i = (a[real] for a in (beta, sigma, r_f, u_f, lam, ke, x_i))
+    beta_t = 2 * r_f * u_f / jnp.sqrt(3 * y)
+    beta_0 = 0.5 * beta_t / (1 + 4 * jnp.sqrt(3.0) * ke * y**2.5 / (g * (x_i**2 + 4 * y**2) ** 2))
+    d_num = jax.vmap(jax.grad(lambda b, bt: 2 * b**2 - 2 * bt * b))(beta, beta_t)
+    d_den = jax.vmap(jax.grad(lambda b, s: b**2 - s))(beta, sigma)
+    below = beta < beta_0
+    in_a, in_b = beta > beta_t, beta > jnp.sqrt(sigma)
+    positive = lam > _TIE
+    a12 = jnp.where(jnp.sqrt(sigma) > beta_t, in_a, in_b)[positive]
+    a13 = (in_a & in_b)[~positive]
+    return [
+        _claim("A10", "eq. (A.10)", "beta_0 < 2 R_f u_fd / sqrt(3 y_i)", jnp.all(beta_0 < beta_t),
+               max_ratio=jnp.max(beta_0 / beta_t)),
+        _claim("A11", "eq. (A.11)", "d Num / d beta < d Den / d beta where beta < beta_0", jnp.all((d_num < d_den)[below]),
+               n_points_below_beta_0=int(jnp.sum(below)), frac_beta_below_beta_t=_frac(beta < beta_t)),
+        _claim("A12_A14", "eqs. (A.12), (A.14)", "lam > 0: beta in A (beta > beta_t) where sqrt(sigma) > beta_t, "
+               "beta in B (beta > sqrt(sigma)) where sqrt(sigma) < beta_t", jnp.all(a12), frac_agree=_frac(a12),
+               n_points=int(jnp.sum(positive))),
+        _claim("A13_A14", "eqs. (A.13), (A.14)", "lam <= 0: beta in A and B (beta > beta_t, beta > sqrt(sigma))",
+               jnp.all(a13), frac_agree=_frac(a13), n_points=int(jnp.sum(~positive))),
     ]
 
 

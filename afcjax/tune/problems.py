@@ -30,7 +30,7 @@ from afcjax.physics.config import SimConfig
 from afcjax.physics.params import GaitParams, RobotParams
 from afcjax.physics.terrain import flat
 from afcjax.paper import generator
-from afcjax.paper.reproduce import pothole_placement, strategy_walk
+from afcjax.paper.reproduce import controller, pothole_placement, strategy_walk
 from afcjax.sim.batch import stack
 from afcjax.sim.types import RunConfig, WalkParams
 from afcjax.sim.walk import walk_batch
@@ -154,15 +154,14 @@ class StrategyTuning(_Problem):
     @property
     def run(self) -> RunConfig:
         model = "smooth" if self.smooth else "sharp"
-        return RunConfig(policy=PotholeStrategy(), sim=SimConfig(contact_model=model), max_cycles=self.cycles,
+        return RunConfig(policy=controller("robust"), sim=SimConfig(contact_model=model), max_cycles=self.cycles,
                          max_time=self.max_time)
 
     def base(self) -> WalkParams:
-        """The batch of (B,) walks with the improved preset (the precision in force)."""
-        afc = AFCParams(desired_speed=self.desired_speed)
-        placement = pothole_placement(self.desired_speed, "improved", "landing")
+        """The batch of (B,) walks with the robust preset (the precision in force)."""
+        placement = pothole_placement(self.desired_speed, "robust", "landing")
         return stack([strategy_walk(generator.random_scenario(int(s), generator.MONTE_CARLO, placement=placement).terrain,
-                                    afc, "improved") for s in self.seeds])
+                                    "robust", self.desired_speed) for s in self.seeds])
 
     def with_seeds(self, seeds) -> "StrategyTuning":
         return dataclasses.replace(self, seeds=tuple(map(int, seeds)))

@@ -11,12 +11,12 @@
 # %% [markdown]
 # # 2. Tuning the pothole strategy against a smooth surrogate of success
 #
-# Eight continuous parameters of the improved pothole strategy (`afcjax.tune.problems.POTHOLE_STRATEGY`:
+# Eight continuous parameters of the robust pothole strategy (`afcjax.tune.problems.POTHOLE_STRATEGY`:
 # where the span step lands past the far edge, the CoM fraction over the span, the adjustment cycle's x_fc
 # bound, the span's and the other cycles' x_fc bounds, the AFC relaxation, and the look-ahead's
 # energy-loss weight and crossing speed) are tuned on random pothole series from the generator
 # (`afcjax.paper.generator.MONTE_CARLO`, the Monte Carlo study's distribution) at u_fd = 0.6 m/s, the
-# speed where the improved preset completes the fewest series (docs/pothole-presets.md). Success is a
+# speed where the robust preset completes the fewest series (docs/pothole-presets.md). Success is a
 # step function of the parameters, so the loss is a smooth surrogate: the mean of 1 - margin / u_fd, the
 # margin being the soft minimum of u_f over the walk (T = 0.05 m/s; near 0 when the walk stalls or falls).
 # Adam on forward-mode gradients through whole 45-cycle walks (smooth contact) against CMA-ES at the
@@ -68,7 +68,7 @@ loss_train = jax.jit(lambda z: train.loss(z, base_train)[0])
 grad_train = jax.jit(optimize.value_and_gradient(lambda z: train.loss(z, base_train)[0], MODE))
 (t_forward, loss0), (t_gradient, (_, g0)) = optimize.timed(loss_train, z0), optimize.timed(grad_train, z0)
 ratio = t_gradient / t_forward
-print(f"loss at the improved preset {float(loss0):.4f}; forward {t_forward:.2f} s, gradient ({MODE} mode) "
+print(f"loss at the robust preset {float(loss0):.4f}; forward {t_forward:.2f} s, gradient ({MODE} mode) "
       f"{t_gradient:.2f} s: ratio {ratio:.1f}")
 print("gradient at the preset (d loss / dz):", {k.split(".")[-1]: round(float(v), 5)
                                                for k, v in zip(train.space.names, np.asarray(g0))})
@@ -87,7 +87,7 @@ adam, cmaes = optimize.at_equal_budget(grad_train, lambda z: train.loss(z, base_
 
 # %%
 fresh_seeds = range(FRESH_SEED0, FRESH_SEED0 + N_FRESH)
-candidates_z = {"improved preset": z0, "Adam": adam.best_z, "CMA-ES": cmaes.best_z}
+candidates_z = {"robust preset": z0, "Adam": adam.best_z, "CMA-ES": cmaes.best_z}
 rows = []
 for contact in CONTACTS:
     fresh = StrategyTuning(tuple(fresh_seeds), cycles=CYCLES, smooth=contact == "smooth")

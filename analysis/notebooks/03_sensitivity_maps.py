@@ -120,7 +120,7 @@ fig.savefig(FIGURES / "notebook3-ground-sensitivity.png", dpi=120)
 # ## (b) The Fig. 5 walk's outcome margin and its derivative with respect to the pothole width
 #
 # The margin is the soft minimum of u_f over the walk (`objectives.soft_min_speed`, T = 0.05 m/s;
-# near 0 when the walk stalls), with the improved strategy (both substrategies) and smooth contact.
+# near 0 when the walk stalls), with the robust strategy (both substrategies) and smooth contact.
 # Its width derivative (the pothole's far edge moves) by forward-mode autodiff is checked against
 # central differences of two steps, 1e-4 m and 1e-6 m. Where autodiff matches only the 1e-6 m one, the
 # margin is not smooth on the 1e-4 m scale there: a touchdown jumps (on the Fig. 5 ground at W = 0.22 m,
@@ -201,7 +201,7 @@ axes[2].set_yscale("symlog", linthresh=1.0)
 axes[2].set_title("Fig. 5 ground (k = 48e4 N/m, c = 100 N*s/m): the widths of Fig. 5", fontsize=10)
 axes[2].legend(fontsize=8)
 axes[2].grid(alpha=0.3)
-fig.suptitle(f"Fig. 5 walk (pothole at span step {FIG5_STEP}, improved strategy, u_fd = {reproduce.POTHOLE_SPEED} m/s, "
+fig.suptitle(f"Fig. 5 walk (pothole at span step {FIG5_STEP}, robust strategy, u_fd = {reproduce.pothole_speed('robust')} m/s, "
              f"{FIG5_CYCLES} cycles, smooth contact, float64): margin = soft-min of u_f (T = 0.05 m/s) and its width "
              f"derivative\nno mark: autodiff within 2 % of the 1e-4 m difference; ~: within 2 % of the 1e-6 m difference only "
              f"(a touchdown jumps within 1e-4 m); *: differs from both (colours span the cells without *)")
