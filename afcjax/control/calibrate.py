@@ -7,10 +7,10 @@ at -2 (docs/calibration.md). Here the three constants of eq. (1) (``rod.RodConst
 are fitted to cycles of the full robot on continuous ground, so that lambda = 0 is this robot's own
 undisturbed cycle and the paper's law can work with |lambda| <= 1.
 
-1. **Data** (``collect_cycles``): walks of the AFC whose every command x_fc is perturbed by a
-   pseudo-random offset (``ProbingAFC``, uniform in +-``amplitude``), so that (u_i, x_i, x_f) cover the
-   neighbourhood of the gait and not just its fixed point; the cycle records (u_i, v_i, x_i, y_i, x_f, u_f)
-   of every cycle from ``skip`` on that is followed by another completed one (a cycle into a fall is not
+1. **Data** (``cycle_data``; ``analysis.calibration.probe_cycles`` simulates the walks): walks of the AFC whose
+   every command x_fc is perturbed by a pseudo-random offset (``ProbingAFC``, uniform in +-``amplitude``), so
+   that (u_i, x_i, x_f) cover the neighbourhood of the gait and not just its fixed point; the cycle records
+   (u_i, v_i, x_i, y_i, x_f, u_f) of every cycle from ``skip`` on that is followed by another completed one (a cycle into a fall is not
    a sample of walking). Continuous ground only: no pothole case is ever used.
 2. **Fit** (``fit_rod_constants``): least squares over the constants and one lambda per ground, residual
    (U(lambda_g; c) - u_f) / u_f per cycle, plus ``ridge`` * lambda_g per ground; Levenberg-Marquardt
