@@ -17,10 +17,9 @@ from typing import Sequence
 from afcjax import walk_cli
 from afcjax.control.afc import AFCParams
 from afcjax.control.presets import AFC_PRESETS, POTHOLE_SPEEDS
+from afcjax.io.terminal import os_error_text, say
 from afcjax.sim.batch import use_cpu_cores
 from afcjax.sweep import cli as sweep_cli
-from afcjax.sweep.cli import _os_error as os_error_text  # an OSError as a phrase (errno name, file, full disk)
-from afcjax.sweep.cli import _say as say  # print with control characters escaped
 from afcjax.validation import ParameterError, check_writable
 
 EXIT_BAD_INPUT = 2

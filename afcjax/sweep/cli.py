@@ -9,13 +9,13 @@ the command that continues it (``_run_reported``): exit code 1, or 130 for Ctrl-
 from __future__ import annotations
 
 import argparse
-import errno
 import os
 import shlex
 import sys
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Callable
 
+from afcjax.io.terminal import os_error_text, say
 from afcjax.sim import status
 from afcjax.validation import ParameterError, check_writable
 
@@ -163,24 +163,16 @@ def _cmd_sweep(args) -> int:
         return manifest
     meta, session = manifest["metadata"], manifest["sessions"][-1]
     if session["chunks_todo"] == 0:
-        _say(f"{spec.name}: already complete, {meta['n_walks']} walks in {meta['n_chunks']} chunks; results in "
+        say(f"{spec.name}: already complete, {meta['n_walks']} walks in {meta['n_chunks']} chunks; results in "
               f"{out.where('results')}")
         return 0
-    _say(
+    say(
         f"{spec.name}: {meta['n_walks']} walks in {meta['n_chunks']} chunks of {meta['chunk_size']} "
         f"({meta['n_programs']} program(s)) {_where(session)}; "
         f"this session {session['wall_s']:.1f} s, {session['walks_per_s']:.2f} walks/s; "
         f"results in {out.where('results')}"
     )
     return 0
-
-
-def _say(*lines: str, stream=None) -> None:
-    """Print ``lines`` (to ``stream``, default stdout), one a line, each with its control characters escaped
-    (``\\x1b``, ``\\n``): a spec name, a label or a path given by the user cannot move the cursor, recolour the
-    terminal or forge a line."""
-    print("\n".join("".join(c if c.isprintable() else c.encode("unicode_escape").decode() for c in line)
-                    for line in lines), file=stream or sys.stdout)
 
 
 def _run_reported(out_dir: str, again: str, run: Callable[[], dict[str, Any]]) -> dict[str, Any] | int:
@@ -198,17 +190,9 @@ def _run_reported(out_dir: str, again: str, run: Callable[[], dict[str, Any]]) -
     except TaskFailed as exc:
         what, code = str(exc), EXIT_STOPPED
     except OSError as exc:
-        what, code = _os_error(exc), EXIT_STOPPED
-    _say(f"afcjax sweep: error: {what}; {_kept(out_dir, again)}", stream=sys.stderr)
+        what, code = os_error_text(exc), EXIT_STOPPED
+    say(f"afcjax sweep: error: {what}; {_kept(out_dir, again)}", stream=sys.stderr)
     return code
-
-
-def _os_error(exc: OSError) -> str:
-    """An OSError as a phrase: its reason, errno name and file (``free some space`` for a full disk)."""
-    name = errno.errorcode.get(exc.errno, "") if exc.errno is not None else ""
-    text = (exc.strerror or str(exc) or type(exc).__name__) + (f" ({name})" if name else "")
-    text += f" at {exc.filename!r}" if exc.filename else ""
-    return text + (": free some space" if exc.errno in (errno.ENOSPC, errno.EDQUOT) else "")
 
 
 def _kept(out_dir: str, again: str) -> str:
@@ -245,7 +229,7 @@ def _verify(out_dir: str, repair: bool, jobs: int, engine) -> int:
     if not folder(out_dir).exists():
         raise ParameterError(f"--verify: {out_dir!r} is not a folder")
     health = store.verify(out_dir)
-    _say(*health.lines())
+    say(*health.lines())
     if not repair:
         return 0 if health.intact else 1
     if health.manifest != "ok":
@@ -270,14 +254,14 @@ def _verify(out_dir: str, repair: bool, jobs: int, engine) -> int:
     spec = sweep_spec.parse(manifest["spec"], folder=manifest["spec_folder"])
     removed = store.remove_chunk_copies(out_dir)
     if removed:
-        _say(f"deleted {len(removed)} chunk file(s) the manifest does not list")
+        say(f"deleted {len(removed)} chunk file(s) the manifest does not list")
     if health.damaged or not health.complete:
         stopped = _run_reported(out_dir, f"afcjax sweep --verify {shlex.quote(out_dir)} --repair",
                                 lambda: sweep_run.run_sweep(spec, out_dir, resume=True, jobs=jobs, engine=engine))
         if isinstance(stopped, int):
             return stopped
     health = store.verify(out_dir)
-    _say("after the repair:", *health.lines())
+    say("after the repair:", *health.lines())
     return 0 if health.intact else 1
 
 
@@ -298,6 +282,6 @@ def _cmd_map(args) -> int:
         out=args.out, annotate_ci=args.ci,
     )
     maps.write_table(summary, table_path)
-    _say(*maps.markdown(summary).split("\n"))
-    _say(f"map: {args.out}; table: {table_path}")
+    say(*maps.markdown(summary).split("\n"))
+    say(f"map: {args.out}; table: {table_path}")
     return 0
